@@ -1,0 +1,132 @@
+"""Evaluation metrics, computed from per-action records of test runs.
+
+Paper, section 4.3 and Table 2:
+- grasp efficiency = sum of successful picks / sum of actions, over all runs;
+- success rate = objects picked / objects to pick (Table 2: 133 of 147 objects -> 90.4 %), i.e. the
+  per-object grasp success averaged over runs;
+- mean time per action = simulated motion time + measured inference time;
+- efficiency per hour = successful picks per hour = 3600 / mean time x grasp efficiency.
+VPG (Zeng et al. 2018) on its hard cases:
+- completion = share of runs that pick all N objects without more than 10 consecutive failed or
+  no-change actions;
+- grasp success = successful grasps / grasp attempts, averaged over completed runs;
+- action efficiency = N / actions, averaged over completed runs.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class ActionRecord:
+    """One executed action of a test run."""
+
+    primitive: str  # "shift" | "grasp"
+    success: bool  # grasp: object picked; shift: scene changed
+    motion_time: float  # simulated seconds
+    inference_time: float  # measured seconds
+
+
+@dataclass
+class RunRecord:
+    """One run of one test case."""
+
+    case: str
+    objects: int  # objects to pick (m)
+    actions: list[ActionRecord] = field(default_factory=list)
+    objects_lost: int = 0  # pushed out of the workspace or dropped outside the bin
+    seed: int = 0
+
+    @property
+    def picks(self) -> int:
+        """Successful grasps."""
+        return sum(1 for a in self.actions if a.primitive == "grasp" and a.success)
+
+    @property
+    def grasp_attempts(self) -> int:
+        """Grasps tried."""
+        return sum(1 for a in self.actions if a.primitive == "grasp")
+
+    def vpg_completed(self, max_consecutive_failures: int = 10) -> bool:
+        """VPG's completion: all objects picked without more than N consecutive failed/no-change actions."""
+        streak = 0
+        for a in self.actions:
+            streak = 0 if a.success else streak + 1
+            if streak > max_consecutive_failures:
+                return False
+        return self.picks >= self.objects
+
+
+@dataclass(frozen=True)
+class MethodMetrics:
+    """Table 2's row for one method, plus VPG's metrics and the spread over runs."""
+
+    method: str
+    runs: int
+    actions: int
+    objects_total: int
+    objects_picked_per_runset: float  # picks summed over cases, averaged over the runs of each case
+    success_rate: float
+    grasp_efficiency: float
+    mean_time_per_action: float
+    mean_motion_time: float
+    mean_inference_time: float
+    picks_per_hour: float
+    objects_lost: int
+    vpg_completion: float
+    vpg_grasp_success: float
+    vpg_action_efficiency: float
+
+    def to_dict(self) -> dict[str, float | int | str]:
+        """Plain-JSON form."""
+        return dict(vars(self))
+
+
+def compute_metrics(method: str, runs: Sequence[RunRecord]) -> MethodMetrics:
+    """Table 2 and VPG metrics over all runs of one method.
+
+    Raises:
+        ValueError: when there are no runs.
+    """
+    if not runs:
+        raise ValueError(f"no runs to compute metrics from for {method!r}")
+    actions = [a for r in runs for a in r.actions]
+    n_actions = len(actions)
+    picks = sum(r.picks for r in runs)
+    by_case: dict[str, list[RunRecord]] = {}
+    for r in runs:
+        by_case.setdefault(r.case, []).append(r)
+    objects_total = sum(rs[0].objects for rs in by_case.values())
+    picked_per_runset = sum(float(np.mean([r.picks for r in rs])) for rs in by_case.values())
+    motion = float(np.mean([a.motion_time for a in actions])) if actions else 0.0
+    inference = float(np.mean([a.inference_time for a in actions])) if actions else 0.0
+    mean_time = motion + inference
+    efficiency = picks / n_actions if n_actions else 0.0
+    completed = [r for r in runs if r.vpg_completed()]
+    return MethodMetrics(
+        method=method,
+        runs=len(runs),
+        actions=n_actions,
+        objects_total=objects_total,
+        objects_picked_per_runset=picked_per_runset,
+        success_rate=picked_per_runset / objects_total if objects_total else 0.0,
+        grasp_efficiency=efficiency,
+        mean_time_per_action=mean_time,
+        mean_motion_time=motion,
+        mean_inference_time=inference,
+        picks_per_hour=3600.0 / mean_time * efficiency if mean_time > 0 else 0.0,
+        objects_lost=sum(r.objects_lost for r in runs),
+        vpg_completion=len(completed) / len(runs),
+        vpg_grasp_success=(
+            float(np.mean([r.picks / r.grasp_attempts if r.grasp_attempts else 0.0 for r in completed]))
+            if completed
+            else 0.0
+        ),
+        vpg_action_efficiency=(
+            float(np.mean([r.objects / len(r.actions) for r in completed])) if completed else 0.0
+        ),
+    )

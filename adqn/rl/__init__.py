@@ -1,0 +1,1 @@
+"""Deep Q-learning: rewards, replay, exploration, the TD update and the training loop."""

@@ -1,0 +1,130 @@
+"""Training configuration and its presets.
+
+``paper`` is Table 1 of the paper verbatim and meant for a GPU. ``cpu`` is sized for 2 CPU cores: the same
+architecture family with ResNet-18 trunks, a small mini-batch, a replay sized for hours rather than days,
+more exploration early on (Table 1's epsilon of 0.01 is nearly greedy from the first action), and the
+bootstrap value max_a Q(s', a) stored when s' is first seen instead of recomputed for every replayed
+sample (that recomputation is a 16-rotation forward pass per sample). Every number here is configuration.
+"""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+from adqn.perception.grid import HeightmapSpec
+from adqn.rl.reward import RewardConfig
+
+Method = Literal["adqn", "vpg", "grasp-only", "dqn"]
+PresetName = Literal["cpu", "paper"]
+METHODS: tuple[Method, ...] = ("adqn", "vpg", "grasp-only", "dqn")
+
+
+class EpisodeConfig(BaseModel):
+    """How training scenes are made and when an episode ends."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    objects: int = Field(10, ge=1, le=30)
+    max_actions: int = Field(30, ge=1, description="reset after this many actions")
+    clutter_weight: float = Field(0.6, ge=0.0)
+    adhesive_weight: float = Field(0.2, ge=0.0)
+    stack_weight: float = Field(0.2, ge=0.0)
+    max_consecutive_failures: int = Field(10, ge=1, description="reset after this many failed actions in a row")
+
+
+class TrainConfig(BaseModel):
+    """Everything the trainer needs; built once from a preset plus overrides."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    preset: PresetName = "cpu"
+    method: Method = "adqn"
+    learning_rate: float = Field(1e-4, gt=0.0)
+    gamma: float = Field(0.9, ge=0.0, lt=1.0)
+    batch_size: int = Field(8, ge=1)
+    replay_capacity: int = Field(20_000, ge=1)
+    updates_per_action: int = Field(1, ge=0)
+    min_replay: int = Field(4, ge=1, description="updates start once this many transitions are ready")
+    target_sync_every: int = Field(50, ge=1, description="copy the online net to the target every N updates")
+    bootstrap: Literal["stored", "target"] = "stored"
+    epsilon_start: float = Field(0.5, ge=0.0, le=1.0)
+    epsilon_discount: float = Field(0.98, gt=0.0, le=1.0, description="multiplied in once per episode")
+    epsilon_min: float = Field(0.05, ge=0.0, le=1.0)
+    max_episodes: int = Field(4000, ge=1)
+    grasp_symmetry_labels: bool = Field(True, description="also train yaw + pi with the same target")
+    huber_delta: float = Field(1.0, gt=0.0)
+    precision: Literal["fp32", "bf16"] = "bf16"
+    channels_last: bool = True
+    checkpoint_every: int = Field(25, ge=1, description="actions between checkpoints")
+    seed: int = 0
+    episode: EpisodeConfig = EpisodeConfig()
+    reward: RewardConfig = RewardConfig()
+    heightmap: HeightmapSpec = HeightmapSpec()
+    cameras: tuple[str, ...] = ("overhead", "oblique")
+    remove_picked_objects: bool = Field(
+        True, description="training removes a held object instead of carrying it to the bin (same outcome)"
+    )
+
+    @model_validator(mode="after")
+    def _consistent(self) -> TrainConfig:
+        if self.method == "vpg" and self.reward.kind != "vpg":
+            raise ValueError("method 'vpg' trains with the VPG reward: set reward.kind to 'vpg'")
+        if self.method != "vpg" and self.reward.kind == "vpg":
+            raise ValueError(f"method {self.method!r} uses the paper reward, not the VPG reward")
+        if self.epsilon_min > self.epsilon_start:
+            raise ValueError("epsilon_min must not exceed epsilon_start")
+        return self
+
+    @property
+    def attention(self) -> bool:
+        """Whether the trunks carry CBAM blocks (the VPG and DQN baselines have none)."""
+        return self.method in ("adqn", "grasp-only")
+
+    @property
+    def primitives(self) -> tuple[str, ...]:
+        """Primitives the method may choose."""
+        return ("grasp",) if self.method == "grasp-only" else ("shift", "grasp")
+
+
+PRESETS: dict[str, dict[str, object]] = {
+    "cpu": {},
+    "paper": {
+        "preset": "paper",
+        "learning_rate": 1e-4,
+        "gamma": 0.9,
+        "batch_size": 64,
+        "replay_capacity": 500_000,
+        "epsilon_start": 0.01,
+        "epsilon_discount": 0.95,
+        "epsilon_min": 0.0,
+        "max_episodes": 4000,
+        "bootstrap": "target",
+        "precision": "fp32",
+        "channels_last": False,
+        "min_replay": 64,
+    },
+}
+
+
+def make_train_config(preset: str, method: str = "adqn", **overrides: object) -> TrainConfig:
+    """The training config of a preset for a method, with field overrides.
+
+    Raises:
+        ValueError: for an unknown preset or method, or an impossible combination.
+    """
+    if preset not in PRESETS:
+        raise ValueError(f"unknown preset {preset!r}; choose one of {sorted(PRESETS)}")
+    if method not in METHODS:
+        raise ValueError(f"unknown method {method!r}; choose one of {list(METHODS)}")
+    values: dict[str, object] = {**PRESETS[preset], "method": method}
+    if method == "vpg":
+        values["reward"] = RewardConfig(kind="vpg")
+    values.update(overrides)
+    return TrainConfig.model_validate(values)
+
+
+def epsilon_at(config: TrainConfig, episode: int) -> float:
+    """Exploration rate after ``episode`` completed episodes (Table 1: start times discount^episode)."""
+    return max(config.epsilon_min, config.epsilon_start * config.epsilon_discount**episode)

@@ -1,0 +1,171 @@
+"""The Q-network, its target copy and the TD update (no environment, no replay logic here)."""
+
+from __future__ import annotations
+
+import contextlib
+import copy
+from collections.abc import Iterator
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+from numpy.typing import NDArray
+
+from adqn.model.config import ModelConfig
+from adqn.model.network import ADQNNet, build_network
+from adqn.model.rotation import rotate_inputs, rotated_pixel, unrotate_maps
+from adqn.perception.heightmap import Heightmaps
+from adqn.rl.config import TrainConfig
+from adqn.rl.replay import Batch
+
+
+@dataclass(frozen=True)
+class QMaps:
+    """Unrotated Q maps of one observation: [rotations, H, W] each."""
+
+    shift: NDArray[np.float32]
+    grasp: NDArray[np.float32]
+
+    @property
+    def max_q(self) -> float:
+        """max_a Q(s, a) over both primitives (the bootstrap value of s)."""
+        return float(max(self.shift.max(), self.grasp.max()))
+
+
+class QLearner:
+    """Online and target ADQN networks with Adam and a Huber TD loss on the executed action only."""
+
+    def __init__(self, model_config: ModelConfig, train_config: TrainConfig) -> None:
+        torch.manual_seed(train_config.seed)
+        self.model_config = model_config
+        self.config = train_config
+        self.online: ADQNNet = build_network(model_config)
+        self.target: ADQNNet = copy.deepcopy(self.online)
+        self.target.eval()
+        for p in self.target.parameters():
+            p.requires_grad_(False)
+        if train_config.channels_last:
+            self.online = self.online.to(memory_format=torch.channels_last)  # type: ignore[call-overload]
+            self.target = self.target.to(memory_format=torch.channels_last)  # type: ignore[call-overload]
+        self.optimizer = torch.optim.Adam(self.online.parameters(), lr=train_config.learning_rate)
+        self.updates = 0
+
+    # -- inference ------------------------------------------------------------------------------
+    def q_maps(self, heightmaps: Heightmaps, *, network: str = "online") -> QMaps:
+        """16-rotation forward pass of one observation, maps rotated back to the heightmap grid."""
+        net = self.online if network == "online" else self.target
+        color, depth = self._rotated(heightmaps.color_input(), heightmaps.depth_input(), rotations=None)
+        was_training = net.training
+        net.eval()
+        with torch.no_grad(), self._autocast():
+            shift_q, grasp_q = net(color, depth)
+        net.train(was_training)
+        h, w = heightmaps.depth.shape
+        shift = unrotate_maps(shift_q.float(), height=h, width=w)
+        grasp = unrotate_maps(grasp_q.float(), height=h, width=w)
+        return QMaps(shift=shift.numpy().astype(np.float32), grasp=grasp.numpy().astype(np.float32))
+
+    # -- learning -------------------------------------------------------------------------------
+    def update(self, batch: Batch, inputs: list[tuple[np.ndarray, np.ndarray]]) -> float:
+        """One TD step on a mini-batch.
+
+        Args:
+            batch: sampled transitions.
+            inputs: per sample, the (colour 4xHxW, depth 1xHxW) network inputs of s.
+
+        Returns:
+            The Huber loss before the step.
+        """
+        cfg = self.config
+        # Target y = r + gamma * max_a Q(s', a); terminal transitions keep only r.
+        bootstrap = np.where(batch.done, 0.0, batch.next_max_q)
+        targets = torch.as_tensor(batch.reward + cfg.gamma * bootstrap, dtype=torch.float32)
+
+        colors, depths, rows, cols, heads, target_list = [], [], [], [], [], []
+        for i, (color_in, depth_in) in enumerate(inputs):
+            rotations = [int(batch.rotation[i])]
+            if cfg.grasp_symmetry_labels and batch.primitive[i] == 1:
+                # A grasp at yaw + pi closes the same jaws on the same object: a second, free label.
+                rotations.append((rotations[0] + self.model_config.num_rotations // 2) % self.model_config.num_rotations)
+            color_rot, depth_rot = self._rotated(color_in, depth_in, rotations=rotations)
+            for j, rotation in enumerate(rotations):
+                r, c = rotated_pixel(
+                    int(batch.row[i]),
+                    int(batch.col[i]),
+                    rotation,
+                    height=color_in.shape[1],
+                    width=color_in.shape[2],
+                    num_rotations=self.model_config.num_rotations,
+                    padded_size=self.model_config.padded_size,
+                )
+                colors.append(color_rot[j : j + 1])
+                depths.append(depth_rot[j : j + 1])
+                rows.append(r)
+                cols.append(c)
+                heads.append(int(batch.primitive[i]))
+                target_list.append(targets[i])
+
+        self.online.train()
+        with self._autocast():
+            shift_q, grasp_q = self.online(torch.cat(colors), torch.cat(depths))
+        idx = torch.arange(len(rows))
+        row_t, col_t = torch.as_tensor(rows), torch.as_tensor(cols)
+        # The loss reads only the executed pixel and rotation, in the rotated frame the net saw.
+        q_shift = shift_q[idx, 0, row_t, col_t].float()
+        q_grasp = grasp_q[idx, 0, row_t, col_t].float()
+        q_pred = torch.where(torch.as_tensor(heads) == 1, q_grasp, q_shift)
+        loss = F.smooth_l1_loss(q_pred, torch.stack(target_list), beta=cfg.huber_delta)
+
+        self.optimizer.zero_grad(set_to_none=True)
+        loss.backward()  # type: ignore[no-untyped-call]
+        self.optimizer.step()
+        self.updates += 1
+        if self.updates % cfg.target_sync_every == 0:
+            self.sync_target()
+        return float(loss.detach())
+
+    def sync_target(self) -> None:
+        """Copy the online weights into the target network."""
+        self.target.load_state_dict(self.online.state_dict())
+
+    # -- persistence ----------------------------------------------------------------------------
+    def state_dict(self) -> dict[str, object]:
+        """Everything needed to resume learning."""
+        return {
+            "online": self.online.state_dict(),
+            "target": self.target.state_dict(),
+            "optimizer": self.optimizer.state_dict(),
+            "updates": self.updates,
+        }
+
+    def load_state_dict(self, state: dict[str, object]) -> None:
+        """Restore from ``state_dict()``."""
+        self.online.load_state_dict(state["online"])  # type: ignore[arg-type]
+        self.target.load_state_dict(state["target"])  # type: ignore[arg-type]
+        self.optimizer.load_state_dict(state["optimizer"])  # type: ignore[arg-type]
+        self.updates = int(state["updates"])  # type: ignore[call-overload]
+
+    # -- helpers --------------------------------------------------------------------------------
+    def _rotated(
+        self, color_in: np.ndarray, depth_in: np.ndarray, *, rotations: list[int] | None
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        color, depth = rotate_inputs(
+            torch.as_tensor(color_in),
+            torch.as_tensor(depth_in),
+            num_rotations=self.model_config.num_rotations,
+            padded_size=self.model_config.padded_size,
+            rotations=rotations,
+        )
+        if self.config.channels_last:
+            color = color.contiguous(memory_format=torch.channels_last)
+            depth = depth.contiguous(memory_format=torch.channels_last)
+        return color, depth
+
+    @contextlib.contextmanager
+    def _autocast(self) -> Iterator[None]:
+        if self.config.precision == "bf16":
+            with torch.autocast("cpu", dtype=torch.bfloat16):
+                yield
+        else:
+            yield

@@ -1,0 +1,204 @@
+"""Disk-backed, compressed experience replay.
+
+Observations (colour heightmap, valid mask, depth heightmap) are written once each as a compressed .npz
+file; transitions are small fixed-size records in a ring of ``capacity`` slots that refer to them by id.
+Memory therefore stays bounded by the index (about 40 bytes a slot) whatever the capacity, and the
+buffer survives a restart: ``flush()`` writes the index atomically, ``ReplayBuffer(root)`` reopens it.
+The buffer only stores and samples; it knows nothing of learning.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import NDArray
+
+TRANSITION_DTYPE = np.dtype(
+    [
+        ("obs_id", np.int64),
+        ("next_obs_id", np.int64),  # -1 while s' is unseen or for a terminal transition
+        ("primitive", np.int8),  # 0 shift, 1 grasp
+        ("rotation", np.int16),
+        ("row", np.int16),
+        ("col", np.int16),
+        ("reward", np.float32),
+        ("next_max_q", np.float32),  # max_a Q(s', a) when s' was first seen; NaN until then
+        ("done", np.bool_),
+        ("step", np.int64),  # the action counter when it was stored
+    ]
+)
+
+
+@dataclass(frozen=True)
+class Observation:
+    """One heightmap observation as stored."""
+
+    color: NDArray[np.uint8]  # H x W x 3
+    valid: NDArray[np.bool_]  # H x W
+    depth: NDArray[np.float32]  # H x W, metres above the table
+
+
+@dataclass(frozen=True)
+class Batch:
+    """A sampled mini-batch; arrays are stacked along the first axis."""
+
+    indices: NDArray[np.int64]
+    color: NDArray[np.uint8]
+    valid: NDArray[np.bool_]
+    depth: NDArray[np.float32]
+    primitive: NDArray[np.int8]
+    rotation: NDArray[np.int16]
+    row: NDArray[np.int16]
+    col: NDArray[np.int16]
+    reward: NDArray[np.float32]
+    next_max_q: NDArray[np.float32]
+    done: NDArray[np.bool_]
+
+
+class ReplayBuffer:
+    """Ring buffer of transitions over compressed observation files in ``root``."""
+
+    def __init__(self, root: str | Path, capacity: int) -> None:
+        if capacity < 1:
+            raise ValueError(f"replay capacity must be at least 1, got {capacity}")
+        self.root = Path(root)
+        self.obs_dir = self.root / "obs"
+        self.obs_dir.mkdir(parents=True, exist_ok=True)
+        self.capacity = capacity
+        self._slots = np.zeros(capacity, dtype=TRANSITION_DTYPE)
+        self._size = 0
+        self._head = 0  # next slot to write
+        self._next_obs_id = 0
+        if (self.root / "index.npy").exists():
+            self._load()
+
+    # -- observations ---------------------------------------------------------------------------
+    def add_observation(self, obs: Observation) -> int:
+        """Store an observation; returns its id."""
+        obs_id = self._next_obs_id
+        self._next_obs_id += 1
+        path = self._obs_path(obs_id)
+        tmp = path.with_suffix(".tmp.npz")
+        np.savez_compressed(
+            tmp, color=obs.color, valid=obs.valid, depth=obs.depth.astype(np.float16)
+        )
+        os.replace(tmp, path)
+        return obs_id
+
+    def observation(self, obs_id: int) -> Observation:
+        """Load a stored observation."""
+        with np.load(self._obs_path(obs_id)) as data:
+            return Observation(
+                color=data["color"], valid=data["valid"], depth=data["depth"].astype(np.float32)
+            )
+
+    # -- transitions ----------------------------------------------------------------------------
+    def add(
+        self, *, obs_id: int, primitive: int, rotation: int, row: int, col: int, reward: float, step: int
+    ) -> int:
+        """Store a transition whose s' is not seen yet; returns its slot."""
+        slot = self._head
+        self._slots[slot] = (obs_id, -1, primitive, rotation, row, col, reward, np.nan, False, step)
+        self._head = (self._head + 1) % self.capacity
+        self._size = min(self._size + 1, self.capacity)
+        self._drop_unreferenced()
+        return slot
+
+    def complete(self, slot: int, *, next_obs_id: int, next_max_q: float) -> None:
+        """Record s' and max_a Q(s', a) for a stored transition."""
+        self._slots[slot]["next_obs_id"] = next_obs_id
+        self._slots[slot]["next_max_q"] = next_max_q
+
+    def terminate(self, slot: int) -> None:
+        """Mark a transition terminal: its target is the reward alone."""
+        self._slots[slot]["done"] = True
+        self._slots[slot]["next_max_q"] = 0.0
+
+    def refresh(self, slots: NDArray[np.int64], next_max_q: NDArray[np.float32]) -> None:
+        """Replace stored bootstrap values (e.g. recomputed by the target network)."""
+        self._slots["next_max_q"][slots] = next_max_q
+
+    def __len__(self) -> int:
+        return self._size
+
+    def ready_slots(self) -> NDArray[np.int64]:
+        """Slots whose target is known (s' seen or terminal)."""
+        live = self._slots[: self._size]
+        return np.flatnonzero(~np.isnan(live["next_max_q"]))
+
+    def records(self) -> NDArray[np.void]:
+        """The live transition records (a copy), oldest first."""
+        if self._size < self.capacity:
+            return self._slots[: self._size].copy()
+        return np.concatenate([self._slots[self._head :], self._slots[: self._head]])
+
+    def sample(self, batch_size: int, rng: np.random.Generator) -> Batch | None:
+        """A uniformly random mini-batch of ready transitions, or None if there are none."""
+        ready = self.ready_slots()
+        if len(ready) == 0:
+            return None
+        slots = rng.choice(ready, size=min(batch_size, len(ready)), replace=False)
+        rec = self._slots[slots]
+        observations = [self.observation(int(i)) for i in rec["obs_id"]]
+        return Batch(
+            indices=slots.astype(np.int64),
+            color=np.stack([o.color for o in observations]),
+            valid=np.stack([o.valid for o in observations]),
+            depth=np.stack([o.depth for o in observations]),
+            primitive=rec["primitive"].copy(),
+            rotation=rec["rotation"].copy(),
+            row=rec["row"].copy(),
+            col=rec["col"].copy(),
+            reward=rec["reward"].copy(),
+            next_max_q=rec["next_max_q"].copy(),
+            done=rec["done"].copy(),
+        )
+
+    # -- persistence ----------------------------------------------------------------------------
+    def flush(self) -> None:
+        """Write the index atomically (observation files are already on disk)."""
+        tmp = self.root / "index.tmp.npy"
+        np.save(tmp, self._slots)
+        os.replace(tmp, self.root / "index.npy")
+        meta = {"capacity": self.capacity, "size": self._size, "head": self._head,
+                "next_obs_id": self._next_obs_id}
+        tmp_meta = self.root / "meta.tmp.json"
+        tmp_meta.write_text(json.dumps(meta))
+        os.replace(tmp_meta, self.root / "meta.json")
+
+    def _load(self) -> None:
+        meta = json.loads((self.root / "meta.json").read_text())
+        if meta["capacity"] != self.capacity:
+            raise ValueError(
+                f"the replay buffer in {self.root} has capacity {meta['capacity']}, not {self.capacity}; "
+                "resume with the same preset or start a new run directory"
+            )
+        self._slots = np.load(self.root / "index.npy")
+        self._size, self._head = int(meta["size"]), int(meta["head"])
+        self._next_obs_id = int(meta["next_obs_id"])
+        # Observations written after the last flush belong to transitions that were lost with the crash.
+        for path in self.obs_dir.glob("*.npz"):
+            if int(path.name.split(".")[0]) >= self._next_obs_id:
+                path.unlink()
+
+    def _obs_path(self, obs_id: int) -> Path:
+        return self.obs_dir / f"{obs_id:09d}.npz"
+
+    def _drop_unreferenced(self) -> None:
+        if self._size < self.capacity:
+            return
+        live = self._slots
+        referenced = np.concatenate([live["obs_id"], live["next_obs_id"][live["next_obs_id"] >= 0]])
+        oldest = int(referenced.min())
+        # Observation ids only grow, so everything below the oldest referenced one is garbage.
+        stale = oldest - 1
+        while stale >= 0:
+            path = self._obs_path(stale)
+            if not path.exists():
+                break
+            path.unlink()
+            stale -= 1

@@ -1,0 +1,136 @@
+"""Hardware roles as abstract bases: every backend (PyBullet, real devices) implements these.
+
+Lifecycle is the same for every device: ``connect()``, ``is_connected``, ``disconnect()``, and use as a
+context manager. Motion commands block until done and return; timing is read from trajectories and
+from the cell clock, never guessed.
+"""
+
+from __future__ import annotations
+
+import time
+from abc import ABC, abstractmethod
+from types import TracebackType
+
+import numpy as np
+from numpy.typing import NDArray
+
+from hardware.types import CameraIntrinsics, GripperState, JointTrajectory, RGBDFrame
+
+
+class Device(ABC):
+    """Connect/disconnect lifecycle shared by all hardware roles."""
+
+    @abstractmethod
+    def connect(self) -> None:
+        """Open the connection and bring the device to a ready state."""
+
+    @abstractmethod
+    def disconnect(self) -> None:
+        """Stop the device safely and close the connection (idempotent)."""
+
+    @property
+    @abstractmethod
+    def is_connected(self) -> bool:
+        """Whether the device is connected and ready."""
+
+    def __enter__(self) -> Device:
+        self.connect()
+        return self
+
+    def __exit__(
+        self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
+    ) -> None:
+        self.disconnect()
+
+
+class Arm(Device):
+    """A joint-position-controlled arm (7 DoF for the Rizon 4)."""
+
+    @property
+    @abstractmethod
+    def dof(self) -> int:
+        """Number of joints."""
+
+    @abstractmethod
+    def joint_positions(self) -> NDArray[np.float64]:
+        """Measured joint positions (rad)."""
+
+    @abstractmethod
+    def flange_pose(self) -> NDArray[np.float64]:
+        """Measured pose of the flange in the base frame, T_base_flange (4x4)."""
+
+    @abstractmethod
+    def execute(self, trajectory: JointTrajectory) -> None:
+        """Run a trajectory to its end; blocks. Raises HardwareError on a fault."""
+
+    @abstractmethod
+    def stop(self) -> None:
+        """Stop motion as fast as the limits allow."""
+
+
+class Gripper(Device):
+    """A parallel-jaw gripper. Widths in metres, speeds in m/s, forces in N."""
+
+    @property
+    @abstractmethod
+    def max_width(self) -> float:
+        """Full opening (0.085 m for the 2F-85)."""
+
+    @abstractmethod
+    def move(self, width: float, *, speed: float | None = None, force: float | None = None) -> float:
+        """Move the jaws to ``width``; blocks. Returns the time the motion took (s)."""
+
+    @abstractmethod
+    def grasp(self, *, speed: float | None = None, force: float | None = None) -> float:
+        """Close until the jaws stall on an object or close fully; blocks. Returns the time taken (s)."""
+
+    @abstractmethod
+    def state(self) -> GripperState:
+        """Current width and object-detected flag."""
+
+    def open(self, *, speed: float | None = None) -> float:
+        """Open fully. Returns the time taken (s)."""
+        return self.move(self.max_width, speed=speed)
+
+
+class RGBDCamera(Device):
+    """An RGB-D camera whose depth is aligned to its colour image."""
+
+    @property
+    @abstractmethod
+    def name(self) -> str:
+        """Camera name in the cell configuration."""
+
+    @property
+    @abstractmethod
+    def intrinsics(self) -> CameraIntrinsics:
+        """Intrinsics of the aligned images."""
+
+    @abstractmethod
+    def capture(self) -> RGBDFrame:
+        """Take one aligned frame; ``T_base_cam`` is filled from the mount (fixed or on the flange)."""
+
+
+class Clock(ABC):
+    """Time source of a cell: simulated seconds in simulation, monotonic wall time on a real cell."""
+
+    @abstractmethod
+    def now(self) -> float:
+        """Current time in seconds."""
+
+    @abstractmethod
+    def sleep(self, seconds: float) -> None:
+        """Let ``seconds`` pass (steps physics in simulation)."""
+
+
+class WallClock(Clock):
+    """Monotonic wall time: the clock of a real cell."""
+
+    def now(self) -> float:
+        """Seconds on the monotonic clock."""
+        return time.monotonic()
+
+    def sleep(self, seconds: float) -> None:
+        """Block for ``seconds`` (non-positive values return at once)."""
+        if seconds > 0:
+            time.sleep(seconds)

@@ -1,0 +1,13 @@
+#!/usr/bin/env bash
+# Install the system libraries the Python wheels need, only when they are missing (Debian/Ubuntu).
+set -euo pipefail
+missing=()
+for pkg in libusb-1.0-0 libgl1 libgomp1; do
+  dpkg -s "$pkg" >/dev/null 2>&1 || missing+=("$pkg")
+done
+[ ${#missing[@]} -eq 0 ] && exit 0
+echo "Installing system libraries: ${missing[*]}"
+sudo_cmd=""
+[ "$(id -u)" -ne 0 ] && sudo_cmd="sudo"
+$sudo_cmd apt-get update -q
+$sudo_cmd apt-get install -y -q --no-install-recommends "${missing[@]}"
