@@ -57,7 +57,8 @@ class Workspace(StrictModel):
         """Whether an (x, y) or (x, y, z) point lies inside the footprint shrunk by ``margin``."""
         x, y = float(point[0]), float(point[1])
         return (
-            self.x_min + margin <= x <= self.x_max - margin and self.y_min + margin <= y <= self.y_max - margin
+            self.x_min + margin <= x <= self.x_max - margin
+            and self.y_min + margin <= y <= self.y_max - margin
         )
 
 

@@ -105,8 +105,10 @@ def rigidity_error(T: ArrayLike) -> str | None:
 def top_down_rotation(yaw: float) -> NDArray[np.float64]:
     """Orientation of a TCP pointing straight down whose x axis (the jaws' closing axis) is at ``yaw``.
 
-    The TCP z axis is the approach direction (base -z). At yaw 0 this is diag(1, -1, -1), the Rizon 4's
-    home orientation (flange quaternion (0, 1, 0, 0)).
+    The TCP z axis is the approach direction (base -z). At yaw 0 this is diag(1, -1, -1): the TCP
+    orientation at the Rizon 4's home posture, where the flange is diag(-1, 1, -1) (quaternion (0, 1, 0, 0))
+    and the gripper is mounted turned 180 deg about the flange z axis. That mount keeps every grasp yaw in
+    (-pi/2, pi/2] within joint7's range of +-170 deg from home.
     """
     c, s = np.cos(yaw), np.sin(yaw)
     x_axis = np.array([c, s, 0.0])

@@ -96,7 +96,8 @@ class JointTrajectory:
             raise ValueError("a trajectory needs at least one sample")
         if self.positions.shape[0] != n or self.velocities.shape != self.positions.shape:
             raise ValueError(
-                f"times ({n}), positions {self.positions.shape} and velocities {self.velocities.shape} disagree"
+                f"times ({n}), positions {self.positions.shape} and velocities "
+                f"{self.velocities.shape} disagree"
             )
         if n > 1 and not np.all(np.diff(self.times) > 0):
             raise ValueError("trajectory times must be strictly increasing")

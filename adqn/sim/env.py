@@ -1,0 +1,247 @@
+"""The grasping task on the simulated cell: scenes in, observations out, primitives judged.
+
+World (the SimCell: physics, robot, cameras, motion) and task (scene, success, facts) stay apart: the
+cell knows nothing of objects; this module loads scenes into it, observes through the same perception as
+a real cell, runs the same primitives, and judges them with privileged simulator facts (which object is
+held, where objects went). Training, evaluation and the simulated pick loop all step this environment.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+import pybullet as p
+from numpy.typing import NDArray
+
+from adqn.actions import Action, Primitive
+from adqn.perception.grid import HeightmapSpec
+from adqn.perception.heightmap import Heightmaps, make_heightmaps
+from adqn.sim.arrangements import make_scene
+from adqn.sim.scene import Scene, load_scene
+from hardware.config import CellConfig
+from hardware.errors import SafetyViolation, UnreachablePoseError
+from hardware.primitives import Phase, execute_grasp, execute_shift, place_in_bin
+from hardware.pybullet.cell import SimCell, build_sim_cell
+from hardware.types import RGBDFrame
+
+SETTLE_STEPS = 240  # 1 s: objects come to rest after loading or after an action
+MOVED = 0.01  # m: an object displaced more than this means the scene changed
+LIFTED = 0.05  # m: a held object must have risen this much for a grasp to count
+
+
+@dataclass(frozen=True)
+class StepResult:
+    """What one primitive did, judged with simulator facts.
+
+    Attributes:
+        success: grasp: an object rose between both pads; shift: the scene changed.
+        dx: after a shift, the distance from the fingertips to the nearest object centre (paper Eq. 5).
+        picked: body id of the picked object.
+        objects_left: objects still in the workspace.
+        objects_lost: objects that left the workspace this step (pushed off, dropped outside the bin).
+        sim_time: simulated seconds the primitive took (motion, gripper, return to rest).
+        phases: the timed phases.
+        error: why the action could not be executed (nothing moved), if so.
+    """
+
+    primitive: Primitive
+    success: bool
+    scene_changed: bool
+    dx: float | None
+    picked: int | None
+    objects_left: int
+    objects_lost: int
+    sim_time: float
+    phases: tuple[Phase, ...] = ()
+    error: str | None = None
+
+
+@dataclass
+class SimEnv:
+    """The simulated cell plus a scene of objects.
+
+    Args:
+        cell_config: the simulated cell.
+        spec: heightmap grid of the observations.
+        cameras: which configured cameras observe (the paper's two fixed ones by default).
+        split: object split used for generated scenes ("train" or "test").
+        seed: seed of the cameras' noise.
+        carry_to_bin: carry picked objects to the bin (evaluation, pick loop) instead of removing them
+            once lifted (training: same outcome, less simulated motion).
+    """
+
+    cell_config: CellConfig
+    spec: HeightmapSpec
+    cameras: tuple[str, ...] = ("overhead", "oblique")
+    split: str = "train"
+    seed: int = 0
+    carry_to_bin: bool = False
+    cell: SimCell = field(init=False)
+    objects: list[int] = field(init=False, default_factory=list)
+    scene: Scene | None = field(init=False, default=None)
+
+    def __post_init__(self) -> None:
+        for name in self.cameras:
+            self.cell_config.camera(name)  # unknown camera names fail here, before the world is built
+        self.cell = build_sim_cell(self.cell_config, seed=self.seed)
+        self.cell.connect()
+        self._rest()
+
+    @property
+    def client(self) -> int:
+        """PyBullet client id of the cell."""
+        return self.cell.world.client
+
+    @property
+    def objects_left(self) -> int:
+        """Objects whose centre lies in the workspace."""
+        return len(self.objects)
+
+    def close(self) -> None:
+        """Close the physics client."""
+        self.cell.close()
+
+    # -- scenes ---------------------------------------------------------------------------------
+    def reset(
+        self, *, kind: str = "clutter", objects: int = 10, seed: int = 0, scene: Scene | None = None
+    ) -> None:
+        """Clear the table and load ``scene``, or a freshly generated one of ``kind``."""
+        if scene is None:
+            scene = make_scene(kind, objects, seed, self.split, self.cell_config.workspace)  # type: ignore[arg-type]
+        for body in self.objects:
+            p.removeBody(body, physicsClientId=self.client)
+        self.objects = []
+        self.cell.reset_robot()
+        self._rest(teleport=True)
+        self.objects = load_scene(self.client, scene)
+        self.scene = scene
+        self.cell.world.step(SETTLE_STEPS)
+        self._drop_lost()
+
+    # -- observation ----------------------------------------------------------------------------
+    def capture(self) -> list[RGBDFrame]:
+        """One frame from each observing camera."""
+        return [self.cell.cameras[name].capture() for name in self.cameras]
+
+    def observe(self) -> Heightmaps:
+        """Heightmaps fused from the observing cameras (the arm is parked out of view)."""
+        return make_heightmaps(self.capture(), self.spec)
+
+    # -- acting ---------------------------------------------------------------------------------
+    def step(self, action: Action) -> StepResult:
+        """Execute a shift or grasp, judge it, park the arm out of the cameras' view."""
+        before = self._positions()
+        t0 = self.cell.clock.now()
+        phases: list[Phase] = []
+        picked: int | None = None
+        dx: float | None = None
+        error: str | None = None
+        try:
+            if action.primitive is Primitive.GRASP:
+                picked, grasp_phases = self._grasp(action)
+                phases += grasp_phases
+            else:
+                result = execute_shift(
+                    self.cell, position=action.position, yaw=action.yaw, push_length=_length(action.push)
+                )
+                phases += result.phases
+                dx = self._nearest_object_distance(action.end_position)
+        except (UnreachablePoseError, SafetyViolation) as err:
+            error = str(err)
+        phases += self._rest()
+        self.cell.world.step(SETTLE_STEPS // 4)
+        lost = self._drop_lost()
+        after = self._positions()
+        changed = _scene_changed(before, after)
+        success = picked is not None if action.primitive is Primitive.GRASP else changed
+        return StepResult(
+            primitive=action.primitive,
+            success=success,
+            scene_changed=changed,
+            dx=dx,
+            picked=picked,
+            objects_left=self.objects_left,
+            objects_lost=lost,
+            sim_time=self.cell.clock.now() - t0,
+            phases=tuple(phases),
+            error=error,
+        )
+
+    def _grasp(self, action: Action) -> tuple[int | None, list[Phase]]:
+        heights = {body: self._position(body)[2] for body in self.objects}
+        width = action.width if action.width is not None else self.cell.gripper.max_width
+        result = execute_grasp(self.cell, position=action.position, yaw=action.yaw, width=width)
+        phases = list(result.phases)
+        held = self._held_object(heights)
+        if held is None:
+            phases.append(Phase("release", self.cell.gripper.open()))
+            return None, phases
+        if self.carry_to_bin:
+            place = place_in_bin(self.cell)
+            phases += place.phases
+            self.cell.world.step(SETTLE_STEPS // 2)
+            if not self.cell.world.bin.contains_xy(self._position(held)):
+                return None, phases  # dropped on the way: counted as lost by the caller
+        else:
+            phases.append(Phase("release", self.cell.gripper.open()))
+        p.removeBody(held, physicsClientId=self.client)
+        self.objects.remove(held)
+        return held, phases
+
+    def _held_object(self, heights_before: dict[int, float]) -> int | None:
+        """The object touching both pads that rose with the lift (success as the gripper facts define it)."""
+        gripper = self.cell.sim_gripper
+        for body in self.objects:
+            left, right = gripper.touching(body)
+            if left and right and self._position(body)[2] > heights_before[body] + LIFTED:
+                return body
+        return None
+
+    # -- facts ----------------------------------------------------------------------------------
+    def _position(self, body: int) -> NDArray[np.float64]:
+        pos, _ = p.getBasePositionAndOrientation(body, physicsClientId=self.client)
+        return np.asarray(pos, dtype=np.float64)
+
+    def _positions(self) -> dict[int, NDArray[np.float64]]:
+        return {body: self._position(body) for body in self.objects}
+
+    def _nearest_object_distance(self, point: NDArray[np.float64]) -> float | None:
+        if not self.objects:
+            return None
+        return float(min(np.linalg.norm(self._position(b) - point) for b in self.objects))
+
+    def _drop_lost(self) -> int:
+        """Remove objects that left the workspace (off the footprint or below the table)."""
+        ws = self.cell_config.workspace
+        lost = [
+            b
+            for b in self.objects
+            if not ws.contains(self._position(b))
+            or self._position(b)[2] < self.cell_config.table_height - 0.05
+        ]
+        for body in lost:
+            p.removeBody(body, physicsClientId=self.client)
+            self.objects.remove(body)
+        return len(lost)
+
+    def _rest(self, *, teleport: bool = False) -> tuple[Phase, ...]:
+        """Park the arm out of the fixed cameras' view."""
+        q_rest = np.asarray(self.cell_config.rest_joints)
+        if teleport:
+            self.cell.sim_arm.reset(q_rest)
+            return ()
+        trajectory = self.cell.planner.move_joints(self.cell.arm.joint_positions(), q_rest)
+        self.cell.arm.execute(trajectory)
+        return (Phase("rest", trajectory.duration),)
+
+
+def _length(push: NDArray[np.float64] | None) -> float | None:
+    return None if push is None else float(math.hypot(push[0], push[1]))
+
+
+def _scene_changed(before: dict[int, NDArray[np.float64]], after: dict[int, NDArray[np.float64]]) -> bool:
+    if set(before) != set(after):
+        return True
+    return any(np.linalg.norm(after[b] - before[b]) > MOVED for b in before)
