@@ -135,10 +135,8 @@ class SimArm(Arm):
         return self._link_pose(self.flange_link)
 
     def tcp_pose(self) -> Matrix4:
-        """Measured T_base_tcp, at the model's TCP offset along the flange z axis."""
-        T = self.flange_pose()
-        T[:3, 3] += self.model.tcp_offset * T[:3, 2]
-        return T
+        """Measured T_base_tcp (the gripper is mounted turned about the flange axis: see the URDF)."""
+        return self.flange_pose() @ self.model.T_flange_tcp
 
     def execute(self, trajectory: JointTrajectory) -> None:
         """Track ``trajectory`` with the joint servos, stepping physics at 240 Hz until its end.
