@@ -13,6 +13,7 @@ from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
+from adqn.model.config import MODEL_PRESETS, ModelConfig
 from adqn.perception.grid import HeightmapSpec
 from adqn.rl.reward import RewardConfig
 
@@ -31,7 +32,9 @@ class EpisodeConfig(BaseModel):
     clutter_weight: float = Field(0.6, ge=0.0)
     adhesive_weight: float = Field(0.2, ge=0.0)
     stack_weight: float = Field(0.2, ge=0.0)
-    max_consecutive_failures: int = Field(10, ge=1, description="reset after this many failed actions in a row")
+    max_consecutive_failures: int = Field(
+        10, ge=1, description="reset after this many failed actions in a row"
+    )
 
 
 class TrainConfig(BaseModel):
@@ -63,6 +66,7 @@ class TrainConfig(BaseModel):
     reward: RewardConfig = RewardConfig()
     heightmap: HeightmapSpec = HeightmapSpec()
     cameras: tuple[str, ...] = ("overhead", "oblique")
+    model: ModelConfig | None = Field(None, description="the network; None takes the preset's")
     remove_picked_objects: bool = Field(
         True, description="training removes a held object instead of carrying it to the bin (same outcome)"
     )
@@ -75,7 +79,19 @@ class TrainConfig(BaseModel):
             raise ValueError(f"method {self.method!r} uses the paper reward, not the VPG reward")
         if self.epsilon_min > self.epsilon_start:
             raise ValueError("epsilon_min must not exceed epsilon_start")
+        size = self.network.heightmap_size
+        if self.heightmap.shape != (size, size):
+            raise ValueError(
+                f"the heightmap grid is {self.heightmap.shape[0]} x {self.heightmap.shape[1]} pixels but the "
+                f"network expects {size} x {size}: change heightmap.resolution or model.heightmap_size"
+            )
         return self
+
+    @property
+    def network(self) -> ModelConfig:
+        """The network this config trains: the preset's (or ``model``), with attention per method."""
+        base = self.model if self.model is not None else MODEL_PRESETS[self.preset]
+        return base.model_copy(update={"attention": self.attention})
 
     @property
     def attention(self) -> bool:

@@ -15,7 +15,9 @@ def read_log(path: Path) -> list[dict[str, object]]:
     return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
 
 
-def rolling_grasp_success(records: list[dict[str, object]], window: int = 50) -> tuple[np.ndarray, np.ndarray]:
+def rolling_grasp_success(
+    records: list[dict[str, object]], window: int = 50
+) -> tuple[np.ndarray, np.ndarray]:
     """(action index, success rate of the last ``window`` grasps) at every grasp."""
     actions, outcomes = [], []
     for rec in records:

@@ -87,7 +87,9 @@ class QLearner:
             rotations = [int(batch.rotation[i])]
             if cfg.grasp_symmetry_labels and batch.primitive[i] == 1:
                 # A grasp at yaw + pi closes the same jaws on the same object: a second, free label.
-                rotations.append((rotations[0] + self.model_config.num_rotations // 2) % self.model_config.num_rotations)
+                rotations.append(
+                    (rotations[0] + self.model_config.num_rotations // 2) % self.model_config.num_rotations
+                )
             color_rot, depth_rot = self._rotated(color_in, depth_in, rotations=rotations)
             for j, rotation in enumerate(rotations):
                 r, c = rotated_pixel(
@@ -97,7 +99,7 @@ class QLearner:
                     height=color_in.shape[1],
                     width=color_in.shape[2],
                     num_rotations=self.model_config.num_rotations,
-                    padded_size=self.model_config.padded_size,
+                    padded_size=self.model_config.input_size,
                 )
                 colors.append(color_rot[j : j + 1])
                 depths.append(depth_rot[j : j + 1])
@@ -154,7 +156,7 @@ class QLearner:
             torch.as_tensor(color_in),
             torch.as_tensor(depth_in),
             num_rotations=self.model_config.num_rotations,
-            padded_size=self.model_config.padded_size,
+            padded_size=self.model_config.input_size,
             rotations=rotations,
         )
         if self.config.channels_last:

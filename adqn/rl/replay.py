@@ -83,9 +83,7 @@ class ReplayBuffer:
         self._next_obs_id += 1
         path = self._obs_path(obs_id)
         tmp = path.with_suffix(".tmp.npz")
-        np.savez_compressed(
-            tmp, color=obs.color, valid=obs.valid, depth=obs.depth.astype(np.float16)
-        )
+        np.savez_compressed(tmp, color=obs.color, valid=obs.valid, depth=obs.depth.astype(np.float16))
         os.replace(tmp, path)
         return obs_id
 
@@ -164,8 +162,12 @@ class ReplayBuffer:
         tmp = self.root / "index.tmp.npy"
         np.save(tmp, self._slots)
         os.replace(tmp, self.root / "index.npy")
-        meta = {"capacity": self.capacity, "size": self._size, "head": self._head,
-                "next_obs_id": self._next_obs_id}
+        meta = {
+            "capacity": self.capacity,
+            "size": self._size,
+            "head": self._head,
+            "next_obs_id": self._next_obs_id,
+        }
         tmp_meta = self.root / "meta.tmp.json"
         tmp_meta.write_text(json.dumps(meta))
         os.replace(tmp_meta, self.root / "meta.json")

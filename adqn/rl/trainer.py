@@ -20,10 +20,9 @@ from typing import Any, Protocol
 import numpy as np
 from tqdm import tqdm
 
-from adqn.actions import Action, Primitive, make_action
-from adqn.model.config import MODEL_PRESETS, ModelConfig
+from adqn.actions import Action, Primitive
 from adqn.perception.heightmap import Heightmaps
-from adqn.policy import QChoice, epsilon_greedy
+from adqn.policy import QChoice, epsilon_greedy, to_action
 from adqn.rl.checkpoint import CHECKPOINT_NAME, load_checkpoint, restore_rng_state, rng_state, save_checkpoint
 from adqn.rl.config import TrainConfig, epsilon_at
 from adqn.rl.curve import plot_training_curves
@@ -64,12 +63,6 @@ class TrainState:
     needs_reset: bool = True
 
 
-def model_config_for(config: TrainConfig) -> ModelConfig:
-    """The network of a training config: the preset's trunks, attention per method."""
-    base = MODEL_PRESETS[config.preset]
-    return base.model_copy(update={"attention": config.attention})
-
-
 class Trainer:
     """Runs DQN training into a run directory (config, log, checkpoints, replay, curve)."""
 
@@ -77,7 +70,7 @@ class Trainer:
         self.config = config
         self.run_dir = run_dir
         self.env = env
-        self.model_config = model_config_for(config)
+        self.model_config = config.network
         self.log_path = run_dir / "log.jsonl"
         self.checkpoint_path = run_dir / "checkpoints" / CHECKPOINT_NAME
         self._prepare_run_dir(resume)
@@ -119,15 +112,8 @@ class Trainer:
                 continue
 
             choice = self._choose(q, heightmaps)
-            action = make_action(
-                Primitive(choice.primitive),
-                row=choice.row,
-                col=choice.col,
-                rotation=choice.rotation,
-                surface_height=float(heightmaps.depth[choice.row, choice.col]),
-                spec=cfg.heightmap,
-                score=choice.q,
-                num_rotations=self.model_config.num_rotations,
+            action = to_action(
+                choice, heightmaps.depth, cfg.heightmap, num_rotations=self.model_config.num_rotations
             )
             wall0 = time.monotonic()
             outcome = self.env.step(action)
@@ -227,7 +213,14 @@ class Trainer:
         self.state.needs_reset = False
 
     def _account(
-        self, action: Action, outcome: StepOutcome, reward: float, loss: float | None, q: QMaps, *, wall: float
+        self,
+        action: Action,
+        outcome: StepOutcome,
+        reward: float,
+        loss: float | None,
+        q: QMaps,
+        *,
+        wall: float,
     ) -> None:
         self.state.actions += 1
         self.state.episode_actions += 1
@@ -336,5 +329,9 @@ def _truncate_log(path: Path, actions: int) -> None:
     """Drop log lines of actions after the checkpoint, so the resumed log stays continuous."""
     if not path.exists():
         return
-    kept = [line for line in path.read_text().splitlines() if line.strip() and json.loads(line)["action"] <= actions]
+    kept = [
+        line
+        for line in path.read_text().splitlines()
+        if line.strip() and json.loads(line)["action"] <= actions
+    ]
     path.write_text("".join(line + "\n" for line in kept))

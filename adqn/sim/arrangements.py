@@ -29,8 +29,8 @@ from adqn.sim.objects import (
     vpg_block,
 )
 from adqn.sim.scene import Scene, object_at, settle, validated
-from adqn.sim.world import add_table, connect_direct
 from hardware.config import Workspace
+from hardware.pybullet.furniture import add_table, connect_direct
 
 SceneKind = Literal["clutter", "adhesive", "stack"]
 Library = Literal["mixed", "urdf", "blocks"]

@@ -19,6 +19,7 @@ from adqn.actions import Action, Primitive
 from adqn.perception.grid import HeightmapSpec
 from adqn.perception.heightmap import Heightmaps, make_heightmaps
 from adqn.sim.arrangements import make_scene
+from adqn.sim.facts import held_object
 from adqn.sim.scene import Scene, load_scene
 from hardware.config import CellConfig
 from hardware.errors import SafetyViolation, UnreachablePoseError
@@ -191,13 +192,14 @@ class SimEnv:
         return held, phases
 
     def _held_object(self, heights_before: dict[int, float]) -> int | None:
-        """The object touching both pads that rose with the lift (success as the gripper facts define it)."""
-        gripper = self.cell.sim_gripper
-        for body in self.objects:
-            left, right = gripper.touching(body)
-            if left and right and self._position(body)[2] > heights_before[body] + LIFTED:
-                return body
-        return None
+        """The object held between both pads, if it rose with the lift (the gripper facts' success)."""
+        left, right = self.cell.finger_links
+        held = held_object(
+            self.client, gripper_id=self.cell.arm_body, finger_links=(left, right), object_ids=self.objects
+        )
+        if held is None or self._position(held)[2] < heights_before[held] + LIFTED:
+            return None
+        return held
 
     # -- facts ----------------------------------------------------------------------------------
     def _position(self, body: int) -> NDArray[np.float64]:

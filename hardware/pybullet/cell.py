@@ -36,9 +36,14 @@ class SimCell(Cell):
 
     @property
     def sim_arm(self) -> SimArm:
-        """The arm as its simulated type (body id, link ids, tracking report, reset)."""
-        assert isinstance(self.arm, SimArm)
-        return self.arm
+        """The arm as its simulated type (body id, link ids, tracking report, reset).
+
+        A safety wrapper (``hardware.safety.SafeArm``) keeps the simulated arm as ``inner``.
+        """
+        arm = getattr(self.arm, "inner", self.arm)
+        if not isinstance(arm, SimArm):
+            raise TypeError(f"this cell's arm is a {type(arm).__name__}, not a simulated arm")
+        return arm
 
     @property
     def sim_gripper(self) -> SimGripper:

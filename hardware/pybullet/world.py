@@ -13,18 +13,9 @@ import pybullet as p
 
 from hardware.config import CellConfig
 from hardware.interfaces import Clock
+from hardware.pybullet.furniture import BIN_WALL, PHYSICS_HZ, add_bin, add_table, connect_direct
 
-PHYSICS_HZ = 240
 TIME_STEP = 1.0 / PHYSICS_HZ
-GRAVITY = 9.81
-
-# The table covers the robot's front half-space well beyond the workspace and the bin.
-TABLE_X = (-0.30, 1.20)
-TABLE_Y = (-0.80, 0.80)
-TABLE_THICKNESS = 0.05
-BIN_WALL = 0.01
-# Bullet multiplies the two bodies' friction coefficients; 1.0 lets each object's own value act.
-FURNITURE_FRICTION = 1.0
 
 
 @dataclass(frozen=True)
@@ -57,15 +48,11 @@ class SimWorld:
 
     def __init__(self, config: CellConfig, *, gui: bool = False) -> None:
         self.config = config
-        self.client = p.connect(p.GUI if gui else p.DIRECT)
-        if self.client < 0:
-            raise RuntimeError("PyBullet could not open a physics client")
+        self.client = connect_direct(gui=gui)
         self.steps = 0
-        p.setGravity(0.0, 0.0, -GRAVITY, physicsClientId=self.client)
-        p.setTimeStep(TIME_STEP, physicsClientId=self.client)
-        self.table_id = self._add_table()
+        self.table_id = add_table(self.client, height=config.table_height)
         self.bin = BinGeometry(center=config.bin_position, size=config.bin_size)
-        self.bin_id = self._add_bin()
+        self.bin_id = add_bin(self.client, config.bin_position, config.bin_size, wall=self.bin.wall)
 
     @property
     def time(self) -> float:
@@ -103,54 +90,6 @@ class SimWorld:
         if self.is_connected:
             p.disconnect(physicsClientId=self.client)
         self.client = -1
-
-    def _add_table(self) -> int:
-        half = [(TABLE_X[1] - TABLE_X[0]) / 2, (TABLE_Y[1] - TABLE_Y[0]) / 2, TABLE_THICKNESS / 2]
-        center = [
-            (TABLE_X[0] + TABLE_X[1]) / 2,
-            (TABLE_Y[0] + TABLE_Y[1]) / 2,
-            self.config.table_height - TABLE_THICKNESS / 2,
-        ]
-        shape = p.createCollisionShape(p.GEOM_BOX, halfExtents=half, physicsClientId=self.client)
-        visual = p.createVisualShape(
-            p.GEOM_BOX, halfExtents=half, rgbaColor=[0.55, 0.5, 0.45, 1.0], physicsClientId=self.client
-        )
-        body = p.createMultiBody(0.0, shape, visual, center, physicsClientId=self.client)
-        p.changeDynamics(body, -1, lateralFriction=FURNITURE_FRICTION, physicsClientId=self.client)
-        return int(body)
-
-    def _add_bin(self) -> int:
-        sx, sy, sz = self.bin.size
-        w = self.bin.wall
-        # Floor plus four walls, one static compound body; positions are relative to the floor centre.
-        halves = [
-            [sx / 2, sy / 2, w / 2],
-            [w / 2, sy / 2, sz / 2],
-            [w / 2, sy / 2, sz / 2],
-            [sx / 2, w / 2, sz / 2],
-            [sx / 2, w / 2, sz / 2],
-        ]
-        offsets = [
-            [0.0, 0.0, w / 2],
-            [sx / 2 - w / 2, 0.0, sz / 2],
-            [-sx / 2 + w / 2, 0.0, sz / 2],
-            [0.0, sy / 2 - w / 2, sz / 2],
-            [0.0, -sy / 2 + w / 2, sz / 2],
-        ]
-        kinds = [p.GEOM_BOX] * len(halves)
-        shape = p.createCollisionShapeArray(
-            kinds, halfExtents=halves, collisionFramePositions=offsets, physicsClientId=self.client
-        )
-        visual = p.createVisualShapeArray(
-            kinds,
-            halfExtents=halves,
-            visualFramePositions=offsets,
-            rgbaColors=[[0.2, 0.35, 0.6, 1.0]] * len(halves),
-            physicsClientId=self.client,
-        )
-        body = p.createMultiBody(0.0, shape, visual, list(self.bin.center), physicsClientId=self.client)
-        p.changeDynamics(body, -1, lateralFriction=FURNITURE_FRICTION, physicsClientId=self.client)
-        return int(body)
 
 
 class SimClock(Clock):

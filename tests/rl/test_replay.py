@@ -12,13 +12,17 @@ from adqn.rl.replay import Observation, ReplayBuffer
 
 def _obs(value: int) -> Observation:
     color = np.full((8, 8, 3), value % 255, dtype=np.uint8)
-    return Observation(color=color, valid=np.ones((8, 8), bool), depth=np.full((8, 8), value / 1000, np.float32))
+    return Observation(
+        color=color, valid=np.ones((8, 8), bool), depth=np.full((8, 8), value / 1000, np.float32)
+    )
 
 
 def _fill(buffer: ReplayBuffer, n: int, start: int = 0) -> None:
     for i in range(start, start + n):
         obs_id = buffer.add_observation(_obs(i))
-        slot = buffer.add(obs_id=obs_id, primitive=i % 2, rotation=i % 16, row=i % 8, col=0, reward=float(i), step=i)
+        slot = buffer.add(
+            obs_id=obs_id, primitive=i % 2, rotation=i % 16, row=i % 8, col=0, reward=float(i), step=i
+        )
         buffer.complete(slot, next_obs_id=obs_id, next_max_q=0.5)
 
 

@@ -7,7 +7,7 @@ from collections.abc import Iterator
 import pybullet as p
 import pytest
 
-from adqn.sim.world import add_table, connect_direct
+from hardware.pybullet.furniture import add_table, connect_direct
 
 
 @pytest.fixture

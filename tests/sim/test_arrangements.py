@@ -11,8 +11,8 @@ import pytest
 
 from adqn.sim.arrangements import generate_scene_file, make_scene
 from adqn.sim.scene import Scene, load_scene, settle
-from adqn.sim.world import add_table, connect_direct
 from hardware.config import Workspace
+from hardware.pybullet.furniture import add_table, connect_direct
 
 
 @pytest.fixture(scope="module")

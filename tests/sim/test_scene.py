@@ -13,8 +13,8 @@ import pytest
 
 from adqn.sim.objects import ObjectSpec, spawn, urdf_spec, vpg_block
 from adqn.sim.scene import Scene, SceneError, SceneObject, capture_scene, load_scene, settle
-from adqn.sim.world import add_bin, add_table, connect_direct
 from hardware.config import CellConfig
+from hardware.pybullet.furniture import add_bin, add_table, connect_direct
 
 SPECS = [
     ObjectSpec(kind="box", dimensions=(0.05, 0.04, 0.03)),

@@ -11,8 +11,8 @@ import pytest
 
 from adqn.sim.scene import Scene, SceneError, load_scene, settle
 from adqn.sim.vpg_import import import_vpg_case, import_vpg_cases, vpg_shift
-from adqn.sim.world import add_table, connect_direct
 from hardware.config import Workspace
+from hardware.pybullet.furniture import add_table, connect_direct
 
 # The shared reference data lives in the `shared` folder beside the repository root.
 CASES = Path(__file__).resolve().parents[3] / "shared" / "reference" / "vpg" / "test-cases"

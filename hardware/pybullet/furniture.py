@@ -1,8 +1,7 @@
-"""Static furniture for scene work: a headless client, the table and the bin.
+"""The physics client's settings and the static furniture: the table and the bin.
 
-The geometry matches the simulated cell of ``hardware.pybullet``: the table top at ``table_height``
-covering the robot's front half-space (workspace and bin), a 240 Hz step and 100 solver iterations, so a
-scene settled here rests the same way in the full cell.
+One implementation for the simulated cell (``SimWorld``) and for scene work in bare clients (scene
+generation, tests), so a scene settled in either rests the same way in the other.
 """
 
 from __future__ import annotations
@@ -22,15 +21,15 @@ TABLE_FRICTION = 1.0
 BIN_WALL = 0.01
 
 
-def connect_direct() -> int:
-    """A new headless PyBullet client with gravity, a 240 Hz step and the cell's solver settings.
+def connect_direct(*, gui: bool = False) -> int:
+    """A new PyBullet client (headless unless ``gui``) with gravity, a 240 Hz step and the solver settings.
 
     Raises:
         RuntimeError: if PyBullet cannot open a client.
     """
-    client_id = p.connect(p.DIRECT)
+    client_id = p.connect(p.GUI if gui else p.DIRECT)
     if client_id < 0:
-        raise RuntimeError("PyBullet could not open a DIRECT physics client")
+        raise RuntimeError("PyBullet could not open a physics client")
     p.setGravity(0.0, 0.0, -GRAVITY, physicsClientId=client_id)
     p.setTimeStep(1.0 / PHYSICS_HZ, physicsClientId=client_id)
     p.setPhysicsEngineParameter(numSolverIterations=SOLVER_ITERATIONS, physicsClientId=client_id)

@@ -1,0 +1,41 @@
+"""`adqn export`: a trained checkpoint to ONNX with its model card, verified against torch."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+from typing import Any
+
+
+def register(subparsers: Any) -> None:
+    """Add the ``export`` subcommand."""
+    parser: argparse.ArgumentParser = subparsers.add_parser(
+        "export",
+        help="export a checkpoint to ONNX with a model card",
+        description="Export a training checkpoint (a .pt file or a run directory) to ONNX (opset 17) and "
+        "write the model card NAME.json beside it. The export verifies itself: ONNX and torch Q maps must "
+        "agree within 1e-4 and give the same top-1 action on every verification state, "
+        "or nothing is written.",
+    )
+    parser.add_argument(
+        "checkpoint", type=Path, help="checkpoint .pt or run directory (uses checkpoints/latest.pt)"
+    )
+    parser.add_argument("--out", type=Path, required=True, help="ONNX file to write, e.g. models/adqn.onnx")
+    parser.add_argument("--verify-states", type=int, default=50, help="states to verify the export on")
+    parser.add_argument(
+        "--evaluation", type=Path, default=None, help="evaluation results JSON to record in the card"
+    )
+    parser.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Export and print the card's summary."""
+    from adqn.inference.export import export_checkpoint
+
+    evaluation = json.loads(args.evaluation.read_text()) if args.evaluation else None
+    card = export_checkpoint(
+        args.checkpoint, args.out, verify_states=args.verify_states, evaluation=evaluation
+    )
+    print(f"wrote {args.out} and its model card (sha256 {card.onnx_sha256[:12]}...)")
+    return 0

@@ -1,0 +1,96 @@
+"""Network configuration and the two presets (``cpu`` and ``paper``)."""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+from adqn.actions import NUM_ROTATIONS
+from adqn.perception.grid import HeightmapSpec
+
+# The trunks stop at stride 16, so every input side must be a multiple of it.
+FEATURE_STRIDE = 16
+
+
+def default_padded_size(heightmap_size: int) -> int:
+    """Side that holds a square heightmap at any rotation: the grid's own rule (224 -> 320)."""
+    side = float(heightmap_size)
+    return HeightmapSpec(x_min=0.0, x_max=side, y_min=0.0, y_max=side, resolution=1.0).padded_size
+
+
+class ModelConfig(BaseModel):
+    """Architecture of an ADQN network. Every number here is configuration; none is hard-wired.
+
+    Attributes:
+        trunk_depth: ResNet depth of each trunk (18 and 34 use basic blocks, 50 bottlenecks).
+        attention: CBAM in every residual block (False gives the plain-ResNet baseline).
+        trunk_width: channels of the first residual stage (64 in a standard ResNet).
+        trunk_channels: channels each trunk (colour, depth) outputs at stride 16, before fusion.
+        fused_channels: channels after the 1x1 fusion of the two trunks (512 in the paper).
+        head_channels: hidden channels of the ShiftNet and GraspNet heads.
+        cbam_reduction: reduction ratio r of CBAM's channel-attention MLP.
+        num_rotations: rotations of the input per state (yaw step 360 / num_rotations degrees).
+        heightmap_size: side of the square heightmap (pixels).
+        padded_size: side of the padded, rotated network input; defaults to the heightmap's diagonal
+            rounded up to 32. A smaller value (down to heightmap_size) is allowed and cheaper, but then
+            the heightmap's corners leave the frame at oblique rotations.
+    """
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    trunk_depth: Literal[18, 34, 50] = 18
+    attention: bool = True
+    trunk_width: int = Field(64, ge=4)
+    trunk_channels: int = Field(256, ge=4)
+    fused_channels: int = Field(512, ge=1)
+    head_channels: int = Field(64, ge=1)
+    cbam_reduction: int = Field(16, ge=1)
+    num_rotations: int = Field(NUM_ROTATIONS, ge=1)
+    heightmap_size: int = Field(224, ge=1)
+    padded_size: int | None = None
+
+    @model_validator(mode="after")
+    def _consistent(self) -> ModelConfig:
+        if self.padded_size is None:
+            object.__setattr__(self, "padded_size", default_padded_size(self.heightmap_size))
+        if self.input_size < self.heightmap_size or self.input_size % FEATURE_STRIDE:
+            raise ValueError(
+                f"padded_size ({self.input_size}) must be >= heightmap_size ({self.heightmap_size}) "
+                f"and a multiple of {FEATURE_STRIDE}"
+            )
+        if self.trunk_depth == 50 and self.trunk_channels % 4:
+            raise ValueError(
+                f"ResNet-50 bottlenecks expand 4x: trunk_channels ({self.trunk_channels}) must divide by 4"
+            )
+        return self
+
+    @property
+    def input_size(self) -> int:
+        """The padded input side S (always set after validation)."""
+        assert self.padded_size is not None
+        return self.padded_size
+
+    @property
+    def feature_size(self) -> int:
+        """Side of the fused feature map for a padded input."""
+        return self.input_size // FEATURE_STRIDE
+
+
+MODEL_PRESETS: dict[str, ModelConfig] = {
+    # Sized for 2 CPU cores: CBAM-ResNet-18 trunks, two 256-channel streams fused to the paper's 512.
+    "cpu": ModelConfig(trunk_depth=18, trunk_width=64, trunk_channels=256, fused_channels=512),
+    # The paper: CBAM-ResNet-50 trunks (2048 channels each at stride 16) fused to 512 x 14 x 14.
+    "paper": ModelConfig(trunk_depth=50, trunk_width=64, trunk_channels=2048, fused_channels=512),
+}
+
+
+def model_preset(name: str) -> ModelConfig:
+    """A named preset.
+
+    Raises:
+        KeyError: naming the known presets, if ``name`` is not one.
+    """
+    if name not in MODEL_PRESETS:
+        raise KeyError(f"unknown model preset {name!r}; choose one of {sorted(MODEL_PRESETS)}")
+    return MODEL_PRESETS[name]

@@ -1,0 +1,187 @@
+"""The one place that rotates: heightmaps into the network's frame and Q maps back.
+
+Rotation index k has yaw_k = k * 2 pi / num_rotations, measured from base +x towards +y; on the
+heightmap (columns +x, rows +y) that is from +col towards +row. ``rotate_inputs`` turns the padded
+heightmap by -yaw_k, so the world direction at yaw_k lies along the rotated image's +col axis: the
+network always sees the action axis horizontal (a grasp closes along +col, a shift pushes along +col).
+``unrotate_maps`` turns Q maps back by +yaw_k and crops them to the heightmap.
+
+Torch-based so training and the ONNX predictor (torch tensors on CPU) share it.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import NamedTuple
+
+import torch
+import torch.nn.functional as F
+from torch import Tensor
+
+from adqn.actions import NUM_ROTATIONS
+
+# Channel 3 of the colour input is the valid mask: sampled nearest so it stays 0 or 1.
+MASK_CHANNEL = 3
+
+
+class RotatedInputs(NamedTuple):
+    """A batch of rotated network inputs: colour [R, 4, S, S] and depth [R, 1, S, S]."""
+
+    color: Tensor
+    depth: Tensor
+
+
+class RotatedPixel(NamedTuple):
+    """A pixel of the rotated, padded S x S frame."""
+
+    row: int
+    col: int
+
+
+def pad_offsets(height: int, width: int, padded_size: int) -> tuple[int, int]:
+    """(top, left): where the heightmap's first row and column sit in the padded frame.
+
+    Raises:
+        ValueError: if the heightmap does not fit.
+    """
+    if height > padded_size or width > padded_size:
+        raise ValueError(f"a {height} x {width} heightmap does not fit a padded side of {padded_size}")
+    return (padded_size - height) // 2, (padded_size - width) // 2
+
+
+def rotate_inputs(
+    color: Tensor,
+    depth: Tensor,
+    *,
+    num_rotations: int,
+    padded_size: int,
+    rotations: Sequence[int] | None = None,
+) -> RotatedInputs:
+    """Zero-pad the heightmap inputs to S x S (centred) and rotate them by -yaw_k for each k.
+
+    Args:
+        color: [4, H, W] normalised RGB + valid mask.
+        depth: [1, H, W] normalised height.
+        num_rotations: rotations per full turn.
+        padded_size: S.
+        rotations: the indices k to produce (default all, in order).
+
+    Returns:
+        The rotated batch, one entry per index in ``rotations``. RGB and depth are sampled bilinearly,
+        the valid mask nearest (align_corners=False, zeros outside).
+
+    Raises:
+        ValueError: on wrong shapes or rotation indices.
+    """
+    if color.dim() != 3 or color.shape[0] != MASK_CHANNEL + 1:
+        raise ValueError(f"colour must be [4, H, W], got {list(color.shape)}")
+    if depth.dim() != 3 or depth.shape[0] != 1 or depth.shape[1:] != color.shape[1:]:
+        raise ValueError(
+            f"depth must be [1, H, W] matching colour {list(color.shape)}, got {list(depth.shape)}"
+        )
+    indices = _indices(rotations, num_rotations)
+    padded = _pad(torch.cat([color, depth], dim=0), padded_size)
+    batch = padded.unsqueeze(0).expand(len(indices), -1, -1, -1)
+    grid = _grid(indices, num_rotations, padded_size, sign=1.0, like=padded)
+    smooth = F.grid_sample(batch, grid, mode="bilinear", padding_mode="zeros", align_corners=False)
+    mask_batch = batch[:, MASK_CHANNEL : MASK_CHANNEL + 1]
+    mask = F.grid_sample(mask_batch, grid, mode="nearest", padding_mode="zeros", align_corners=False)
+    rotated_color = torch.cat([smooth[:, :MASK_CHANNEL], mask], dim=1)
+    return RotatedInputs(color=rotated_color, depth=smooth[:, MASK_CHANNEL + 1 :])
+
+
+def unrotate_maps(
+    q_batch: Tensor,
+    *,
+    height: int,
+    width: int,
+    rotations: Sequence[int] | None = None,
+    num_rotations: int = NUM_ROTATIONS,
+) -> Tensor:
+    """Rotate Q maps back by +yaw_k (bilinear) and crop them to the heightmap.
+
+    Args:
+        q_batch: [R, 1, S, S] maps in the rotated frames.
+        height: heightmap rows H.
+        width: heightmap columns W.
+        rotations: the index k of each map (default 0 .. R - 1).
+        num_rotations: rotations per full turn.
+
+    Returns:
+        [R, H, W] maps on the heightmap grid.
+
+    Raises:
+        ValueError: on wrong shapes or rotation indices.
+    """
+    if q_batch.dim() != 4 or q_batch.shape[1] != 1 or q_batch.shape[2] != q_batch.shape[3]:
+        raise ValueError(f"Q maps must be [R, 1, S, S], got {list(q_batch.shape)}")
+    indices = _indices(rotations if rotations is not None else range(q_batch.shape[0]), num_rotations)
+    if len(indices) != q_batch.shape[0]:
+        raise ValueError(f"{len(indices)} rotation indices for {q_batch.shape[0]} Q maps")
+    size = q_batch.shape[-1]
+    top, left = pad_offsets(height, width, size)
+    grid = _grid(indices, num_rotations, size, sign=-1.0, like=q_batch)
+    maps = F.grid_sample(q_batch, grid, mode="bilinear", padding_mode="zeros", align_corners=False)
+    return maps[:, 0, top : top + height, left : left + width]
+
+
+def rotated_pixel(
+    row: int,
+    col: int,
+    rotation: int,
+    *,
+    height: int,
+    width: int,
+    padded_size: int,
+    num_rotations: int = NUM_ROTATIONS,
+) -> RotatedPixel:
+    """Where heightmap pixel (row, col) lands in the padded frame rotated for index ``rotation``.
+
+    It is the rotated pixel whose centre, mapped back, lies nearest the heightmap pixel's centre, so a
+    loss taken there trains the same cell that ``unrotate_maps`` reads for (row, col).
+
+    Raises:
+        ValueError: if the rotation index is out of range.
+    """
+    _indices([rotation], num_rotations)
+    top, left = pad_offsets(height, width, padded_size)
+    half = padded_size / 2.0
+    d_row = row + top + 0.5 - half
+    d_col = col + left + 0.5 - half
+    yaw = 2.0 * math.pi * rotation / num_rotations
+    c, s = math.cos(yaw), math.sin(yaw)
+    # The inverse of the sampling map p -> R(yaw) p used by rotate_inputs.
+    rotated_col = c * d_col + s * d_row
+    rotated_row = -s * d_col + c * d_row
+    return RotatedPixel(row=math.floor(rotated_row + half), col=math.floor(rotated_col + half))
+
+
+def _indices(rotations: Sequence[int] | range | None, num_rotations: int) -> list[int]:
+    if num_rotations < 1:
+        raise ValueError(f"num_rotations must be >= 1, got {num_rotations}")
+    indices = list(range(num_rotations)) if rotations is None else [int(k) for k in rotations]
+    bad = [k for k in indices if not 0 <= k < num_rotations]
+    if bad or not indices:
+        raise ValueError(f"rotation indices must be a non-empty set in [0, {num_rotations}), got {indices}")
+    return indices
+
+
+def _pad(x: Tensor, size: int) -> Tensor:
+    height, width = x.shape[-2:]
+    top, left = pad_offsets(height, width, size)
+    return F.pad(x, (left, size - width - left, top, size - height - top))
+
+
+def _grid(indices: list[int], num_rotations: int, size: int, *, sign: float, like: Tensor) -> Tensor:
+    # affine_grid maps output (x = col, y = row) to the sampled input point; on a square frame the
+    # normalised coordinates share one scale, so a rotation there is a rotation in pixels.
+    yaws = torch.tensor(indices, dtype=torch.float64) * (2.0 * math.pi / num_rotations)
+    c, s = torch.cos(yaws), sign * torch.sin(yaws)
+    zeros = torch.zeros_like(c)
+    theta = torch.stack([torch.stack([c, -s, zeros], -1), torch.stack([s, c, zeros], -1)], dim=1)
+    return F.affine_grid(
+        theta.to(dtype=like.dtype, device=like.device),
+        [len(indices), 1, size, size],
+        align_corners=False,
+    )

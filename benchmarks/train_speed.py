@@ -1,0 +1,139 @@
+"""Training speed: a 16-rotation forward pass and one TD update, per preset, against plain torch eager.
+
+The baseline is the same network in fp32, contiguous memory, torch's default thread settings; the
+configured path is the preset's precision (bf16 autocast on CPUs with AMX) and memory format. Both run
+in this process on the same inputs, so the ratio is what to read; absolute times vary with the machine.
+Actions per hour are estimated from the measured forward + update time plus a measured simulated step.
+
+Usage: python benchmarks/train_speed.py [--presets cpu paper] [--repeats 3]
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+
+import numpy as np
+import torch
+
+from adqn.perception.grid import HeightmapSpec
+from adqn.perception.heightmap import Heightmaps
+from adqn.rl.config import make_train_config
+from adqn.rl.learner import QLearner
+from adqn.rl.replay import Batch
+
+
+def _state(spec: HeightmapSpec, rng: np.random.Generator) -> Heightmaps:
+    h, w = spec.shape
+    depth = np.zeros((h, w), np.float32)
+    for _ in range(8):
+        r, c = rng.integers(10, h - 30, size=2)
+        depth[r : r + 20, c : c + 20] = rng.uniform(0.02, 0.08)
+    color = rng.integers(0, 255, size=(h, w, 3), dtype=np.uint8)
+    return Heightmaps(color=color, valid=np.ones((h, w), bool), depth=depth, spec=spec)
+
+
+def _batch(states: list[Heightmaps], rng: np.random.Generator) -> Batch:
+    n = len(states)
+    h, w = states[0].depth.shape
+    return Batch(
+        indices=np.arange(n),
+        color=np.stack([s.color for s in states]),
+        valid=np.stack([s.valid for s in states]),
+        depth=np.stack([s.depth for s in states]),
+        primitive=rng.integers(0, 2, n).astype(np.int8),
+        rotation=rng.integers(0, 16, n).astype(np.int16),
+        row=rng.integers(0, h, n).astype(np.int16),
+        col=rng.integers(0, w, n).astype(np.int16),
+        reward=rng.uniform(0, 1, n).astype(np.float32),
+        next_max_q=rng.uniform(0, 1, n).astype(np.float32),
+        done=np.zeros(n, bool),
+    )
+
+
+def _time(fn, repeats: int) -> float:  # type: ignore[no-untyped-def]
+    fn()  # warm-up (allocations, kernels)
+    samples = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        samples.append(time.perf_counter() - t0)
+    return statistics.median(samples)
+
+
+def measure(preset: str, repeats: int) -> dict[str, float]:
+    """Seconds per forward and per update for the preset's settings and for plain fp32 eager."""
+    rng = np.random.default_rng(0)
+    configured = make_train_config(preset, "adqn")
+    plain = make_train_config(preset, "adqn", precision="fp32", channels_last=False)
+    out: dict[str, float] = {}
+    for label, config in (("plain", plain), ("configured", configured)):
+        learner = QLearner(config.network, config)
+        state = _state(config.heightmap, rng)
+        states = [_state(config.heightmap, rng) for _ in range(config.batch_size)]
+        batch = _batch(states, rng)
+        inputs = [(s.color_input(), s.depth_input()) for s in states]
+        out[f"{label}_forward"] = _time(lambda: learner.q_maps(state), repeats)  # noqa: B023
+        out[f"{label}_update"] = _time(lambda: learner.update(batch, inputs), repeats)  # noqa: B023
+    out["batch_size"] = float(configured.batch_size)
+    return out
+
+
+def main() -> None:
+    """Print a markdown table of the measurements and ratios."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--presets", nargs="+", default=["cpu", "paper"])
+    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument(
+        "--sim-step", type=float, default=None, help="seconds per simulated action (measured if absent)"
+    )
+    args = parser.parse_args()
+    sim_step = args.sim_step if args.sim_step is not None else _sim_step()
+    print(
+        f"torch {torch.__version__}, {torch.get_num_threads()} threads; "
+        f"simulated action {sim_step:.2f} s wall"
+    )
+    print()
+    print(
+        "| preset | batch | forward fp32 eager (s) | forward preset (s) | speed-up | update fp32 eager (s) "
+        "| update preset (s) | speed-up | actions/h (preset) |"
+    )
+    print("|---|---|---|---|---|---|---|---|---|")
+    for preset in args.presets:
+        m = measure(preset, args.repeats)
+        per_action = m["configured_forward"] + m["configured_update"] + sim_step
+        print(
+            f"| {preset} | {int(m['batch_size'])} | {m['plain_forward']:.2f} | "
+            f"{m['configured_forward']:.2f} | "
+            f"{m['plain_forward'] / m['configured_forward']:.2f}x | {m['plain_update']:.2f} | "
+            f"{m['configured_update']:.2f} | {m['plain_update'] / m['configured_update']:.2f}x | "
+            f"{3600 / per_action:.0f} |"
+        )
+
+
+def _sim_step() -> float:
+    """Wall time of one simulated grasp with observation (2 cameras), from a short run of the heuristic."""
+    from adqn.agents import HeuristicAgent
+    from adqn.sim.env import SimEnv
+    from hardware.config import CellConfig
+
+    env = SimEnv(CellConfig(), HeightmapSpec())
+    try:
+        env.reset(kind="clutter", objects=6, seed=0)
+        agent = HeuristicAgent()
+        times = []
+        for _ in range(3):
+            t0 = time.perf_counter()
+            decision = agent.act(env.observe())
+            if not decision.actions:
+                break
+            env.step(decision.actions[0])
+            times.append(time.perf_counter() - t0)
+        return statistics.median(times) if times else 0.0
+    finally:
+        env.close()
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,73 @@
+"""A 30-action training run in the simulated cell completes, checkpoints, is killed, resumes, and its log
+is continuous."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from adqn.cli.main import main
+from adqn.rl.checkpoint import load_checkpoint
+from tests.rl.conftest import tiny_overrides
+
+pytestmark = pytest.mark.slow
+
+
+def _set_flags(overrides: dict[str, object]) -> list[str]:
+    flags = []
+    for key, value in overrides.items():
+        flags += ["--set", f"{key}={json.dumps(value)}"]
+    return flags
+
+
+def _actions(log: Path) -> list[int]:
+    return [json.loads(line)["action"] for line in log.read_text().splitlines() if line.strip()]
+
+
+def test_training_survives_a_kill_and_resumes(tmp_path: Path) -> None:
+    run = tmp_path / "run"
+    flags = ["train", "--out", str(run), "--max-actions", "30", "--no-progress", *_set_flags(tiny_overrides())]
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    proc = subprocess.Popen([sys.executable, "-m", "adqn.cli.main", *flags], env=env)
+    log = run / "log.jsonl"
+    checkpoint = run / "checkpoints" / "latest.pt"
+    try:
+        deadline = time.monotonic() + 240
+        # Kill it once a checkpoint exists and a few actions past it are logged.
+        while time.monotonic() < deadline and proc.poll() is None:
+            if checkpoint.exists() and log.exists() and len(_actions(log)) >= 13:
+                break
+            time.sleep(0.2)
+        assert proc.poll() is None, "the run ended before it could be killed"
+        proc.send_signal(signal.SIGKILL)
+        proc.wait(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    saved = load_checkpoint(checkpoint)["actions"]
+    assert saved >= 10 and saved % 10 == 0
+    assert len(_actions(log)) > saved  # actions after the checkpoint were logged, then lost with the kill
+
+    resume = ["train", "--out", str(run), "--max-actions", "30", "--no-progress", "--resume"]
+    assert main([*resume, *_set_flags(tiny_overrides())]) == 0
+
+    assert _actions(log) == list(range(1, 31))
+    final = load_checkpoint(checkpoint)
+    assert final["actions"] == 30
+    assert final["learner"]["updates"] > 0
+    assert (run / "curve.png").stat().st_size > 0
+
+
+def test_a_second_run_into_the_same_folder_is_refused(tmp_path: Path) -> None:
+    run = tmp_path / "run"
+    (run / "checkpoints").mkdir(parents=True)
+    (run / "log.jsonl").write_text("")
+    code = main(["train", "--out", str(run), "--max-actions", "1", *_set_flags(tiny_overrides())])
+    assert code == 2
