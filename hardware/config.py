@@ -169,9 +169,12 @@ class CellConfig(StrictModel):
     table_height: float = 0.0
     tcp_offset: float = Field(0.20, gt=0.0, description="flange to TCP along the flange z axis, m")
     home_joints: tuple[float, ...] = tuple(v * DEG for v in (0, -40, 0, 90, 0, 40, 0))
-    observation_joints: tuple[float, ...] = tuple(v * DEG for v in (0, -30, 0, 80, 0, 20, 0))
-    # Parked beside the table (joint1 turned -90 deg), out of the fixed cameras' view of the workspace.
-    rest_joints: tuple[float, ...] = tuple(v * DEG for v in (-90, -40, 0, 90, 0, 40, 0))
+    # The wrist camera 0.62 m above the workspace centre, looking straight down: the whole 0.448 m square
+    # fits its 69 x 42 deg colour field of view.
+    observation_joints: tuple[float, ...] = tuple(v * DEG for v in (7.7, -18.0, 3.1, 71.9, -1.0, -0.1, 10.7))
+    # Parked beside the workspace (joint1 turned -60 deg: flange near (0.25, -0.65, 0.33)), out of the fixed
+    # cameras' view of it, inside the safety layer's default box.
+    rest_joints: tuple[float, ...] = tuple(v * DEG for v in (-60, -40, 0, 90, 0, 40, 0))
     bin_position: tuple[float, float, float] = (0.30, 0.45, 0.0)
     bin_size: tuple[float, float, float] = (0.24, 0.24, 0.08)
     approach_height: float = Field(0.15, gt=0.0, description="pre-grasp height above the grasp point, m")

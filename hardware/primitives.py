@@ -20,6 +20,8 @@ from hardware.types import JointTrajectory
 
 # Height of the TCP above the bin's rim when the jaws open over it.
 DROP_CLEARANCE = 0.10  # m
+# A segment planned ahead is re-planned when the arm starts this far (rad, any joint) from its first sample.
+REPLAN_TOLERANCE = 1e-3
 
 
 @dataclass(frozen=True)
@@ -108,9 +110,9 @@ def execute_grasp(
     lift = cell.planner.move_linear(descend.end, make_transform(rotation, target + _up(config.lift_height)))
 
     phases = [Phase("open", cell.gripper.move(width))]
-    phases += [_run(cell, "approach", approach), _run(cell, "descend", descend)]
+    phases += [_run(cell, "approach", approach), _run_linear(cell, "descend", descend, rotation, target)]
     phases.append(Phase("close", cell.gripper.grasp()))
-    phases.append(_run(cell, "lift", lift))
+    phases.append(_run_linear(cell, "lift", lift, rotation, target + _up(config.lift_height)))
     state = cell.gripper.state()
     return GraspResult(
         phases=tuple(phases),
@@ -178,14 +180,13 @@ def execute_shift(
     push = cell.planner.move_linear(descend.end, make_transform(rotation, end))
     retract = cell.planner.move_linear(push.end, make_transform(rotation, end + up))
 
-    phases = [Phase("close", cell.gripper.grasp())]
-    for name, trajectory in (
-        ("approach", approach),
-        ("descend", descend),
-        ("push", push),
-        ("retract", retract),
+    phases = [Phase("close", cell.gripper.grasp()), _run(cell, "approach", approach)]
+    for name, trajectory, goal in (
+        ("descend", descend, start),
+        ("push", push, end),
+        ("retract", retract, end + up),
     ):
-        phases.append(_run(cell, name, trajectory))
+        phases.append(_run_linear(cell, name, trajectory, rotation, goal))
     return ShiftResult(phases=tuple(phases), end_joints=cell.arm.joint_positions())
 
 
@@ -207,6 +208,17 @@ def _move_to(cell: Cell, name: str, q_goal: NDArray[np.float64], q_start: ArrayL
 def _run(cell: Cell, name: str, trajectory: JointTrajectory) -> Phase:
     cell.arm.execute(trajectory)
     return Phase(name, trajectory.duration)
+
+
+def _run_linear(
+    cell: Cell, name: str, planned: JointTrajectory, rotation: NDArray[np.float64], goal: NDArray[np.float64]
+) -> Phase:
+    """Run a straight-line segment planned ahead; re-plan it from the measured joints if contact (an
+    object under the fingers, a stalled grasp) has moved the arm off the planned start."""
+    q_now = cell.arm.joint_positions()
+    if float(np.max(np.abs(q_now - planned.start))) > REPLAN_TOLERANCE:
+        planned = cell.planner.move_linear(q_now, make_transform(rotation, goal))
+    return _run(cell, name, planned)
 
 
 def _up(height: float) -> NDArray[np.float64]:

@@ -46,13 +46,13 @@ class KinematicModel(Protocol):
 class SafetyBox(StrictModel):
     """Axis-aligned box in the base frame that the flange and TCP must stay inside (metres).
 
-    The default holds the workspace, the bin, the home and observation postures and the arcs between
-    them, and keeps the wrist clear of the robot's own base.
+    The default holds the workspace, the bin, the home, observation and rest postures and the arcs
+    between them, and keeps the wrist clear of the robot's own base.
     """
 
     x_min: float = 0.10
     x_max: float = 0.95
-    y_min: float = -0.60
+    y_min: float = -0.75
     y_max: float = 0.70
     z_min: float = -0.05
     z_max: float = 1.00

@@ -65,7 +65,7 @@ def below_table(model: RobotModel) -> np.ndarray:
 # Each case: (SafeArm keyword overrides, trajectory builder, expected words in the message).
 Case = tuple[dict[str, object], Callable[[RobotModel, Path], JointTrajectory], str]
 CASES: dict[str, Case] = {
-    "outside the box": ({}, lambda m, _: planned(m, HOME + np.array([-1.2, 0, 0, 0, 0, 0, 0])), "safety box"),
+    "outside the box": ({}, lambda m, _: planned(m, HOME + np.array([-1.6, 0, 0, 0, 0, 0, 0])), "safety box"),
     "below the table": ({}, lambda m, _: planned(m, below_table(m)), "below the table"),
     "joint soft limit": (
         {},

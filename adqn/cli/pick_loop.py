@@ -1,0 +1,310 @@
+"""`adqn pick-loop`: run the cell controller loop and measure picks per hour.
+
+Builds the cell (the PyBullet cell with a scene, or the real cell from its YAML), the decider (a scripted
+agent, an ONNX model in process, or the grasp server over REST), runs :class:`~adqn.pickloop.PickLoop`
+and writes the report. Exit status: 0 when the run ended normally (workspace clear or a limit reached),
+1 when a fault stopped it (the report is still written), 130 when interrupted.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from adqn.cli.main import UserError
+
+if TYPE_CHECKING:
+    from adqn.pickloop.decide import Decider
+
+FAULTS = ("server_unavailable", "server_refused", "hardware_fault", "motion_refused", "no_observation")
+
+
+def register(subparsers: Any) -> None:
+    """Add the ``pick-loop`` subcommand."""
+    parser: argparse.ArgumentParser = subparsers.add_parser(
+        "pick-loop",
+        help="run the pick loop on the simulated or real cell and measure picks per hour",
+        description="Observe, decide, check, execute, verify, repeat until the workspace is clear or a limit "
+        "is reached. Reports picks per hour from a timeline of every phase: serial, pipelined (capture and "
+        "inference hidden behind motion) and the arm's physical bound.",
+    )
+    cell = parser.add_argument_group("cell")
+    cell.add_argument("--backend", choices=["sim", "real"], default="sim", help="simulated or physical cell")
+    cell.add_argument("--cell", type=Path, default=None, help="cell YAML (required for --backend real)")
+    cell.add_argument(
+        "--cameras", default=None, help="comma-separated camera names (default: the fixed ones)"
+    )
+    scene = parser.add_argument_group("scene (simulation)")
+    scene.add_argument("--scene", type=Path, default=None, help="scene JSON (default: a random clutter)")
+    scene.add_argument("--objects", type=int, default=10, help="objects of the random clutter (test split)")
+    scene.add_argument("--kind", choices=["clutter", "adhesive", "stack"], default="clutter")
+    scene.add_argument("--seed", type=int, default=0, help="scene and camera-noise seed")
+    decide = parser.add_argument_group("decider (one of)")
+    who = decide.add_mutually_exclusive_group()
+    who.add_argument(
+        "--agent", choices=["heuristic", "random"], default=None, help="a scripted agent (default)"
+    )
+    who.add_argument("--model", type=Path, default=None, help="ONNX model run in process (card beside it)")
+    who.add_argument("--server", default=None, metavar="URL", help="grasp server, e.g. http://127.0.0.1:8000")
+    decide.add_argument("--api-key", default=None, help="X-API-Key for --server")
+    decide.add_argument("--timeout", type=float, default=10.0, help="seconds per server request")
+    decide.add_argument("--retries", type=int, default=3, help="retries of a failed server request")
+    decide.add_argument("--backoff", type=float, default=0.5, help="first retry delay, doubling, s")
+    decide.add_argument("--primitives", default="shift,grasp", help="primitives a model may choose")
+    decide.add_argument("--top-k", type=int, default=10, help="ranked actions asked for")
+    decide.add_argument("--threads", type=int, default=None, help="onnxruntime threads for --model")
+    stop = parser.add_argument_group("stopping")
+    stop.add_argument("--picks", type=int, default=None, help="stop after this many picks")
+    stop.add_argument(
+        "--duration", type=float, default=None, help="stop after this many seconds of cell time"
+    )
+    stop.add_argument("--max-actions", type=int, default=30, help="stop after this many actions")
+    timing = parser.add_argument_group("timing and output")
+    timing.add_argument(
+        "--capture-time",
+        type=float,
+        default=None,
+        help="seconds counted per captured frame (default: 1/30, a real D435, in simulation; measured on "
+        "a real cell); 0 ignores capture",
+    )
+    timing.add_argument(
+        "--min-coverage", type=float, default=0.5, help="fraction of the workspace an observation must see"
+    )
+    timing.add_argument("--report", type=Path, default=None, help="JSON report to write (markdown beside it)")
+    timing.add_argument(
+        "--summary", type=Path, default=None, help="markdown summary path (default: REPORT.md)"
+    )
+    timing.add_argument("--record", type=Path, default=None, help="folder to save every cycle's data in")
+    timing.add_argument("--quiet", action="store_true", help="no live progress line")
+    parser.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Build the cell and decider, run the loop, print and write the report."""
+    from adqn.pickloop import LoopConfig, PickLoop
+    from adqn.pickloop.loop import D435_FRAME_TIME
+    from adqn.pickloop.record import CycleRecorder, SimJudge
+    from adqn.pickloop.report import build_report, progress_line, write_report
+
+    _validate(args)
+    decider, spec, closer = _decider(args)
+    env = cell = None
+    try:
+        if args.backend == "sim":
+            env = _sim_env(args, spec)
+            cell, judge = _behind_safety(env.cell), SimJudge(env)
+            default_capture: float | None = D435_FRAME_TIME
+        else:
+            cell, judge, default_capture = _real_cell(args), None, None
+            cell.connect()
+        cameras = _cameras(args, cell.config)
+        config = LoopConfig(
+            cameras=cameras,
+            top_k=args.top_k,
+            max_picks=args.picks,
+            max_duration=args.duration,
+            max_actions=args.max_actions,
+            capture_time_per_frame=default_capture if args.capture_time is None else args.capture_time,
+            min_coverage=args.min_coverage,
+        )
+        show = _progress(progress_line, quiet=args.quiet)
+        recorder = None if args.record is None else CycleRecorder(args.record)
+        loop = PickLoop(cell, decider, config, judge=judge, recorder=recorder, on_cycle=show)
+        result = loop.run()
+    finally:
+        if not args.quiet and sys.stderr.isatty():
+            print(file=sys.stderr)
+        if env is not None:
+            env.close()
+        elif cell is not None:
+            cell.disconnect()
+        closer()
+    report = build_report(result, meta=_meta(args, env))
+    if args.report is not None:
+        write_report(report, args.report, summary_path=args.summary)
+    _print_result(report, args.report, args.summary)
+    if result.stop_reason.value == "interrupted":
+        return 130
+    return 1 if result.stop_reason.value in FAULTS else 0
+
+
+def _validate(args: argparse.Namespace) -> None:
+    if args.backend == "real" and args.cell is None:
+        raise UserError("--backend real needs --cell CELL.yaml (with a `real:` section naming the devices)")
+    if args.backend == "real" and args.scene is not None:
+        raise UserError("--scene is for the simulated cell; a real cell's scene is what lies on its table")
+    for name in ("picks", "max_actions", "objects"):
+        value = getattr(args, name)
+        if value is not None and value < 1:
+            raise UserError(f"--{name.replace('_', '-')} must be at least 1, got {value}")
+    if args.api_key is not None and args.server is None:
+        raise UserError("--api-key is only used with --server")
+
+
+def _decider(args: argparse.Namespace) -> tuple[Decider, Any, Any]:
+    """The decider, the heightmap grid it needs (or None) and a function that releases it."""
+    from adqn.pickloop.decide import AgentDecider, PredictorDecider, ServerDecider
+
+    primitives = tuple(p.strip() for p in args.primitives.split(",") if p.strip())
+    if args.model is not None:
+        from adqn.inference.predictor import Predictor
+
+        predictor = Predictor(args.model, threads=args.threads)
+        return (
+            PredictorDecider(predictor, primitives=primitives, name=predictor.model_id),
+            predictor.spec,
+            _nothing,
+        )
+    if args.server is not None:
+        from adqn.client import GraspClient, ServerUnavailableError
+        from adqn.perception.grid import HeightmapSpec
+
+        client = GraspClient(
+            args.server,
+            api_key=args.api_key,
+            timeout=args.timeout,
+            retries=args.retries,
+            backoff=args.backoff,
+        )
+        try:
+            card = client.model_card()
+        except ServerUnavailableError as err:
+            client.close()
+            raise UserError(f"cannot reach the grasp server: {err}") from err
+        spec = HeightmapSpec.model_validate(card["heightmap_spec"])
+        name = f"server:{card.get('name', 'model')}@{str(card.get('onnx_sha256', ''))[:12]}"
+        return ServerDecider(client, primitives=primitives, spec=spec, name=name), spec, client.close
+    from adqn.agents import HeuristicAgent, RandomAgent
+
+    agent = RandomAgent(seed=args.seed) if args.agent == "random" else HeuristicAgent()
+    return AgentDecider(agent), None, _nothing
+
+
+def _nothing() -> None:
+    return None
+
+
+def _sim_env(args: argparse.Namespace, spec: Any) -> Any:
+    from adqn.perception.grid import HeightmapSpec
+    from adqn.pickloop.loop import park
+    from adqn.sim.env import SimEnv
+    from adqn.sim.scene import Scene
+    from hardware.config import CellConfig
+    from hardware.real_config import load_cell_config
+
+    config = CellConfig() if args.cell is None else load_cell_config(args.cell)
+    cameras = _cameras(args, config)
+    grid = spec or HeightmapSpec.from_workspace(config.workspace)
+    env = SimEnv(config, grid, cameras=cameras, split="test", seed=args.seed)
+    try:
+        if args.scene is not None:
+            env.reset(scene=Scene.load(args.scene))
+        else:
+            env.reset(kind=args.kind, objects=args.objects, seed=args.seed)
+        # The environment leaves the arm at its own rest posture, outside the safety envelope; start
+        # where every cycle starts (before the timed run).
+        park(env.cell)
+    except BaseException:
+        env.close()
+        raise
+    return env
+
+
+def _behind_safety(sim: Any) -> Any:
+    """The simulated cell with its arm behind the same safety layer a real cell's has."""
+    from hardware.cell import Cell
+    from hardware.safety import SafeArm, SafetyConfig
+
+    real = getattr(sim.config, "real", None)
+    safety = real.safety if real is not None else SafetyConfig()
+    arm = SafeArm(sim.arm, safety, model=sim.model, table_height=sim.config.table_height)
+    return Cell(
+        config=sim.config,
+        arm=arm,
+        gripper=sim.gripper,
+        clock=sim.clock,
+        model=sim.model,
+        planner=sim.planner,
+        cameras=sim.cameras,
+    )
+
+
+def _real_cell(args: argparse.Namespace) -> Any:
+    from hardware.factory import build_cell
+    from hardware.real_config import load_cell_config
+
+    return build_cell("real", load_cell_config(args.cell))
+
+
+def _cameras(args: argparse.Namespace, config: Any) -> tuple[str, ...]:
+    if args.cameras:
+        names = tuple(n.strip() for n in args.cameras.split(",") if n.strip())
+        known = [c.name for c in config.cameras]
+        unknown = [n for n in names if n not in known]
+        if unknown:
+            raise UserError(f"--cameras: no camera {unknown} in the cell; it has {known}")
+        return names
+    real = getattr(config, "real", None)
+    if args.backend == "real" and real is not None:
+        return tuple(c.name for c in real.cameras)
+    fixed = tuple(c.name for c in config.cameras if c.mount == "fixed")
+    if not fixed:
+        raise UserError("the cell has no fixed camera: name the one to observe with in --cameras")
+    return fixed
+
+
+def _progress(line: Any, *, quiet: bool) -> Any:
+    if quiet:
+        return None
+    tty = sys.stderr.isatty()
+
+    def show(cycle: Any, timeline: Any) -> None:
+        text = f"{line(timeline)} | {cycle.outcome.value}"
+        print(("\r" + text) if tty else text, end="" if tty else "\n", file=sys.stderr, flush=True)
+
+    return show
+
+
+def _meta(args: argparse.Namespace, env: Any) -> dict[str, Any]:
+    settings = {
+        k: (str(v) if isinstance(v, Path) else v)
+        for k, v in vars(args).items()
+        if k not in ("func", "api_key")
+    }
+    meta: dict[str, Any] = {"backend": args.backend, "settings": settings}
+    if env is not None:
+        meta["scene"] = (
+            {"file": str(args.scene)}
+            if args.scene is not None
+            else {"kind": args.kind, "objects": args.objects, "seed": args.seed, "split": "test"}
+        )
+        meta["objects_loaded"] = env.objects_left
+    return meta
+
+
+def _print_result(report: dict[str, Any], path: Path | None, summary: Path | None) -> None:
+    n = report["counts"]
+    success = report["grasp_success"]
+    print(f"stopped: {report['stop_reason']} ({report['stop_detail']})")
+    print(
+        f"picks: {n['picks']} of {n['grasps']} grasps"
+        + (f" (grasp success {100 * success:.1f} %)" if success is not None else "")
+        + f", {n['drops']} dropped on the way, {n['shifts']} shifts, {n['actions']} actions"
+    )
+    for mode in ("serial", "pipelined", "bound"):
+        m = report[mode]
+        per = m["seconds_per_action"]
+        print(
+            f"{mode:>9}: {m['picks_per_hour']:7.1f} picks/h, {m['actions_per_hour']:7.1f} actions/h, "
+            f"{m['total_s']:7.1f} s" + (f", {per:.2f} s/action" if per is not None else "")
+        )
+    judge = report.get("judge")
+    if judge:
+        print(
+            f"    judge: {judge['in_bin']} of {judge['objects']} objects really in the bin, "
+            f"{judge['in_workspace']} left, {judge['lost']} lost (simulator facts)"
+        )
+    if path is not None:
+        print(f"report: {path} (summary: {summary or path.with_suffix('.md')})")

@@ -1,0 +1,39 @@
+"""The cell controller loop and its timing: observe, decide, check, execute, verify, log.
+
+``PickLoop`` runs on any :class:`~hardware.cell.Cell` (simulated or real) with any decider (a scripted
+agent, the in-process predictor, or the grasp server over REST) and measures picks per hour from a
+timeline of every phase of every cycle.
+"""
+
+from adqn.pickloop.decide import (
+    AgentDecider,
+    Decider,
+    Observation,
+    PredictorDecider,
+    Proposal,
+    ServerDecider,
+    check_action,
+)
+from adqn.pickloop.loop import D435_FRAME_TIME, Judge, LoopConfig, LoopResult, PickLoop, StopReason
+from adqn.pickloop.timeline import CycleRecord, Outcome, PhaseKind, PhaseRecord, Timeline
+
+__all__ = [
+    "D435_FRAME_TIME",
+    "AgentDecider",
+    "CycleRecord",
+    "Decider",
+    "Judge",
+    "LoopConfig",
+    "LoopResult",
+    "Observation",
+    "Outcome",
+    "PhaseKind",
+    "PhaseRecord",
+    "PickLoop",
+    "PredictorDecider",
+    "Proposal",
+    "ServerDecider",
+    "StopReason",
+    "Timeline",
+    "check_action",
+]

@@ -1,0 +1,244 @@
+"""Reports of a pick-loop run: the JSON document, its markdown summary and the live progress line.
+
+A pick is a grasp whose jaws still held the object over the bin (a drop on the way counts apart);
+grasp success = picks / grasp attempts. Picks per hour = picks / total time x 3600, the total taken
+three ways (serial, pipelined, physical bound; see :mod:`adqn.pickloop.timeline`). The JSON keeps every
+cycle and phase, so any figure in it can be recomputed from its own numbers.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+from adqn.pickloop.loop import LoopResult
+from adqn.pickloop.timeline import Outcome, PhaseKind, Timeline, Totals
+
+REPORT_VERSION = 1
+
+
+def _per_hour(count: int | float, seconds: float) -> float:
+    return float(count) / seconds * 3600.0 if seconds > 0 else 0.0
+
+
+def _mode(picks: int, actions: int, seconds: float) -> dict[str, float | None]:
+    return {
+        "total_s": seconds,
+        "seconds_per_action": seconds / actions if actions else None,
+        "seconds_per_pick": seconds / picks if picks else None,
+        "picks_per_hour": _per_hour(picks, seconds),
+        "actions_per_hour": _per_hour(actions, seconds),
+    }
+
+
+def counts(timeline: Timeline) -> dict[str, int]:
+    """Cycles, actions, grasps, picks and the other outcomes of a timeline."""
+    picks, misses = timeline.count(Outcome.PICKED), timeline.count(Outcome.MISSED)
+    drops = timeline.count(Outcome.DROPPED)
+    return {
+        "cycles": len(timeline.cycles),
+        "actions": timeline.actions,
+        "grasps": picks + drops + misses,
+        "picks": picks,
+        "grasp_failures": misses,
+        "drops": drops,
+        "shifts": timeline.count(Outcome.SHIFTED),
+        "no_action_observations": timeline.count(Outcome.NO_ACTION),
+        "bad_observations": timeline.count(Outcome.BAD_OBSERVATION),
+        "clear_observations": timeline.count(Outcome.CLEAR),
+        "rejected_actions": sum(len(cycle.rejections) for cycle in timeline.cycles),
+    }
+
+
+def build_report(result: LoopResult, *, meta: dict[str, Any] | None = None) -> dict[str, Any]:
+    """The JSON report of a run.
+
+    Args:
+        result: what the loop returned.
+        meta: run settings to record (backend, scene, model, command line).
+
+    Returns:
+        A JSON-ready dict whose ``picks_per_hour`` is the serial figure (what the loop executed).
+    """
+    timeline = result.timeline
+    totals = timeline.totals()
+    n = counts(timeline)
+    picks, actions = n["picks"], n["actions"]
+    phase_totals = timeline.phase_totals()
+    kinds = {kind.value: 0.0 for kind in PhaseKind}
+    for kind, total, _ in phase_totals.values():
+        kinds[kind.value] += total
+    serial = totals.serial
+    report: dict[str, Any] = {
+        "report_version": REPORT_VERSION,
+        "picks_per_hour": _per_hour(picks, serial),
+        "actions_per_hour": _per_hour(actions, serial),
+        "grasp_success": picks / n["grasps"] if n["grasps"] else None,
+        "stop_reason": result.stop_reason.value,
+        "stop_detail": result.stop_detail,
+        "decider": result.decider,
+        "cameras": list(result.cameras),
+        "meta": meta or {},
+        "counts": n,
+        "serial": _mode(picks, actions, serial),
+        "pipelined": {**_mode(picks, actions, totals.pipelined), "hidden_s": totals.hidden},
+        "bound": {
+            **_mode(picks, actions, totals.bound),
+            "efficiency_serial": totals.bound / serial if serial > 0 else None,
+            "efficiency_pipelined": totals.bound / totals.pipelined if totals.pipelined > 0 else None,
+        },
+        "phases": {
+            name: {"kind": kind.value, "count": count, "total_s": total, "mean_s": total / count}
+            for name, (kind, total, count) in phase_totals.items()
+        },
+        "kinds_s": kinds,
+        "total_s": serial,
+        "physical_s": kinds[PhaseKind.MOTION.value] + kinds[PhaseKind.GRIPPER.value],
+        "cell_clock_s": result.cell_clock_time,
+        "wall_time_s": result.wall_time,
+        "timing_model": _timing_model(result, totals),
+        "judge": _judge(result, totals),
+        "cycles": [cycle.to_dict() for cycle in timeline.cycles],
+    }
+    return report
+
+
+def _timing_model(result: LoopResult, totals: Totals) -> dict[str, str]:
+    per_frame = result.capture_time_per_frame
+    rendered = sum(
+        phase.wall or 0.0
+        for cycle in result.timeline.cycles
+        for phase in cycle.phases
+        if phase.name == "capture"
+    )
+    capture = (
+        "measured wall time of every capture() call"
+        if per_frame is None
+        else f"{per_frame * 1000:.1f} ms counted per frame, the time of a real RealSense D435 frame at "
+        f"30 fps, not the time it took to render ({rendered:.2f} s of rendering in all, kept as wall_s of "
+        "each capture phase)"
+    )
+    pipelined = (
+        "computed from this run's own timeline, not executed: each observation's capture and compute "
+        "(perception, inference, checks) start once the arm has left every fixed camera's view (forward "
+        "kinematics of the executed trajectory against the hull of each camera and the workspace box) and "
+        f"overlap the rest of that motion; {totals.hidden:.2f} s were hidden"
+        if result.pipelining
+        else "the camera rides on the arm, so nothing overlaps: pipelined = serial"
+    )
+    return {
+        "motion": "ruckig trajectory durations of the executed motions (the cell's clock ran them)",
+        "gripper": "the gripper's reported move times (stroke / speed, plus settling)",
+        "compute": "measured wall time on this machine: perception (heightmaps), inference, action checks",
+        "verify": "measured wall time of reading the gripper state",
+        "capture": capture,
+        "clock": "cell_clock_s is how far the cell's clock advanced: in simulation the simulated time, "
+        "which must match physical_s (motion + gripper) to within the rounding to 1/240 s physics steps; "
+        "on a real cell wall time, whose excess over total_s is overhead no phase accounts for",
+        "serial": "the sum of every phase, in the order the loop ran them",
+        "pipelined": pipelined,
+        "bound": "every motion re-planned at velocity_scale 1 under the arm's joint limits (straight lines "
+        "keep the planner's Cartesian limits), gripper moves at the 2F-85's full speed, zero capture, "
+        "compute and verification",
+    }
+
+
+def _judge(result: LoopResult, totals: Totals) -> dict[str, Any] | None:
+    if result.judge is None:
+        return None
+    binned = result.judge.get("in_bin", 0)
+    count = int(binned) if isinstance(binned, (int, float)) else 0
+    return {
+        **result.judge,
+        "source": "simulator facts (object positions); the loop never read them",
+        "binned_per_hour_serial": _per_hour(count, totals.serial),
+        "binned_per_hour_pipelined": _per_hour(count, totals.pipelined),
+    }
+
+
+def write_report(report: dict[str, Any], path: Path, *, summary_path: Path | None = None) -> Path:
+    """Write the JSON report and its markdown summary (beside it with ``.md`` unless given)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(report, indent=2) + "\n")
+    md = summary_path or path.with_suffix(".md")
+    md.write_text(markdown_summary(report))
+    return path
+
+
+def _fmt(value: float | None, digits: int = 1) -> str:
+    return "-" if value is None else f"{value:.{digits}f}"
+
+
+def markdown_summary(report: dict[str, Any]) -> str:
+    """A readable summary: headline figures, serial vs pipelined vs bound, phase breakdown."""
+    n = report["counts"]
+    success = report["grasp_success"]
+    lines = [
+        "# Pick loop report",
+        "",
+        f"- decider: {report['decider']}; cameras: {', '.join(report['cameras'])}",
+        f"- stopped: {report['stop_reason']} ({report['stop_detail']})",
+        f"- {n['picks']} picks in {n['grasps']} grasps "
+        f"(success {_fmt(None if success is None else 100 * success)} %), "
+        f"{n['drops']} dropped on the way, {n['shifts']} shifts, {n['actions']} actions, "
+        f"{n['cycles']} observations",
+        f"- **picks per hour: {report['picks_per_hour']:.1f}** (serial, as executed)",
+    ]
+    judge = report.get("judge")
+    if judge:
+        lines.append(
+            f"- judge (simulator facts): {judge['in_bin']} of {judge['objects']} objects in the bin, "
+            f"{judge['in_workspace']} left in the workspace, {judge['lost']} lost; "
+            f"{judge['binned_per_hour_serial']:.1f} binned per hour (serial)"
+        )
+    lines += [
+        "",
+        "| timeline | total s | s / action | s / pick | picks / h | actions / h | bound / this |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    efficiency = {"serial": "efficiency_serial", "pipelined": "efficiency_pipelined"}
+    for mode in ("serial", "pipelined", "bound"):
+        m = report[mode]
+        ratio = report["bound"].get(efficiency[mode]) if mode in efficiency else 1.0
+        cells = [
+            mode,
+            _fmt(m["total_s"]),
+            _fmt(m["seconds_per_action"], 2),
+            _fmt(m["seconds_per_pick"], 2),
+            _fmt(m["picks_per_hour"]),
+            _fmt(m["actions_per_hour"]),
+            f"{_fmt(None if ratio is None else 100 * ratio)} %",
+        ]
+        lines.append("| " + " | ".join(cells) + " |")
+    total = report["total_s"]
+    lines += ["", "| phase | kind | count | total s | mean s | share |", "|---|---|---|---|---|---|"]
+    for name, ph in report["phases"].items():
+        share = 100 * ph["total_s"] / total if total > 0 else 0.0
+        cells = [
+            name,
+            ph["kind"],
+            str(ph["count"]),
+            f"{ph['total_s']:.3f}",
+            f"{ph['mean_s']:.3f}",
+            f"{share:.1f} %",
+        ]
+        lines.append("| " + " | ".join(cells) + " |")
+    lines += ["", "How the times were taken:", ""]
+    lines += [f"- {key}: {text}" for key, text in report["timing_model"].items()]
+    return "\n".join(lines) + "\n"
+
+
+def progress_line(timeline: Timeline) -> str:
+    """One line of live progress: picks, grasp success, picks per hour (serial and pipelined)."""
+    n = counts(timeline)
+    totals = timeline.totals()
+    success = f"{100 * n['picks'] / n['grasps']:.0f} %" if n["grasps"] else "-"
+    serial = _per_hour(n["picks"], totals.serial)
+    pipelined = _per_hour(n["picks"], totals.pipelined)
+    return (
+        f"cycle {n['cycles']:3d} | actions {n['actions']:3d} | "
+        f"picks {n['picks']:3d}/{n['grasps']} ({success}) | "
+        f"{serial:6.1f} picks/h serial, {pipelined:6.1f} pipelined | {totals.serial:7.1f} s"
+    )

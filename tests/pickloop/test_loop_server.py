@@ -1,0 +1,106 @@
+"""The pick loop deciding through a real uvicorn grasp server, and stopping safely when it goes away."""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+
+from adqn.client import GraspClient
+from adqn.inference.export import export_checkpoint
+from adqn.pickloop import LoopConfig, Outcome, PickLoop, ServerDecider, StopReason
+from adqn.pickloop.record import SimJudge
+from adqn.pickloop.report import build_report, write_report
+from server.app import BackgroundServer, create_app
+from server.settings import ServerSettings
+from tests.inference import TINY_SPEC, write_checkpoint
+from tests.pickloop import centre_scene, sim_env
+from tests.pickloop.test_loop_sim import run_cli
+
+
+@pytest.fixture(scope="module")
+def model(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A randomly initialised network of the real architecture, exported to ONNX (checked on 2 states)."""
+    root = tmp_path_factory.mktemp("model")
+    checkpoint = write_checkpoint(root / "latest.pt")
+    out = root / "tiny.onnx"
+    export_checkpoint(checkpoint, out, verify_states=2)
+    return out
+
+
+@pytest.fixture
+def server(model: Path) -> Iterator[BackgroundServer]:
+    settings = ServerSettings(model=model, threads=1, workers=1, max_in_flight=2, warmup_runs=0)
+    running = BackgroundServer(create_app(settings)).start()
+    yield running
+    running.stop()
+
+
+def test_the_loop_runs_through_the_server_from_the_command_line(
+    server: BackgroundServer, tmp_path: Path
+) -> None:
+    scene, report_path = tmp_path / "scene.json", tmp_path / "report.json"
+    centre_scene(5, seed=3, path=scene)
+    argv = ["--server", server.base_url, "--scene", str(scene), "--max-actions", "2", "--primitives", "grasp"]
+    argv += [
+        "--cameras",
+        "overhead",
+        "--retries",
+        "1",
+        "--backoff",
+        "0.05",
+        "--report",
+        str(report_path),
+        "--quiet",
+    ]
+    assert run_cli(argv) == 0
+    report = json.loads(report_path.read_text())
+    # A random model does not clear the scene; it must still complete its actions, reported consistently.
+    assert report["stop_reason"] == "max_actions"
+    assert report["counts"]["actions"] == 2
+    assert report["decider"].startswith("server:")
+    acted = [cycle for cycle in report["cycles"] if cycle["outcome"] in ("picked", "missed", "shifted")]
+    assert len(acted) == 2
+    for cycle in acted:
+        assert cycle["action"]["primitive"] == "grasp"
+        assert "server_inference" in cycle["decider_timings"]
+        phases = [phase["name"] for phase in cycle["phases"]]
+        observed = phases[phases.index("capture") :]  # after a retreat, when the arm was in view
+        assert observed[:4] == ["capture", "perception", "inference", "check"]
+    phase_sum = sum(phase["total_s"] for phase in report["phases"].values())
+    assert phase_sum == pytest.approx(report["total_s"])
+    grasps = report["counts"]["grasps"]
+    assert report["grasp_success"] == pytest.approx(report["counts"]["picks"] / grasps)
+    assert report["judge"]["objects"] == 5
+
+
+def test_a_server_that_goes_down_mid_run_stops_the_loop_safely(
+    server: BackgroundServer, tmp_path: Path
+) -> None:
+    client = GraspClient(server.base_url, timeout=5.0, retries=2, backoff=0.02)
+
+    def stop_server_after_first_cycle(cycle: object, timeline: object) -> None:
+        server.stop()
+
+    try:
+        with sim_env(scene=centre_scene(5, seed=3)) as env:
+            decider = ServerDecider(client, primitives=("grasp",), spec=TINY_SPEC)
+            config = LoopConfig(cameras=("overhead",), max_actions=5)
+            loop = PickLoop(
+                env.cell, decider, config, judge=SimJudge(env), on_cycle=stop_server_after_first_cycle
+            )
+            result = loop.run()
+            holding = env.cell.gripper.state().object_detected
+    finally:
+        client.close()
+    assert result.stop_reason is StopReason.SERVER_UNAVAILABLE
+    assert "after 3 attempt(s)" in result.stop_detail
+    first, last = result.timeline.cycles
+    assert first.acted
+    assert last.outcome is Outcome.FAULT and [p.name for p in last.phases][-1] == "inference"
+    assert not holding  # it stopped between motions, with the jaws empty
+    report = json.loads(write_report(build_report(result), tmp_path / "report.json").read_text())
+    assert report["stop_reason"] == "server_unavailable"
+    assert report["counts"]["actions"] == 1

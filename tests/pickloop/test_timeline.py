@@ -1,0 +1,165 @@
+"""The timeline's serial, pipelined and bound totals; the view test; the motion timer; the action check."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterator
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from adqn.actions import Primitive, make_action
+from adqn.perception.grid import HeightmapSpec
+from adqn.pickloop import LoopConfig, check_action
+from adqn.pickloop.timeline import (
+    CycleRecord,
+    MotionTimer,
+    Outcome,
+    PhaseKind,
+    PhaseRecord,
+    Timeline,
+    ViewGuard,
+)
+from hardware.config import CellConfig, MotionLimits, Workspace
+from hardware.pybullet.cell import SimCell, build_sim_cell
+
+C, K, M, G = PhaseKind.CAPTURE, PhaseKind.COMPUTE, PhaseKind.MOTION, PhaseKind.GRIPPER
+
+
+def observe(inference: float = 0.2) -> list[PhaseRecord]:
+    return [
+        PhaseRecord("capture", C, 0.1),
+        PhaseRecord("perception", K, 0.5),
+        PhaseRecord("inference", K, inference),
+        PhaseRecord("check", K, 0.05),
+    ]
+
+
+def pick(carry_clear_from: float | None) -> list[PhaseRecord]:
+    clear = carry_clear_from is not None
+    return [
+        PhaseRecord("approach", M, 1.0, bound=0.8),
+        PhaseRecord("close", G, 0.5, bound=0.5),
+        PhaseRecord("lift", M, 0.7, bound=0.6),
+        PhaseRecord("verify", PhaseKind.VERIFY, 0.01),
+        PhaseRecord("carry", M, 1.0, bound=0.9, clear_from=carry_clear_from),
+        PhaseRecord("release", G, 0.2, bound=0.2, clear_from=0.0 if clear else None),
+    ]
+
+
+def timeline_of(*phase_lists: list[PhaseRecord]) -> Timeline:
+    timeline = Timeline()
+    for i, phases in enumerate(phase_lists):
+        timeline.add(CycleRecord(index=i, phases=phases, outcome=Outcome.PICKED))
+    return timeline
+
+
+def test_compute_hides_behind_the_motion_after_the_arm_left_the_view() -> None:
+    # Cycle 1's 0.85 s of capture and compute overlap the last 0.6 s of the carry and the 0.2 s release.
+    timeline = timeline_of(observe() + pick(0.4), observe() + pick(0.4))
+    assert timeline.hidden_per_cycle() == pytest.approx([0.0, 0.8])
+    totals = timeline.totals()
+    serial = 2 * (0.85 + 3.41)
+    assert totals.serial == pytest.approx(serial)
+    assert totals.pipelined == pytest.approx(serial - 0.8)
+    assert totals.bound == pytest.approx(2 * 3.0)
+
+
+def test_only_compute_shorter_than_the_window_disappears() -> None:
+    timeline = timeline_of(observe() + pick(0.0), observe(inference=0.05) + pick(0.0))
+    # The whole carry and release (1.2 s) are out of view; the 0.7 s of capture and compute all hide.
+    assert timeline.hidden_per_cycle() == pytest.approx([0.0, 0.7])
+
+
+def test_nothing_overlaps_when_the_arm_ends_in_view_or_the_camera_rides_on_it() -> None:
+    timeline = timeline_of(observe() + pick(None), observe() + pick(None))
+    assert timeline.hidden_per_cycle() == [0.0, 0.0]
+    assert timeline.totals().pipelined == pytest.approx(timeline.totals().serial)
+
+
+def test_a_re_observation_without_motion_before_it_hides_nothing() -> None:
+    timeline = timeline_of(observe() + pick(0.0), observe()[:2], observe()[:2])
+    timeline.cycles[1].outcome = timeline.cycles[2].outcome = Outcome.CLEAR
+    assert timeline.hidden_per_cycle() == pytest.approx([0.0, 0.6, 0.0])
+    assert timeline.actions == 1
+    assert timeline.count(Outcome.CLEAR) == 2
+
+
+def test_phase_totals_add_up_to_the_serial_time() -> None:
+    timeline = timeline_of(observe() + pick(0.4), observe() + pick(None))
+    totals = timeline.phase_totals()
+    assert sum(total for _, total, _ in totals.values()) == pytest.approx(timeline.serial_time)
+    assert totals["carry"] == (M, pytest.approx(2.0), 2)
+    assert list(totals)[:2] == ["capture", "perception"]
+
+
+@pytest.fixture(scope="module")
+def cell() -> Iterator[SimCell]:
+    with build_sim_cell(CellConfig()) as sim:
+        yield sim
+
+
+def test_the_rest_and_bin_postures_are_out_of_the_fixed_cameras_view(cell: SimCell) -> None:
+    guard = ViewGuard(cell, ("overhead", "oblique"))
+    assert not guard.on_arm
+    assert not guard.in_view(np.asarray(cell.config.rest_joints))
+    assert guard.in_view(np.asarray(cell.config.home_joints))  # the TCP hangs over the workspace
+    q_drop = cell.model.ik_top_down(
+        [0.30, 0.45, 0.26], math.radians(56.0), np.asarray(cell.config.home_joints)
+    )
+    assert not guard.in_view(q_drop)
+    assert ViewGuard(cell, ("wrist",)).in_view(np.asarray(cell.config.rest_joints))
+
+
+def test_the_timer_finds_where_a_move_leaves_the_view_and_retimes_it_at_full_speed(cell: SimCell) -> None:
+    slow = CellConfig(motion=MotionLimits(velocity_scale=0.5))
+    with build_sim_cell(slow) as slow_cell:
+        timer = MotionTimer(slow_cell, ViewGuard(slow_cell, ("overhead", "oblique")))
+        trajectory = slow_cell.planner.move_joints(slow.home_joints, slow.rest_joints)
+        record = timer.motion("retreat", trajectory)
+    full = cell.planner.move_joints(slow.home_joints, slow.rest_joints)
+    assert record.duration == pytest.approx(trajectory.duration)
+    assert record.bound == pytest.approx(full.duration, rel=1e-6)
+    assert record.bound < record.duration
+    assert record.clear_from is not None and 0.0 < record.clear_from < record.duration
+    back = timer.motion("approach", slow_cell.planner.move_joints(slow.rest_joints, slow.home_joints))
+    assert back.clear_from is None  # it ends over the workspace
+
+
+def test_the_check_passes_a_reachable_grasp_and_names_what_is_wrong_with_others(cell: SimCell) -> None:
+    spec = HeightmapSpec.from_workspace(cell.config.workspace)
+    q = np.asarray(cell.config.rest_joints)
+    good = make_action(Primitive.GRASP, row=112, col=112, rotation=3, surface_height=0.03, spec=spec)
+    assert check_action(cell, good, q_seed=q) is None
+    outside = replace(good, position=np.array([0.2, 0.0, 0.03]))
+    assert "outside the workspace" in str(check_action(cell, outside, q_seed=q))
+    low = replace(good, position=good.position - np.array([0.0, 0.0, 0.05]))
+    assert "below the table" in str(check_action(cell, low, q_seed=q))
+    push_out = make_action(Primitive.SHIFT, row=112, col=220, rotation=0, surface_height=0.0, spec=spec)
+    assert "push would end" in str(check_action(cell, push_out, q_seed=q))
+
+
+def test_the_check_refuses_a_target_the_arm_cannot_reach() -> None:
+    far = CellConfig(workspace=Workspace(x_min=0.36, x_max=1.30, y_min=-0.2, y_max=0.2))
+    with build_sim_cell(far) as sim:
+        spec = HeightmapSpec.from_workspace(far.workspace)
+        action = make_action(Primitive.GRASP, row=100, col=450, rotation=0, surface_height=0.03, spec=spec)
+        assert action.position[0] > 1.2
+        assert "no top-down pose" in str(check_action(sim, action, q_seed=np.asarray(far.home_joints)))
+
+
+@pytest.mark.parametrize(
+    ("field", "value", "message"),
+    [
+        ("cameras", (), "at least one camera"),
+        ("top_k", 0, "top_k"),
+        ("max_actions", 0, "max_actions"),
+        ("max_duration", -1.0, "max_duration"),
+        ("capture_time_per_frame", -0.1, "capture_time_per_frame"),
+        ("min_coverage", 1.5, "min_coverage"),
+    ],
+)
+def test_bad_loop_settings_are_refused(field: str, value: object, message: str) -> None:
+    with pytest.raises(ValueError, match=message):
+        LoopConfig(**{field: value})  # type: ignore[arg-type]
