@@ -1,0 +1,159 @@
+"""Calibrating on a cell: the robot moves, the camera looks, the solver runs (any backend).
+
+Wires :func:`calibration.session.capture_samples` to a :class:`hardware.cell.Cell`: moving to a flange
+pose is IK (pinocchio) + a ruckig joint move on the arm, the flange pose is the arm's measured one, and
+the image is the calibrated camera's colour frame. For simulation, :func:`place_sim_board` lays a
+textured ChArUco board on the table.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import NDArray
+
+from calibration import HandEyeMode
+from calibration.board import BoardSpec
+from calibration.poses import PoseGenerationConfig, generate_poses
+from calibration.result import HandEyeResult
+from calibration.session import CaptureReport, SolverSettings, calibrate, capture_samples, record_samples
+from hardware.cell import Cell
+from hardware.errors import UnreachablePoseError
+from hardware.transforms import Matrix4, invert, make_transform
+
+BOARD_PIXELS_PER_SQUARE = 120
+
+
+@dataclass(frozen=True)
+class CellCalibration:
+    """What a calibration run on a cell produced."""
+
+    result: HandEyeResult
+    capture: CaptureReport
+    poses: list[Matrix4]
+
+
+def place_sim_board(cell: Cell, board: BoardSpec, *, center_xy: tuple[float, float]) -> Matrix4:
+    """Lay the board face up on the simulated table, centred at ``center_xy``; returns T_base_board.
+
+    Raises:
+        TypeError: if the cell is not simulated.
+    """
+    from hardware.pybullet.plate import add_textured_plate
+
+    world = getattr(cell, "world", None)
+    if world is None:
+        raise TypeError("place_sim_board needs a simulated cell (hardware.pybullet)")
+    image = board.generate_image(pixels_per_square=BOARD_PIXELS_PER_SQUARE)
+    width, height = board.size
+    # Face up: board x along base x, board y along base -y, so board z (into the board) points down.
+    R = np.diag([1.0, -1.0, -1.0])
+    z = cell.config.table_height + 0.0005  # a hair above the table top so the face is never occluded
+    T_base_plate = make_transform(R, [center_xy[0], center_xy[1], z])
+    add_textured_plate(world.client, image.image, width=width, height=height, T_world_plate=T_base_plate)
+    # The board frame's origin is the top-left corner of the squares area, i.e. plate (-w/2, -h/2, 0).
+    return T_base_plate @ make_transform(translation=[-width / 2, -height / 2, 0.0])
+
+
+def run_on_cell(
+    cell: Cell,
+    *,
+    camera: str,
+    mode: HandEyeMode,
+    board: BoardSpec,
+    X_guess: Matrix4,
+    Y_guess: Matrix4,
+    poses: list[Matrix4] | None = None,
+    pose_config: PoseGenerationConfig | None = None,
+    settings: SolverSettings | None = None,
+    record_dir: Path | None = None,
+    output: Path | None = None,
+    camera_serial: str = "",
+    robot_serial: str = "",
+) -> CellCalibration:
+    """Move through calibration poses, capture, solve; write ``output`` only if the result passes.
+
+    Args:
+        cell: a connected cell.
+        camera: name of the camera to calibrate.
+        mode: eye_in_hand (camera on the flange) or eye_to_hand (fixed camera, board on the flange).
+        board: the target.
+        X_guess: nominal mount (T_flange_cam or T_base_cam) from CAD.
+        Y_guess: rough board pose (T_base_board, or T_flange_board for eye-to-hand).
+        poses: flange poses to visit; generated when None.
+        pose_config: settings of the pose generator.
+        settings: solver settings.
+        record_dir: also save the samples there for offline solving.
+        output: calibration file to write.
+        camera_serial: recorded in the file.
+        robot_serial: recorded in the file.
+    """
+    cam = cell.cameras[camera]
+    model = cell.model
+    T_flange_tcp = model.T_flange_tcp
+
+    def reachable(T_base_flange: Matrix4) -> bool:
+        return bool(model.is_reachable(T_base_flange @ T_flange_tcp, cell.arm.joint_positions()))
+
+    def move_to(T_base_flange: Matrix4) -> None:
+        q_now = cell.arm.joint_positions()
+        q_goal = model.ik(T_base_flange @ T_flange_tcp, q_now)
+        cell.arm.execute(cell.planner.move_joints(q_now, q_goal))
+        cell.clock.sleep(0.2)  # let the arm settle before the picture
+
+    def capture_image() -> NDArray[np.uint8]:
+        return cam.capture().color
+
+    if poses is None:
+        poses = generate_poses(
+            mode=mode,
+            board=board,
+            intrinsics=cam.intrinsics,
+            X_guess=X_guess,
+            Y_guess=Y_guess,
+            config=pose_config,
+            is_reachable=reachable,
+            extra_points_flange=[T_flange_tcp[:3, 3]],
+        )
+    capture = capture_samples(
+        poses,
+        move_to=move_to,
+        read_flange_pose=cell.arm.flange_pose,
+        capture_image=capture_image,
+        now=cell.clock.now,
+        is_reachable=reachable,
+        table_height=cell.config.table_height,
+        points_flange=np.array([[0.0, 0.0, 0.0], T_flange_tcp[:3, 3]]),
+    )
+    if record_dir is not None:
+        record_samples(
+            record_dir,
+            capture.samples,
+            intrinsics=cam.intrinsics,
+            camera_serial=camera_serial,
+            robot_serial=robot_serial,
+        )
+    result = calibrate(
+        capture.samples,
+        mode=mode,
+        board=board,
+        intrinsics=cam.intrinsics,
+        settings=settings,
+        camera_serial=camera_serial,
+        robot_serial=robot_serial,
+        camera_frame=camera,
+        output=output,
+    )
+    return CellCalibration(result=result, capture=capture, poses=poses)
+
+
+def transform_error(T_estimate: Matrix4, T_true: Matrix4) -> tuple[float, float]:
+    """(translation error in mm, rotation error in deg) between two transforms."""
+    delta = invert(T_true) @ T_estimate
+    angle = np.degrees(np.arccos(np.clip((np.trace(delta[:3, :3]) - 1) / 2, -1.0, 1.0)))
+    return float(np.linalg.norm(delta[:3, 3]) * 1000), float(angle)
+
+
+__all__ = ["CellCalibration", "UnreachablePoseError", "place_sim_board", "run_on_cell", "transform_error"]

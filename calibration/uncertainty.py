@@ -1,0 +1,162 @@
+"""How far the answer can be trusted: leave-one-out spread and a bootstrap confidence interval.
+
+Both re-run the refinement on subsets of the views through a ``refit`` callable (view indices -> X), so
+they measure the spread the real solver shows on this data, including the effect of any single bad view.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import numpy as np
+from numpy.typing import NDArray
+
+from calibration import CalibrationError
+from hardware.transforms import Matrix4, rotation_angle
+
+Refit = Callable[[Sequence[int]], Matrix4]
+"""Refine on the views with these indices (repeats allowed) and return the mount X."""
+
+
+class Deviation(NamedTuple):
+    """Difference between two transforms."""
+
+    translation_mm: float
+    rotation_deg: float
+
+
+def deviation(X: Matrix4, X_ref: Matrix4) -> Deviation:
+    """Translation (mm) and rotation (deg) difference between two transforms."""
+    return Deviation(
+        translation_mm=float(np.linalg.norm(X[:3, 3] - X_ref[:3, 3]) * 1000.0),
+        rotation_deg=float(np.degrees(rotation_angle(X[:3, :3], X_ref[:3, :3]))),
+    )
+
+
+@dataclass(frozen=True)
+class LeaveOneOut:
+    """Change of the mount when each view in turn is left out.
+
+    Attributes:
+        translation_mm: per-view translation change.
+        rotation_deg: per-view rotation change.
+        max_translation_mm: largest translation change.
+        max_rotation_deg: largest rotation change.
+        most_influential_view: index (among the used views) whose removal moves the answer most.
+    """
+
+    translation_mm: tuple[float, ...]
+    rotation_deg: tuple[float, ...]
+    max_translation_mm: float
+    max_rotation_deg: float
+    most_influential_view: int
+
+
+def leave_one_out(refit: Refit, n_views: int, X_hat: Matrix4) -> LeaveOneOut | None:
+    """Leave-one-out spread, or None with fewer than 4 views (3 must remain)."""
+    if n_views < 4:
+        return None
+    t_dev, r_dev = [], []
+    for left_out in range(n_views):
+        try:
+            X = refit([i for i in range(n_views) if i != left_out])
+        except CalibrationError:
+            # Without this view the rest cannot determine the mount: it is indispensable, not an outlier.
+            t_dev.append(float("inf"))
+            r_dev.append(float("inf"))
+            continue
+        change = deviation(X, X_hat)
+        t_dev.append(change.translation_mm)
+        r_dev.append(change.rotation_deg)
+    t_arr, r_arr = np.asarray(t_dev), np.asarray(r_dev)
+    if np.isinf(t_arr).any():
+        worst = int(np.flatnonzero(np.isinf(t_arr))[0])
+    else:
+        worst = int(np.argmax(t_arr / max(t_arr.max(), 1e-12) + r_arr / max(r_arr.max(), 1e-12)))
+    return LeaveOneOut(
+        translation_mm=tuple(t_dev),
+        rotation_deg=tuple(r_dev),
+        max_translation_mm=max(t_dev),
+        max_rotation_deg=max(r_dev),
+        most_influential_view=worst,
+    )
+
+
+@dataclass(frozen=True)
+class BootstrapInterval:
+    """Bootstrap confidence interval of the mount (resampling views with replacement).
+
+    Attributes:
+        level: confidence level, e.g. 0.95.
+        resamples: resamples that produced a solution.
+        failed: resamples whose views could not determine the mount.
+        translation_mm: the ``level`` quantile of the translation deviation from the estimate (a radius).
+        rotation_deg: the ``level`` quantile of the rotation deviation.
+        translation_lower_mm: per-axis lower bound of the translation (mm, in the mount's parent frame).
+        translation_upper_mm: per-axis upper bound.
+    """
+
+    level: float
+    resamples: int
+    failed: int
+    translation_mm: float
+    rotation_deg: float
+    translation_lower_mm: tuple[float, float, float]
+    translation_upper_mm: tuple[float, float, float]
+
+
+def bootstrap(
+    refit: Refit,
+    n_views: int,
+    X_hat: Matrix4,
+    *,
+    resamples: int,
+    level: float = 0.95,
+    seed: int = 0,
+) -> BootstrapInterval | None:
+    """Percentile bootstrap over views; None if ``resamples`` is 0 or every resample failed.
+
+    Resamples with fewer than half the views distinct are redrawn: they describe a smaller experiment
+    than the one that was run.
+    """
+    if resamples <= 0:
+        return None
+    if not 0.5 < level < 1.0:
+        raise ValueError(f"confidence level must be in (0.5, 1), got {level}")
+    rng = np.random.default_rng(seed)
+    translations: list[NDArray[np.float64]] = []
+    t_dev: list[float] = []
+    r_dev: list[float] = []
+    failed = 0
+    min_distinct = max(3, (n_views + 1) // 2)
+    for _ in range(50 * resamples):
+        if len(t_dev) + failed >= resamples:
+            break
+        picks = rng.integers(0, n_views, n_views)
+        if np.unique(picks).size < min_distinct:
+            continue
+        try:
+            X = refit(picks.tolist())
+        except CalibrationError:
+            failed += 1
+            continue
+        change = deviation(X, X_hat)
+        translations.append(X[:3, 3] * 1000.0)
+        t_dev.append(change.translation_mm)
+        r_dev.append(change.rotation_deg)
+    if not t_dev:
+        return None
+    t = np.asarray(translations)
+    tail = (1.0 - level) / 2.0
+    lower, upper = np.quantile(t, tail, axis=0), np.quantile(t, 1.0 - tail, axis=0)
+    return BootstrapInterval(
+        level=level,
+        resamples=len(t_dev),
+        failed=failed,
+        translation_mm=float(np.quantile(t_dev, level)),
+        rotation_deg=float(np.quantile(r_dev, level)),
+        translation_lower_mm=(float(lower[0]), float(lower[1]), float(lower[2])),
+        translation_upper_mm=(float(upper[0]), float(upper[1]), float(upper[2])),
+    )
