@@ -50,6 +50,7 @@ from calibration.result import (
 from calibration.solvers import best_closed_form, check_motion_diversity
 from calibration.uncertainty import bootstrap, leave_one_out
 from hardware.config import StrictModel
+from hardware.errors import SafetyViolation, UnreachablePoseError
 from hardware.transforms import Matrix4, matrix_to_pose, rigidity_error
 from hardware.types import CameraIntrinsics
 
@@ -480,7 +481,8 @@ def capture_samples(
 
     Args:
         poses: target flange poses T_base_flange (generated or from a poses file).
-        move_to: moves the arm to a flange pose and returns once it is at rest.
+        move_to: moves the arm to a flange pose and returns once it is at rest; a SafetyViolation or
+            UnreachablePoseError it raises before moving skips that pose (reported in ``skipped``).
         read_flange_pose: the robot's measured T_base_flange.
         capture_image: one colour image (H x W x 3 RGB uint8).
         now: the cell clock (s).
@@ -502,7 +504,12 @@ def capture_samples(
         if problem is not None:
             skipped.append(RejectedView(index=index, stamp=now(), reason=problem))
             continue
-        move_to(target)
+        try:
+            move_to(target)
+        except (SafetyViolation, UnreachablePoseError) as err:
+            # Refused before anything moved (the safety layer checks a whole trajectory first).
+            skipped.append(RejectedView(index=index, stamp=now(), reason=f"motion refused: {err}"))
+            continue
         # Read the pose the robot reports at rest, not the target: the solve needs what was really there.
         T_measured = read_flange_pose()
         samples.append(CalibrationSample(image=capture_image(), T_base_flange=T_measured, stamp=now()))

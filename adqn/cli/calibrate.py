@@ -1,0 +1,226 @@
+"""`adqn calibrate`: hand-eye calibration of a camera on the robot (sim or real), offline solve, verify."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+from typing import Any
+
+from adqn.cli.main import UserError
+
+
+def register(subparsers: Any) -> None:
+    """Add the ``calibrate`` subcommand with its ``solve`` and ``verify`` actions."""
+    parser: argparse.ArgumentParser = subparsers.add_parser(
+        "calibrate",
+        help="hand-eye calibration of a camera on the Rizon 4",
+        description="Move the robot through diverse poses that keep a ChArUco board in view, capture, and "
+        "solve the hand-eye transform (every OpenCV closed form, then a joint refinement of the "
+        "reprojection error). The file is written only when the result passes its checks. In simulation a "
+        "textured board lies on the table and the wrist camera is mounted with a known error, so the "
+        "recovered mount can be checked against the truth.",
+    )
+    _cell_options(parser)
+    parser.add_argument("--out", type=Path, default=None, help="calibration file to write (.json or .yaml)")
+    parser.add_argument("--mode", choices=["eye_in_hand", "eye_to_hand"], default="eye_in_hand")
+    parser.add_argument("--poses", type=Path, default=None, help="poses file (default: generated)")
+    parser.add_argument("--n-poses", type=int, default=20, help="poses to generate")
+    parser.add_argument("--record", type=Path, default=None, help="also save the samples for `solve`")
+    parser.add_argument(
+        "--mount-error",
+        type=float,
+        nargs=2,
+        default=(4.0, 1.5),
+        metavar=("MM", "DEG"),
+        help="sim only: how far the simulated camera is mounted from its nominal pose",
+    )
+    parser.set_defaults(func=run)
+    actions = parser.add_subparsers(dest="calibrate_command", metavar="ACTION")
+
+    solve = actions.add_parser("solve", help="solve recorded samples", description="Solve a --record folder.")
+    solve.add_argument("samples", type=Path, help="folder written by --record")
+    solve.add_argument("--out", type=Path, default=None, help="calibration file to write")
+    solve.add_argument("--mode", choices=["eye_in_hand", "eye_to_hand"], default="eye_in_hand")
+    solve.set_defaults(func=run_solve)
+
+    verify = actions.add_parser(
+        "verify",
+        help="check a calibration against the table plane",
+        description="Fit the table plane in the base frame from one depth frame of the calibrated camera "
+        "(Open3D RANSAC) and report its offset and tilt against the cell's table height; with --samples, "
+        "also reproject the board corners into recorded captures.",
+    )
+    verify.add_argument("calibration", type=Path, help="calibration file")
+    _cell_options(verify)
+    verify.add_argument("--samples", type=Path, default=None, help="recorded samples to reproject into")
+    _mount_error_option(verify)
+    verify.set_defaults(func=run_verify)
+
+
+def _mount_error_option(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--mount-error",
+        type=float,
+        nargs=2,
+        default=(4.0, 1.5),
+        metavar=("MM", "DEG"),
+        help="sim only: how far the simulated camera sits from its nominal mount (direction from --seed)",
+    )
+
+
+def _cell_options(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--backend", choices=["sim", "real"], default="sim", help="which cell")
+    parser.add_argument("--cell", type=Path, default=None, help="cell YAML (required for --backend real)")
+    parser.add_argument("--camera", default="wrist", help="camera to calibrate (a name in the cell config)")
+    parser.add_argument("--seed", type=int, default=0, help="sim only: noise seed")
+
+
+def run(args: argparse.Namespace) -> int:
+    """Calibrate on the chosen cell."""
+    from calibration.board import BoardSpec
+    from calibration.cell_run import place_sim_board, run_on_cell, transform_error
+    from calibration.poses import PoseGenerationConfig, load_poses
+    from hardware.transforms import make_transform
+
+    if args.backend == "sim" and args.mode != "eye_in_hand":
+        raise UserError(
+            "the simulated cell calibrates the wrist camera (eye_in_hand); use --mode eye_in_hand"
+        )
+    board = BoardSpec()
+    config, cell, true_mount = _build(args, perturb=args.backend == "sim")
+    X_guess = _nominal(args).camera(args.camera).T_mount_cam
+    workspace = config.workspace
+    center = (float(workspace.center[0]), float(workspace.center[1]))
+    try:
+        cell.connect()
+        if args.backend == "sim":
+            Y_guess = place_sim_board(cell, board, center_xy=center)
+        else:
+            # A rough guess is enough: the board lies face up near the workspace centre.
+            width, height = board.size
+            Y_guess = make_transform(
+                [[1, 0, 0], [0, -1, 0], [0, 0, -1]], [center[0] - width / 2, center[1] + height / 2, 0.0]
+            )
+        calibration = run_on_cell(
+            cell,
+            camera=args.camera,
+            mode=args.mode,
+            board=board,
+            X_guess=X_guess,
+            Y_guess=Y_guess,
+            poses=load_poses(args.poses) if args.poses else None,
+            pose_config=PoseGenerationConfig(n_poses=args.n_poses, seed=args.seed),
+            record_dir=args.record,
+            output=args.out,
+        )
+    finally:
+        cell.disconnect()
+    result = calibration.result
+    summary: dict[str, Any] = {
+        "mode": result.mode,
+        "method": result.method,
+        "views_used": len(result.views),
+        "views_rejected": len(result.rejected),
+        "rms_px": round(result.rms_px, 3),
+        "sigma_translation_mm": [round(v, 3) for v in result.sigma_translation_mm],
+        "sigma_rotation_deg": [round(v, 4) for v in result.sigma_rotation_deg],
+        "failures": list(result.failures),
+        "written": str(args.out) if args.out and not result.failures else None,
+    }
+    if true_mount is not None:
+        mm, deg = transform_error(result.T, true_mount)
+        nominal_mm, nominal_deg = transform_error(X_guess, true_mount)
+        summary["error_vs_true_mount"] = {"mm": round(mm, 3), "deg": round(deg, 4)}
+        summary["nominal_mount_error"] = {"mm": round(nominal_mm, 3), "deg": round(nominal_deg, 4)}
+    print(json.dumps(summary, indent=2))
+    return 0 if not result.failures else 1
+
+
+def run_solve(args: argparse.Namespace) -> int:
+    """Solve a recorded folder offline."""
+    from calibration.board import BoardSpec
+    from calibration.session import calibrate_recording
+
+    result = calibrate_recording(args.samples, mode=args.mode, board=BoardSpec(), output=args.out)
+    print(json.dumps({"method": result.method, "rms_px": result.rms_px, "failures": list(result.failures)}))
+    return 0 if not result.failures else 1
+
+
+def run_verify(args: argparse.Namespace) -> int:
+    """Table plane (and optional board reprojection) with a calibration file."""
+    from calibration.result import HandEyeResult
+    from calibration.session import load_samples
+    from calibration.verify import fit_table_plane, reproject_board
+    from hardware.primitives import move_to_observation
+
+    result = HandEyeResult.load(args.calibration)
+    # In simulation the camera carries the same mounting error (same --mount-error and --seed) as when
+    # it was calibrated, so the check sees what the calibration should have found.
+    config, cell, _ = _build(args, perturb=args.backend == "sim")
+    try:
+        cell.connect()
+        if config.camera(args.camera).mount == "flange":
+            move_to_observation(cell)
+        frame = cell.cameras[args.camera].capture()
+        T_base_cam = result.T_base_cam(cell.arm.flange_pose() if result.mode == "eye_in_hand" else None)
+    finally:
+        cell.disconnect()
+    plane = fit_table_plane(frame, expected_height=config.table_height, T_base_cam=T_base_cam)
+    report: dict[str, Any] = {
+        "table_offset_mm": round(plane.offset_m * 1000, 2),
+        "table_tilt_deg": round(plane.tilt_deg, 3),
+        "plane_rms_mm": round(plane.rms_m * 1000, 2),
+        "passed": plane.passed(),
+    }
+    if args.samples is not None:
+        reprojection = reproject_board(result, load_samples(args.samples).samples)
+        report["board_reprojection_rms_px"] = round(reprojection.rms_px, 3)
+    print(json.dumps(report, indent=2))
+    return 0 if plane.passed() else 1
+
+
+def _nominal(args: argparse.Namespace) -> Any:
+    from hardware.config import CellConfig
+    from hardware.real_config import load_cell_config
+
+    if args.backend == "real":
+        if args.cell is None:
+            raise UserError("--backend real needs --cell cell.yaml")
+        return load_cell_config(args.cell)
+    return load_cell_config(args.cell) if args.cell else CellConfig()
+
+
+def _build(args: argparse.Namespace, *, perturb: bool) -> tuple[Any, Any, Any]:
+    """(config, cell, true mount or None). In simulation the camera may be mounted off its nominal pose."""
+    import numpy as np
+
+    from hardware.factory import build_cell
+    from hardware.transforms import make_transform, matrix_to_pose
+
+    config = _nominal(args)
+    try:
+        mount = config.camera(args.camera)
+    except KeyError as err:
+        raise UserError(str(err)) from err
+    true_mount = None
+    if perturb:
+        mm, deg = args.mount_error
+        rng = np.random.default_rng(args.seed)
+        axis = rng.normal(size=3)
+        axis /= np.linalg.norm(axis)
+        offset = rng.normal(size=3)
+        offset *= mm / 1000 / np.linalg.norm(offset)
+        angle = np.radians(deg)
+        K = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
+        R = np.eye(3) + np.sin(angle) * K + (1 - np.cos(angle)) * K @ K
+        true_mount = mount.T_mount_cam @ make_transform(R, offset)
+        position, quat = matrix_to_pose(true_mount)
+        moved = mount.model_copy(
+            update={"position": tuple(position), "quat_xyzw": tuple(quat), "noise": True}
+        )
+        config = config.model_copy(
+            update={"cameras": [moved if c.name == mount.name else c for c in config.cameras]}
+        )
+    cell = build_cell(args.backend, config, require_calibration=False, seed=args.seed)
+    return config, cell, true_mount
