@@ -39,7 +39,7 @@ def colorize(
         scaled[finite] = np.clip((v[finite] - lo) / (hi - lo) * 255, 0, 255).astype(np.uint8)
     rgb = cv2.cvtColor(cv2.applyColorMap(scaled, cv2.COLORMAP_TURBO), cv2.COLOR_BGR2RGB)
     rgb[~finite] = 0
-    return rgb
+    return np.asarray(rgb, dtype=np.uint8)
 
 
 def depth_image(depth: NDArray[np.float32]) -> NDArray[np.uint8]:
@@ -54,7 +54,7 @@ def heightmap_image(heightmaps: Heightmaps, *, scale: int = 2) -> NDArray[np.uin
     color[~heightmaps.valid] = 0
     depth = colorize(np.where(heightmaps.valid, heightmaps.depth, np.nan), lo=0.0, hi=0.15)
     pair = np.concatenate([color, np.full((color.shape[0], 4, 3), 255, np.uint8), depth], axis=1)
-    return cv2.resize(pair, None, fx=scale, fy=scale, interpolation=cv2.INTER_NEAREST)
+    return np.asarray(cv2.resize(pair, None, fx=scale, fy=scale, interpolation=cv2.INTER_NEAREST), np.uint8)
 
 
 def draw_actions(

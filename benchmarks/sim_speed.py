@@ -66,13 +66,14 @@ def main() -> None:
         f"| physics steps/s, arm + 10 objects | {loaded_rate:.0f} | {empty_rate:.0f} (arm only) | "
         f"{loaded_rate / empty_rate:.2f} |"
     )
+    noisy_s, clean_s = statistics.median(noisy), statistics.median(clean)
     print(
-        f"| overhead D435 capture 640x480 with noise (s) | {statistics.median(noisy):.3f} | "
-        f"{statistics.median(clean):.3f} (noiseless render) | {statistics.median(noisy) / statistics.median(clean):.2f} |"
+        f"| overhead D435 capture 640x480 with noise (s) | {noisy_s:.3f} | {clean_s:.3f} (noiseless render) "
+        f"| {noisy_s / clean_s:.2f} |"
     )
     print(
-        f"| settle 10 objects, {sim_seconds:.0f} simulated s (wall s) | {settle:.3f} | {sim_seconds:.1f} (real time) | "
-        f"{sim_seconds / settle:.1f}x faster than real time |"
+        f"| settle 10 objects, {sim_seconds:.0f} simulated s (wall s) | {settle:.3f} | "
+        f"{sim_seconds:.1f} (real time) | {sim_seconds / settle:.1f}x faster than real time |"
     )
 
 

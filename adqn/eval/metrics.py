@@ -40,6 +40,7 @@ class RunRecord:
     actions: list[ActionRecord] = field(default_factory=list)
     objects_lost: int = 0  # pushed out of the workspace or dropped outside the bin
     seed: int = 0
+    run: int = 0  # index of the run within its case: run k of every case makes up one pass
 
     @property
     def picks(self) -> int:
@@ -130,3 +131,19 @@ def compute_metrics(method: str, runs: Sequence[RunRecord]) -> MethodMetrics:
             float(np.mean([r.objects / len(r.actions) for r in completed])) if completed else 0.0
         ),
     )
+
+
+def picks_per_hour_by_run(runs: Sequence[RunRecord]) -> dict[int, float]:
+    """Successful picks per hour of each pass over the cases (all runs with the same run index).
+
+    The spread of these values is the "+-" of Table 2's efficiency row.
+    """
+    passes: dict[int, list[RunRecord]] = {}
+    for r in runs:
+        passes.setdefault(r.run, []).append(r)
+    rates = {}
+    for index, group in sorted(passes.items()):
+        actions = [a for r in group for a in r.actions]
+        seconds = sum(a.motion_time + a.inference_time for a in actions)
+        rates[index] = 3600.0 * sum(r.picks for r in group) / seconds if seconds > 0 else 0.0
+    return rates

@@ -32,14 +32,20 @@ from adqn.rl.reward import RewardModel, ShiftExpectation
 
 
 class StepOutcome(Protocol):
-    """What the environment reports after one primitive."""
+    """What the environment reports after one primitive (read-only)."""
 
-    success: bool
-    scene_changed: bool
-    dx: float | None
-    objects_left: int
-    objects_lost: int
-    sim_time: float
+    @property
+    def success(self) -> bool: ...
+    @property
+    def scene_changed(self) -> bool: ...
+    @property
+    def dx(self) -> float | None: ...
+    @property
+    def objects_left(self) -> int: ...
+    @property
+    def objects_lost(self) -> int: ...
+    @property
+    def sim_time(self) -> float: ...
 
 
 class TrainingEnv(Protocol):

@@ -33,7 +33,15 @@ def _actions(log: Path) -> list[int]:
 
 def test_training_survives_a_kill_and_resumes(tmp_path: Path) -> None:
     run = tmp_path / "run"
-    flags = ["train", "--out", str(run), "--max-actions", "30", "--no-progress", *_set_flags(tiny_overrides())]
+    flags = [
+        "train",
+        "--out",
+        str(run),
+        "--max-actions",
+        "30",
+        "--no-progress",
+        *_set_flags(tiny_overrides()),
+    ]
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
     proc = subprocess.Popen([sys.executable, "-m", "adqn.cli.main", *flags], env=env)
     log = run / "log.jsonl"

@@ -1,0 +1,153 @@
+"""`adqn eval`: the paper's test protocol and Table 2 for any trained model and the scripted baselines."""
+
+from __future__ import annotations
+
+import argparse
+import os
+import shlex
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+from adqn.cli.main import UserError
+
+SCRIPTED = ("random", "heuristic")
+
+
+def register(subparsers: Any) -> None:
+    """Add the ``eval`` subcommand."""
+    parser: argparse.ArgumentParser = subparsers.add_parser(
+        "eval",
+        help="benchmark models and baselines on the 30 test cases (Table 2)",
+        description="Run the paper's test protocol: every method on the 30 committed test cases (147 "
+        "unseen objects), 10 runs each, at most 2 x m actions per run, epsilon 0 and no learning. Writes "
+        "report.md (Table 2, VPG's metrics, per case), results.json, metrics.csv, per_case.csv, runs.jsonl, "
+        "methods.png and strip.png under --out.",
+    )
+    parser.add_argument(
+        "--method",
+        action="append",
+        default=[],
+        metavar="METHOD",
+        help="a scripted baseline (random, heuristic) or a trained one as NAME=PATH; repeatable",
+    )
+    parser.add_argument(
+        "--model",
+        action="append",
+        default=[],
+        metavar="[NAME=]PATH",
+        help="a model: an .onnx file (with its card), a checkpoint .pt or a run folder; repeatable",
+    )
+    parser.add_argument("--out", type=Path, required=True, help="folder for the report, e.g. runs/eval")
+    parser.add_argument("--runs", type=int, default=10, help="runs per case (default 10, as in the paper)")
+    parser.add_argument("--workers", type=int, default=2, help="processes running cases in parallel")
+    parser.add_argument(
+        "--quick", action="store_true", help="a fixed subset for fast checks: 4 cases x 1 run"
+    )
+    parser.add_argument("--cases", type=Path, default=None, help="case folder (default: the committed cases)")
+    parser.add_argument(
+        "--vpg-cases",
+        type=Path,
+        default=None,
+        metavar="DIR",
+        help="also run VPG's hard cases (test-10-obj-*.txt) from DIR, 3 x N actions per run, VPG's metrics",
+    )
+    parser.add_argument("--vpg-only", action="store_true", help="run only the VPG cases of --vpg-cases")
+    parser.add_argument("--seed", type=int, default=0, help="base seed of the runs")
+    parser.add_argument("--top-k", type=int, default=10, help="actions each agent ranks per step")
+    parser.add_argument("--strip-cases", type=int, default=3, help="cases per method shown in strip.png")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    parser.set_defaults(func=run)
+
+
+def parse_methods(methods: list[str], models: list[str]) -> list[Any]:
+    """``--method`` and ``--model`` values as MethodSpecs, in the order given (scripted ones first)."""
+    from adqn.eval.protocol import MethodSpec
+
+    specs = []
+    for value in methods:
+        if value in SCRIPTED:
+            specs.append(MethodSpec(name=value, kind=value))  # type: ignore[arg-type]
+        elif "=" in value:
+            models = [*models, value]
+        else:
+            raise UserError(f"--method {value!r}: use random, heuristic, or NAME=PATH for a trained model")
+    for value in models:
+        name, sep, path = value.partition("=")
+        if not sep:
+            path = name
+            name = Path(path).stem if Path(path).suffix else Path(path).name
+        if not name or not path:
+            raise UserError(f"--model {value!r}: expected PATH or NAME=PATH")
+        specs.append(MethodSpec(name=name, kind="model", model_path=Path(path)))
+    if not specs:
+        raise UserError("nothing to evaluate: give --method random/heuristic and/or --model [NAME=]PATH")
+    return specs
+
+
+def run(args: argparse.Namespace) -> int:
+    """Check the inputs, run the protocol, write the report."""
+    from adqn.agents import PredictorUnavailableError
+    from adqn.eval.cases import (
+        CASES_DIR,
+        QUICK_CASES,
+        QUICK_VPG_CASES,
+        check_workspace,
+        load_cases,
+        load_vpg_cases,
+    )
+    from adqn.eval.protocol import ProtocolConfig, evaluate, prepare_methods
+    from adqn.eval.report import summarize, table2_markdown, vpg_markdown, write_report
+    from hardware.config import CellConfig
+
+    if args.runs < 1 or args.workers < 1 or args.strip_cases < 0:
+        raise UserError("--runs and --workers must be at least 1, --strip-cases at least 0")
+    if args.vpg_only and args.vpg_cases is None:
+        raise UserError("--vpg-only needs --vpg-cases DIR")
+    methods = parse_methods(args.method, args.model)
+    # Every input is checked before the first run starts.
+    cases = []
+    if not args.vpg_only:
+        cases += load_cases(args.cases or CASES_DIR, names=QUICK_CASES if args.quick else None)
+    if args.vpg_cases is not None:
+        cases += load_vpg_cases(args.vpg_cases, names=QUICK_VPG_CASES if args.quick else None)
+    cell = CellConfig()
+    check_workspace(cases, cell.workspace, table_height=cell.table_height)
+    try:
+        methods = prepare_methods(methods, cases)
+    except PredictorUnavailableError as err:
+        raise UserError(str(err)) from err
+    config = ProtocolConfig(
+        runs=1 if args.quick else args.runs,
+        seed=args.seed,
+        top_k=args.top_k,
+        strip_cases=args.strip_cases,
+        threads=max(1, (os.cpu_count() or 1) // args.workers),
+    )
+    start = time.perf_counter()
+    outcomes = evaluate(
+        methods, cases, config, cell=cell, workers=args.workers, progress=not args.no_progress
+    )
+    wall = time.perf_counter() - start
+    info = {
+        "command_line": shlex.join(sys.argv),
+        "arguments": {k: str(v) for k, v in vars(args).items() if k != "func"},
+        "wall_time_s": wall,
+        "workers": args.workers,
+        "config": {**vars(config), "cameras": list(config.cameras)},
+        "methods": [{"name": m.name, "kind": m.kind, "model": str(m.model_path or "")} for m in methods],
+        "cases": [
+            {"name": c.name, "suite": c.suite, "objects": c.objects, "limit": c.action_limit} for c in cases
+        ],
+    }
+    files = write_report(outcomes, args.out, info=info)
+    results = summarize(outcomes)
+    paper = [r for r in results if r.suite == "paper"]
+    vpg = [r for r in results if r.suite == "vpg"]
+    if paper:
+        print(table2_markdown(paper))
+    if vpg:
+        print(vpg_markdown(vpg, published=True))
+    print(f"{len(outcomes)} runs in {wall:.0f} s; wrote {len(files)} files to {args.out}")
+    return 0

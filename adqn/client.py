@@ -1,0 +1,317 @@
+"""HTTP client of the grasp server, for cell controllers and the pick loop.
+
+Frames go out losslessly (colour PNG, depth .npy float32 metres) and ranked actions come back as
+:class:`adqn.actions.Action`, the same objects the in-process predictor returns.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import threading
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+from types import TracebackType
+from typing import Any
+
+import cv2
+import httpx
+import numpy as np
+
+from adqn.actions import Action, Primitive
+from adqn.perception.grid import HeightmapSpec
+from hardware.types import RGBDFrame
+
+
+class ServerUnavailableError(ConnectionError):
+    """The server could not be reached, or stayed overloaded, through every retry."""
+
+
+class GraspRequestError(ValueError):
+    """The server refused the request (4xx); ``detail`` says what to fix."""
+
+    def __init__(self, status: int, detail: str) -> None:
+        super().__init__(f"the grasp server answered {status}: {detail}")
+        self.status = status
+        self.detail = detail
+
+
+@dataclass(frozen=True)
+class GraspResponse:
+    """The server's answer, parsed back into project types.
+
+    Attributes:
+        model_id: name and short sha of the model that answered.
+        model_sha256: full sha256 of its ONNX file.
+        actions: ranked best first.
+        timings: seconds per stage (decode, heightmap, inference, ranking, total) on the server.
+        heightmap_spec: the grid the actions' pixels refer to.
+    """
+
+    model_id: str
+    model_sha256: str
+    actions: list[Action]
+    timings: dict[str, float]
+    heightmap_spec: HeightmapSpec
+
+
+class GraspClient:
+    """Talks to one grasp server; retries connection errors and 503 with exponential backoff."""
+
+    def __init__(
+        self,
+        base_url: str,
+        *,
+        api_key: str | None = None,
+        timeout: float = 30.0,
+        retries: int = 3,
+        backoff: float = 0.2,
+        max_backoff: float = 5.0,
+    ) -> None:
+        """Create a client.
+
+        Args:
+            base_url: e.g. ``http://127.0.0.1:8000``.
+            api_key: sent as X-API-Key when given.
+            timeout: seconds per attempt.
+            retries: further attempts after the first fails with a connection error or 503.
+            backoff: delay before the first retry; it doubles each time (a 503's Retry-After, if longer,
+                wins), capped at ``max_backoff``.
+            max_backoff: the longest delay between attempts.
+        """
+        if retries < 0 or backoff < 0 or timeout <= 0:
+            raise ValueError("retries and backoff must be >= 0 and timeout > 0")
+        headers = {"X-API-Key": api_key} if api_key else {}
+        self._http = httpx.Client(base_url=base_url, headers=headers, timeout=timeout)
+        self.retries = retries
+        self.backoff = backoff
+        self.max_backoff = max_backoff
+
+    def grasps(
+        self,
+        frames: Sequence[RGBDFrame],
+        *,
+        top_k: int = 10,
+        primitives: Sequence[str | Primitive] = ("shift", "grasp"),
+        min_score: float | None = None,
+    ) -> GraspResponse:
+        """Ranked actions for the scene seen by ``frames``.
+
+        Raises:
+            GraspRequestError: if the server refuses the input.
+            ServerUnavailableError: if every attempt failed to connect or got 503.
+        """
+        body = self._request(
+            "/v1/grasps", frames, top_k=top_k, primitives=primitives, min_score=min_score
+        ).json()
+        return GraspResponse(
+            model_id=body["model"]["id"],
+            model_sha256=body["model"]["sha256"],
+            actions=[action_from_json(a) for a in body["actions"]],
+            timings={k: float(v) for k, v in body["timings"].items()},
+            heightmap_spec=HeightmapSpec.model_validate(
+                {k: v for k, v in body["heightmap_spec"].items() if k not in ("rows", "cols")}
+            ),
+        )
+
+    def visualize(self, frames: Sequence[RGBDFrame], *, top_k: int = 10) -> bytes:
+        """PNG of the heightmaps, Q maps and top actions for ``frames``."""
+        return self._request(
+            "/v1/grasps/visualize", frames, top_k=top_k, primitives=("shift", "grasp")
+        ).content
+
+    def model_card(self) -> dict[str, Any]:
+        """The served model's card."""
+        return dict(self._send(lambda: self._http.get("/v1/model")).json())
+
+    def ready(self) -> bool:
+        """Whether the server answers /readyz with 200 (no retries)."""
+        try:
+            return self._http.get("/readyz").status_code == 200
+        except httpx.TransportError:
+            return False
+
+    def close(self) -> None:
+        """Close the connection pool."""
+        self._http.close()
+
+    def __enter__(self) -> GraspClient:
+        return self
+
+    def __exit__(
+        self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
+    ) -> None:
+        self.close()
+
+    def _request(
+        self,
+        path: str,
+        frames: Sequence[RGBDFrame],
+        *,
+        top_k: int,
+        primitives: Sequence[str | Primitive],
+        min_score: float | None = None,
+    ) -> httpx.Response:
+        files, meta = encode_frames(frames)
+        meta.update(top_k=top_k, primitives=[Primitive(p).value for p in primitives], min_score=min_score)
+        data = {"meta": json.dumps(meta)}
+        return self._send(lambda: self._http.post(path, files=files, data=data))
+
+    def _send(self, call: Any) -> httpx.Response:
+        problem = "no attempt made"
+        for attempt in range(self.retries + 1):
+            delay = min(self.backoff * 2**attempt, self.max_backoff)
+            try:
+                response: httpx.Response = call()
+            except httpx.TransportError as error:
+                problem = f"{type(error).__name__}: {error}"
+            else:
+                if response.status_code < 400:
+                    return response
+                if response.status_code != 503:
+                    raise GraspRequestError(response.status_code, _detail(response))
+                problem = f"503: {_detail(response)}"
+                retry_after = response.headers.get("Retry-After", "")
+                if retry_after.isdigit():
+                    delay = min(max(delay, float(retry_after)), self.max_backoff)
+            if attempt < self.retries:
+                time.sleep(delay)
+        raise ServerUnavailableError(
+            f"grasp server {self._http.base_url} unavailable after {self.retries + 1} attempt(s); "
+            f"last: {problem}"
+        )
+
+
+FilePart = tuple[str, tuple[str, bytes, str]]
+
+
+def encode_frames(frames: Sequence[RGBDFrame]) -> tuple[list[FilePart], dict[str, Any]]:
+    """Multipart file parts (colour PNG, depth .npy) and the ``meta`` views for a grasp request."""
+    if len(frames) == 0:
+        raise ValueError("a grasp request needs at least one RGB-D frame")
+    files: list[FilePart] = []
+    views = []
+    for i, frame in enumerate(frames):
+        ok, png = cv2.imencode(".png", cv2.cvtColor(frame.color, cv2.COLOR_RGB2BGR))
+        if not ok:
+            raise ValueError(f"could not encode the colour image of frame {i} as PNG")
+        depth = io.BytesIO()
+        np.save(depth, np.ascontiguousarray(frame.depth, dtype=np.float32), allow_pickle=False)
+        files.append(("color", (f"color_{i}.png", png.tobytes(), "image/png")))
+        files.append(("depth", (f"depth_{i}.npy", depth.getvalue(), "application/x-npy")))
+        k = frame.intrinsics
+        intrinsics = {"width": k.width, "height": k.height, "fx": k.fx, "fy": k.fy, "cx": k.cx, "cy": k.cy}
+        views.append({"intrinsics": intrinsics, "T_base_cam": frame.T_base_cam.tolist()})
+    return files, {"views": views}
+
+
+def action_from_json(data: dict[str, Any]) -> Action:
+    """An :class:`Action` from one entry of the response's ``actions``."""
+    row, col = data["pixel"]
+    push = data.get("push")
+    return Action(
+        primitive=Primitive(data["primitive"]),
+        score=float(data["score"]),
+        row=int(row),
+        col=int(col),
+        rotation=int(data["rotation"]),
+        yaw=float(data["yaw"]),
+        position=np.asarray(data["pose"]["position"], dtype=np.float64),
+        quat_xyzw=np.asarray(data["pose"]["quat_xyzw"], dtype=np.float64),
+        width=None if data.get("width") is None else float(data["width"]),
+        push=None if push is None else np.asarray(push, dtype=np.float64),
+    )
+
+
+def _detail(response: httpx.Response) -> str:
+    try:
+        return str(response.json().get("detail", response.text))
+    except ValueError:
+        return response.text[:500]
+
+
+@dataclass(frozen=True)
+class LoadReport:
+    """What a load test saw: answers by status code, transport errors and latencies of the 200s."""
+
+    statuses: dict[int, int]
+    errors: list[str]
+    latencies_s: list[float]
+    duration_s: float
+    clients: int
+
+    @property
+    def requests(self) -> int:
+        """Requests answered (any status) or failed."""
+        return sum(self.statuses.values()) + len(self.errors)
+
+    def percentile(self, q: float) -> float:
+        """Latency percentile (seconds) of the successful requests; NaN when none succeeded."""
+        return float(np.percentile(self.latencies_s, q)) if self.latencies_s else float("nan")
+
+    @property
+    def throughput(self) -> float:
+        """Successful requests per second."""
+        return len(self.latencies_s) / self.duration_s
+
+    def summary(self) -> str:
+        """One line for logs and benchmark output."""
+        return (
+            f"{self.clients} clients, {self.duration_s:.1f} s: {self.requests} requests, "
+            f"statuses {self.statuses}, "
+            f"{len(self.errors)} errors; p50 {self.percentile(50) * 1e3:.1f} ms, "
+            f"p99 {self.percentile(99) * 1e3:.1f} ms, {self.throughput:.1f} req/s"
+        )
+
+
+def measure_load(
+    base_url: str,
+    frames: Sequence[RGBDFrame],
+    *,
+    clients: int = 8,
+    duration_s: float = 20.0,
+    api_key: str | None = None,
+    top_k: int = 10,
+) -> LoadReport:
+    """Hit /v1/grasps from ``clients`` threads for ``duration_s`` seconds, with no retries.
+
+    A client that gets 503 waits the Retry-After delay (at least 10 ms) before its next request.
+    """
+    files, meta = encode_frames(frames)
+    meta.update(top_k=top_k)
+    data = {"meta": json.dumps(meta)}
+    headers = {"X-API-Key": api_key} if api_key else {}
+    lock = threading.Lock()
+    statuses: dict[int, int] = {}
+    errors: list[str] = []
+    latencies: list[float] = []
+    start = time.perf_counter()
+    deadline = start + duration_s
+
+    def worker() -> None:
+        with httpx.Client(base_url=base_url, headers=headers, timeout=60.0) as http:
+            while time.perf_counter() < deadline:
+                sent = time.perf_counter()
+                try:
+                    response = http.post("/v1/grasps", files=files, data=data)
+                except httpx.TransportError as error:
+                    with lock:
+                        errors.append(f"{type(error).__name__}: {error}")
+                    continue
+                elapsed = time.perf_counter() - sent
+                with lock:
+                    statuses[response.status_code] = statuses.get(response.status_code, 0) + 1
+                    if response.status_code == 200:
+                        latencies.append(elapsed)
+                if response.status_code == 503:
+                    retry_after = response.headers.get("Retry-After", "0")
+                    time.sleep(max(float(retry_after) if retry_after.isdigit() else 0.0, 0.01))
+
+    threads = [threading.Thread(target=worker, daemon=True) for _ in range(clients)]
+    for thread in threads:
+        thread.start()
+    for thread in threads:
+        thread.join()
+    elapsed = time.perf_counter() - start
+    return LoadReport(dict(sorted(statuses.items())), errors, latencies, elapsed, clients)

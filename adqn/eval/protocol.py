@@ -1,0 +1,389 @@
+"""The paper's test protocol (section 4.3): every method, every case, several seeded runs.
+
+A run loads a case into a fresh simulated cell (its own camera-noise seed), then lets the agent act
+greedily (epsilon 0, no learning) until every object is picked or the action limit (2 x m; 3 x N for
+VPG's cases) is reached. Every action counts: failed grasps, shifts that moved nothing, actions the arm
+could not reach, and objects pushed out of the workspace or dropped on the way to the bin. Runs are
+independent tasks spread over worker processes, each with its own PyBullet client.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Literal
+
+import cv2
+import numpy as np
+import pybullet as p
+from numpy.typing import NDArray
+from tqdm import tqdm
+
+from adqn.actions import Action
+from adqn.agents import (
+    Agent,
+    HeightmapPredictor,
+    HeuristicAgent,
+    RandomAgent,
+    describe_model,
+    load_predictor,
+    make_model_agent,
+)
+from adqn.eval.cases import EvalCase, Suite, check_heightmap_spec
+from adqn.eval.metrics import ActionRecord, RunRecord
+from adqn.perception.grid import HeightmapSpec
+from adqn.perception.heightmap import Heightmaps
+from adqn.sim.env import SimEnv, StepResult
+from adqn.viz import draw_actions, heightmap_image
+from hardware.config import CellConfig
+
+SCRIPTED = ("random", "heuristic")
+EndReason = Literal["cleared", "workspace-empty", "action-limit", "stalled", "no-action", "sim-error"]
+
+
+@dataclass(frozen=True)
+class MethodSpec:
+    """A method to evaluate: a scripted agent, or a trained model file (ONNX or checkpoint)."""
+
+    name: str
+    kind: Literal["random", "heuristic", "model"]
+    model_path: Path | None = None
+    trained_method: str = "adqn"  # for models: adqn, vpg, grasp-only or dqn (from the card/checkpoint)
+    spec: HeightmapSpec | None = None  # for models: the grid they were trained on
+
+
+@dataclass(frozen=True)
+class ProtocolConfig:
+    """How the benchmark runs.
+
+    Attributes:
+        runs: runs per case (the paper: 10).
+        seed: base seed; run k of case i uses ``seed + 1000 i + k`` for the camera noise and the agent.
+        top_k: actions the agent ranks per step (the best one is executed).
+        cameras: which of the cell's cameras observe.
+        vpg_failure_streak: VPG's cases stop a run after more failed/no-change actions in a row.
+        strip_cases: the first run of this many cases per method keeps pictures for the image strip.
+        strip_steps: pictures kept per such run.
+        threads: inference threads per worker (None: the runtime's default).
+    """
+
+    runs: int = 10
+    seed: int = 0
+    top_k: int = 10
+    cameras: tuple[str, ...] = ("overhead", "oblique")
+    vpg_failure_streak: int = 10
+    strip_cases: int = 3
+    strip_steps: int = 6
+    threads: int | None = None
+
+    def __post_init__(self) -> None:
+        if self.runs < 1:
+            raise ValueError(f"runs must be at least 1, got {self.runs}")
+        if self.top_k < 1:
+            raise ValueError(f"top_k must be at least 1, got {self.top_k}")
+
+
+@dataclass(frozen=True)
+class StepLog:
+    """One executed action of a run, for the per-run log."""
+
+    primitive: str
+    success: bool
+    pixel: tuple[int, int]
+    rotation: int
+    score: float
+    sim_time: float
+    inference_time: float
+    objects_left: int
+    objects_lost: int
+    error: str | None
+
+
+@dataclass
+class RunOutcome:
+    """Everything one run produced."""
+
+    method: str
+    suite: Suite
+    case_index: int
+    record: RunRecord
+    end: EndReason
+    steps: list[StepLog] = field(default_factory=list)
+    frames: list[NDArray[np.uint8]] = field(default_factory=list)
+    error: str | None = None  # why the simulator gave up, when ``end`` is "sim-error"
+
+    def to_dict(self) -> dict[str, object]:
+        """Plain-JSON form of the run (pictures left out)."""
+        r = self.record
+        return {
+            "method": self.method,
+            "suite": self.suite,
+            "case": r.case,
+            "run": r.run,
+            "seed": r.seed,
+            "objects": r.objects,
+            "picks": r.picks,
+            "actions": len(r.actions),
+            "objects_lost": r.objects_lost,
+            "end": self.end,
+            "error": self.error,
+            "steps": [vars(s) | {"pixel": list(s.pixel)} for s in self.steps],
+        }
+
+
+@dataclass(frozen=True)
+class RunTask:
+    """One run to execute in a worker."""
+
+    method: MethodSpec
+    case: EvalCase
+    case_index: int
+    run: int
+    seed: int
+    keep_frames: bool
+    config: ProtocolConfig
+    cell: CellConfig
+
+
+def run_seed(base: int, case_index: int, run: int) -> int:
+    """Seed of run ``run`` of case ``case_index``: every method sees the same noise in the same run."""
+    return base + 1000 * case_index + run
+
+
+def prepare_methods(methods: Sequence[MethodSpec], cases: Sequence[EvalCase]) -> list[MethodSpec]:
+    """Check every method before any run starts and fill in what model files say about themselves.
+
+    Raises:
+        ValueError: for duplicate names, or a model whose grid does not cover the cases' workspace
+            (``CaseError``).
+        FileNotFoundError: for a missing model file or card.
+        PredictorUnavailableError: if a model is given but the predictor cannot be imported.
+    """
+    names = [m.name for m in methods]
+    duplicates = sorted({n for n in names if names.count(n) > 1})
+    if duplicates:
+        raise ValueError(f"method names must be unique; repeated: {duplicates} (name models as NAME=PATH)")
+    prepared = []
+    for method in methods:
+        if method.kind != "model":
+            prepared.append(method)
+            continue
+        if method.model_path is None:
+            raise ValueError(f"method {method.name!r} is a model but has no model path")
+        info = describe_model(method.model_path)
+        check_heightmap_spec(info.spec, cases, what=f"model {method.name} ({method.model_path})")
+        load_predictor(method.model_path)  # a broken file fails here, not in a worker mid-benchmark
+        prepared.append(replace(method, trained_method=info.method, spec=info.spec))
+    return prepared
+
+
+def make_tasks(
+    methods: Sequence[MethodSpec], cases: Sequence[EvalCase], config: ProtocolConfig, cell: CellConfig
+) -> list[RunTask]:
+    """Every (method, case, run) of the benchmark; case indices count within each suite."""
+    tasks = []
+    for method in methods:
+        shown = 0
+        for suite in dict.fromkeys(c.suite for c in cases):
+            for index, case in enumerate(c for c in cases if c.suite == suite):
+                keep = shown < config.strip_cases
+                shown += keep
+                for run in range(config.runs):
+                    seed = run_seed(config.seed, index, run)
+                    tasks.append(RunTask(method, case, index, run, seed, keep and run == 0, config, cell))
+    return tasks
+
+
+def evaluate(
+    methods: Sequence[MethodSpec],
+    cases: Sequence[EvalCase],
+    config: ProtocolConfig,
+    *,
+    cell: CellConfig | None = None,
+    workers: int = 2,
+    progress: bool = True,
+) -> list[RunOutcome]:
+    """Run the protocol; outcomes come back ordered by method, suite, case and run.
+
+    Args:
+        methods: prepared methods (see :func:`prepare_methods`).
+        cases: the cases of one or both suites.
+        config: runs, seeds, pictures.
+        cell: the simulated cell (the default cell if None).
+        workers: processes running cases in parallel; 1 runs everything in this process.
+        progress: show a progress bar.
+    """
+    if workers < 1:
+        raise ValueError(f"workers must be at least 1, got {workers}")
+    tasks = make_tasks(methods, cases, config, cell or CellConfig())
+    bar = tqdm(total=len(tasks), desc="eval runs", unit="run", disable=not progress)
+    outcomes = []
+    try:
+        for outcome in _execute_all(tasks, workers):
+            outcomes.append(outcome)
+            bar.set_postfix_str(f"{outcome.method} {outcome.record.case}", refresh=False)
+            bar.update()
+    finally:
+        bar.close()
+    order = {m.name: i for i, m in enumerate(methods)}
+    outcomes.sort(key=lambda o: (order[o.method], o.suite != "paper", o.case_index, o.record.run))
+    return outcomes
+
+
+def _execute_all(tasks: Sequence[RunTask], workers: int) -> Iterator[RunOutcome]:
+    if workers == 1 or len(tasks) <= 1:
+        yield from map(execute, tasks)
+        return
+    # "spawn": a PyBullet client must never be shared with a forked child. Inference threads per worker
+    # are set where each predictor is made (ProtocolConfig.threads).
+    context = multiprocessing.get_context("spawn")
+    with context.Pool(workers) as pool:
+        yield from pool.imap_unordered(execute, tasks)
+
+
+_PREDICTORS: dict[Path, HeightmapPredictor] = {}
+
+
+def make_agent(method: MethodSpec, *, seed: int, threads: int | None = None) -> Agent:
+    """The agent of a method for one run, seeded by the run; a model is loaded once per process."""
+    if method.kind == "random":
+        return RandomAgent(seed=seed)
+    if method.kind == "heuristic":
+        return HeuristicAgent()
+    if method.model_path is None:
+        raise ValueError(f"method {method.name!r} is a model but has no model path")
+    if method.model_path not in _PREDICTORS:
+        _PREDICTORS[method.model_path] = load_predictor(method.model_path, threads=threads)
+    return make_model_agent(
+        _PREDICTORS[method.model_path], name=method.name, trained_method=method.trained_method, seed=seed
+    )
+
+
+def execute(task: RunTask) -> RunOutcome:
+    """One run in a fresh simulated cell whose cameras draw noise from the run's seed."""
+    method = task.method
+    spec = method.spec or HeightmapSpec.from_workspace(task.cell.workspace)
+    env = SimEnv(
+        task.cell, spec, cameras=task.config.cameras, split="test", seed=task.seed, carry_to_bin=True
+    )
+    try:
+        agent = make_agent(method, seed=task.seed, threads=task.config.threads)
+        streak = task.config.vpg_failure_streak if task.case.suite == "vpg" else None
+        outcome = run_episode(
+            env,
+            agent,
+            task.case,
+            run=task.run,
+            seed=task.seed,
+            top_k=task.config.top_k,
+            failure_streak=streak,
+            frames=task.config.strip_steps if task.keep_frames else 0,
+        )
+    finally:
+        env.close()
+    outcome.method = method.name
+    outcome.case_index = task.case_index
+    return outcome
+
+
+def run_episode(
+    env: SimEnv,
+    agent: Agent,
+    case: EvalCase,
+    *,
+    run: int = 0,
+    seed: int = 0,
+    top_k: int = 10,
+    failure_streak: int | None = None,
+    frames: int = 0,
+) -> RunOutcome:
+    """One run of one case: act until the table is clear, the action limit is reached, or the agent stalls.
+
+    Args:
+        env: the simulated cell (any previous scene is cleared).
+        agent: the method; its best-ranked action is executed each step.
+        case: the case and its action limit.
+        run: run index (recorded).
+        seed: run seed (recorded).
+        top_k: actions the agent ranks per step.
+        failure_streak: stop once more than this many actions in a row failed (VPG's cases); None never.
+        frames: keep a picture of the first this-many steps (heightmaps with the chosen action).
+    """
+    env.reset(scene=case.scene)
+    # Objects that roll out of the workspace while the case settles are lost, not quietly dropped from m.
+    record = RunRecord(
+        case.name, case.objects, seed=seed, run=run, objects_lost=case.objects - env.objects_left
+    )
+    outcome = RunOutcome(agent.name, case.suite, 0, record, "action-limit")
+    streak = 0
+    while True:
+        if env.objects_left == 0:
+            outcome.end = "cleared" if record.picks >= case.objects else "workspace-empty"
+            break
+        if len(record.actions) >= case.action_limit:
+            outcome.end = "action-limit"
+            break
+        if failure_streak is not None and streak > failure_streak:
+            outcome.end = "stalled"
+            break
+        heightmaps = env.observe()
+        decision = agent.act(heightmaps, top_k=top_k)
+        if not decision.actions:
+            outcome.end = "no-action"
+            break
+        action = decision.actions[0]
+        started = env.cell.clock.now()
+        try:
+            result = env.step(action)
+        except (ValueError, p.error) as err:
+            # The simulated cell refused to go on (e.g. a trajectory that no longer starts where the arm
+            # is). The action counts as a failure and the run ends; the report counts such runs.
+            record.actions.append(
+                ActionRecord(
+                    action.primitive.value, False, env.cell.clock.now() - started, decision.inference_time
+                )
+            )
+            outcome.end, outcome.error = "sim-error", f"{type(err).__name__}: {err}"
+            break
+        record.actions.append(
+            ActionRecord(action.primitive.value, result.success, result.sim_time, decision.inference_time)
+        )
+        record.objects_lost += result.objects_lost
+        streak = 0 if result.success else streak + 1
+        outcome.steps.append(_step_log(action, result, decision.inference_time))
+        if len(outcome.frames) < frames:
+            outcome.frames.append(step_picture(heightmaps, action, result, step=len(record.actions)))
+    return outcome
+
+
+def _step_log(action: Action, result: StepResult, inference_time: float) -> StepLog:
+    return StepLog(
+        primitive=action.primitive.value,
+        success=result.success,
+        pixel=(int(action.row), int(action.col)),
+        rotation=int(action.rotation),
+        score=float(action.score),
+        sim_time=float(result.sim_time),
+        inference_time=float(inference_time),
+        objects_left=result.objects_left,
+        objects_lost=result.objects_lost,
+        error=result.error,
+    )
+
+
+def step_picture(
+    heightmaps: Heightmaps, action: Action, result: StepResult, *, step: int
+) -> NDArray[np.uint8]:
+    """The heightmaps seen before a step, the executed action drawn on them, and its outcome below."""
+    image = draw_actions(
+        heightmap_image(heightmaps, scale=1), [action], resolution=heightmaps.spec.resolution, label=False
+    )
+    verdict = "ok" if result.success else ("unreachable" if result.error else "failed")
+    if result.objects_lost:
+        verdict += f", {result.objects_lost} lost"
+    caption = np.full((18, image.shape[1], 3), 255, np.uint8)
+    text = f"{step}: {action.primitive.value} {verdict}"
+    cv2.putText(caption, text, (4, 13), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (0, 0, 0), 1, cv2.LINE_AA)
+    return np.concatenate([image, caption], axis=0)

@@ -1,0 +1,322 @@
+"""Benchmark reports: Table 2 of the paper, VPG's metrics, per-case breakdown, JSON, CSV and pictures.
+
+Everything is written under one folder: ``report.md`` (the tables), ``results.json`` (all numbers and how
+they were made), ``metrics.csv`` and ``per_case.csv``, ``runs.jsonl`` (every run and action),
+``methods.png`` (bar chart per suite) and ``strip.png`` (heightmaps of a few runs with the actions taken).
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+from collections import Counter
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+
+from adqn.eval.cases import Suite
+from adqn.eval.metrics import MethodMetrics, compute_metrics, picks_per_hour_by_run
+from adqn.eval.protocol import RunOutcome
+from adqn.viz import write_png
+
+# Table 2 of the paper, ADQN's column: actions, objects (of 147), success %, mean time s, picks/hour.
+PAPER_ADQN = {"actions": "5.39 k", "objects": "133", "success": "90.4", "time": "11.5", "hourly": "282 ± 3"}
+# VPG's published results on its 11 hard cases: completion, grasp success, action efficiency (%).
+VPG_PUBLISHED = (
+    ("grasping only (VPG paper)", 40.6, 51.7, 51.7),
+    ("push+grasp reactive (VPG paper)", 48.2, 59.0, 46.4),
+    ("VPG (VPG paper)", 82.7, 77.2, 60.1),
+)
+SUITE_TITLES = {"paper": "Test cases, paper protocol", "vpg": "VPG's hard cases"}
+
+
+@dataclass(frozen=True)
+class MethodResult:
+    """One method on one suite: Table 2's metrics and the spread of picks per hour over passes."""
+
+    suite: Suite
+    metrics: MethodMetrics
+    hourly_by_run: dict[int, float]
+    ends: dict[str, int]  # how the runs ended: cleared, action-limit, sim-error, ...
+
+    @property
+    def hourly_std(self) -> float:
+        """Standard deviation of picks per hour over the passes (0 for a single pass)."""
+        values = list(self.hourly_by_run.values())
+        return float(np.std(values, ddof=1)) if len(values) > 1 else 0.0
+
+    def to_dict(self) -> dict[str, object]:
+        """Plain-JSON form."""
+        return {
+            "suite": self.suite,
+            **self.metrics.to_dict(),
+            "picks_per_hour_std": self.hourly_std,
+            "picks_per_hour_by_run": self.hourly_by_run,
+            "ends": self.ends,
+        }
+
+
+@dataclass(frozen=True)
+class CaseRow:
+    """One method on one case, averaged over its runs."""
+
+    suite: Suite
+    method: str
+    case: str
+    objects: int
+    runs: int
+    picks: float
+    success_rate: float
+    actions: float
+    objects_lost: float
+    vpg_completion: float
+
+
+def summarize(outcomes: Sequence[RunOutcome]) -> list[MethodResult]:
+    """Metrics of every (suite, method) present, in the order the outcomes list them."""
+    groups: dict[tuple[Suite, str], list[RunOutcome]] = {}
+    for o in outcomes:
+        groups.setdefault((o.suite, o.method), []).append(o)
+    results = []
+    for (suite, method), group in groups.items():
+        records = [o.record for o in group]
+        ends: dict[str, int] = dict(Counter(str(o.end) for o in group))
+        results.append(
+            MethodResult(suite, compute_metrics(method, records), picks_per_hour_by_run(records), ends)
+        )
+    return results
+
+
+def per_case(outcomes: Sequence[RunOutcome]) -> list[CaseRow]:
+    """The per-case breakdown, in the order the outcomes list them."""
+    groups: dict[tuple[Suite, str, str], list[RunOutcome]] = {}
+    for o in outcomes:
+        groups.setdefault((o.suite, o.method, o.record.case), []).append(o)
+    rows = []
+    for (suite, method, case), group in groups.items():
+        records = [o.record for o in group]
+        m = records[0].objects
+        picks = float(np.mean([r.picks for r in records]))
+        rows.append(
+            CaseRow(
+                suite=suite,
+                method=method,
+                case=case,
+                objects=m,
+                runs=len(records),
+                picks=picks,
+                success_rate=picks / m,
+                actions=float(np.mean([len(r.actions) for r in records])),
+                objects_lost=float(np.mean([r.objects_lost for r in records])),
+                vpg_completion=float(np.mean([r.vpg_completed() for r in records])),
+            )
+        )
+    return rows
+
+
+def table2_markdown(results: Sequence[MethodResult], *, paper_column: bool = True) -> str:
+    """Table 2 of the paper for these methods (methods as columns), the paper's ADQN beside them."""
+    header = ["", *[r.metrics.method for r in results]] + (["ADQN (paper)"] if paper_column else [])
+    total = results[0].metrics.objects_total if results else 0
+    lines = [_row(header), _row(["---"] * len(header))]
+
+    def add(label: str, values: list[str], paper: str = "–") -> None:
+        lines.append(_row([label, *values] + ([paper] if paper_column else [])))
+
+    ms = [r.metrics for r in results]
+    add("Actions (all runs)", [_thousands(m.actions) for m in ms], PAPER_ADQN["actions"])
+    add(f"Objects (of {total}, mean per pass)", [f"{m.objects_picked_per_runset:.1f}" for m in ms], "133")
+    add("Success rate (%)", [f"{100 * m.success_rate:.1f}" for m in ms], PAPER_ADQN["success"])
+    add("Mean time (s)", [f"{m.mean_time_per_action:.2f}" for m in ms], PAPER_ADQN["time"])
+    add(
+        "Efficiency (per hour)",
+        [f"{m.picks_per_hour:.0f} ± {r.hourly_std:.0f}" for m, r in zip(ms, results, strict=True)],
+        PAPER_ADQN["hourly"],
+    )
+    add("Grasp efficiency (picks / actions, %)", [f"{100 * m.grasp_efficiency:.1f}" for m in ms])
+    add(
+        "Motion / inference time (s)", [f"{m.mean_motion_time:.2f} / {m.mean_inference_time:.3f}" for m in ms]
+    )
+    add("Objects lost (all runs)", [str(m.objects_lost) for m in ms])
+    add("Runs (cleared / ended by a simulator error)", [_runs(r) for r in results])
+    return "\n".join(lines) + "\n"
+
+
+def vpg_markdown(results: Sequence[MethodResult], *, published: bool) -> str:
+    """VPG's metrics (completion, grasp success, action efficiency), VPG's own results below if asked."""
+    lines = [
+        _row(["method", "completion %", "grasp success %", "action efficiency %", "objects lost", "runs"])
+    ]
+    lines.append(_row(["---"] * 6))
+    for r in results:
+        m = r.metrics
+        cells = [100 * m.vpg_completion, 100 * m.vpg_grasp_success, 100 * m.vpg_action_efficiency]
+        lines.append(_row([m.method, *[f"{v:.1f}" for v in cells], str(m.objects_lost), str(m.runs)]))
+    if published:
+        for name, *values in VPG_PUBLISHED:
+            lines.append(_row([name, *[f"{v:.1f}" for v in values], "–", "–"]))
+    return "\n".join(lines) + "\n"
+
+
+def per_case_markdown(rows: Sequence[CaseRow]) -> str:
+    """The per-case breakdown as a markdown table."""
+    lines = [
+        _row(
+            [
+                "suite",
+                "method",
+                "case",
+                "m",
+                "runs",
+                "picks",
+                "success %",
+                "actions",
+                "lost",
+                "VPG completed %",
+            ]
+        )
+    ]
+    lines.append(_row(["---"] * 10))
+    for c in rows:
+        cells = [c.suite, c.method, c.case, str(c.objects), str(c.runs), f"{c.picks:.1f}"]
+        cells += [f"{100 * c.success_rate:.0f}", f"{c.actions:.1f}", f"{c.objects_lost:.1f}"]
+        lines.append(_row([*cells, f"{100 * c.vpg_completion:.0f}"]))
+    return "\n".join(lines) + "\n"
+
+
+def _runs(result: MethodResult) -> str:
+    ends = result.ends
+    return f"{result.metrics.runs} ({ends.get('cleared', 0)} / {ends.get('sim-error', 0)})"
+
+
+def _row(cells: Sequence[str]) -> str:
+    return "| " + " | ".join(cells) + " |"
+
+
+def _thousands(n: int) -> str:
+    return f"{n / 1000:.2f} k" if n >= 1000 else str(n)
+
+
+def bar_chart(results: Sequence[MethodResult], path: Path, *, title: str) -> Path:
+    """Bars of success rate, grasp efficiency and VPG completion, and picks per hour, per method."""
+    import matplotlib
+
+    matplotlib.use("Agg")  # files only, no display
+    import matplotlib.pyplot as plt
+
+    names = [r.metrics.method for r in results]
+    x = np.arange(len(names))
+    fig, (left, right) = plt.subplots(1, 2, figsize=(4 + 1.6 * len(names), 4), constrained_layout=True)
+    shares = (
+        ("success rate", [r.metrics.success_rate for r in results]),
+        ("grasp efficiency", [r.metrics.grasp_efficiency for r in results]),
+        ("VPG completion", [r.metrics.vpg_completion for r in results]),
+    )
+    width = 0.8 / len(shares)
+    for i, (label, values) in enumerate(shares):
+        left.bar(x + (i - 1) * width, [100 * v for v in values], width, label=label)
+    left.set_xticks(x, names)
+    left.set_ylim(0, 120)  # headroom for the legend above 100 %
+    left.set_yticks(range(0, 101, 20))
+    left.set_ylabel("%")
+    left.legend(loc="upper center", ncol=3, fontsize="x-small")
+    right.bar(x, [r.metrics.picks_per_hour for r in results], 0.6, yerr=[r.hourly_std for r in results])
+    right.set_xticks(x, names)
+    right.set_ylabel("successful picks per hour")
+    fig.suptitle(title)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path
+
+
+def image_strip(outcomes: Sequence[RunOutcome], path: Path) -> Path | None:
+    """One row per run that kept pictures: its name, then the heightmaps of its first steps."""
+    rows = []
+    for o in outcomes:
+        if not o.frames:
+            continue
+        label = (
+            f"{o.method} | {o.record.case} | run {o.record.run} | picked {o.record.picks}/{o.record.objects}"
+        )
+        frames = np.concatenate(
+            [np.pad(f, ((0, 0), (0, 4), (0, 0)), constant_values=255) for f in o.frames], axis=1
+        )
+        band = np.full((22, frames.shape[1], 3), 255, np.uint8)
+        cv2.putText(band, label, (4, 16), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (0, 0, 0), 1, cv2.LINE_AA)
+        rows.append(np.concatenate([band, frames], axis=0))
+    if not rows:
+        return None
+    width = max(r.shape[1] for r in rows)
+    padded: list[NDArray[np.uint8]] = [
+        np.pad(r, ((0, 6), (0, width - r.shape[1]), (0, 0)), constant_values=255) for r in rows
+    ]
+    return write_png(path, np.concatenate(padded, axis=0))
+
+
+def write_report(outcomes: Sequence[RunOutcome], out: Path, *, info: dict[str, object]) -> list[Path]:
+    """Write every output of a benchmark run into ``out``; returns the files written.
+
+    Args:
+        outcomes: the runs, as :func:`adqn.eval.protocol.evaluate` returns them.
+        out: the output folder (created).
+        info: how the run was made (command, configuration, wall time), copied into results.json.
+    """
+    out.mkdir(parents=True, exist_ok=True)
+    results = summarize(outcomes)
+    cases = per_case(outcomes)
+    suites: list[Suite] = list(dict.fromkeys(r.suite for r in results))
+    written: list[Path] = []
+    sections = ["# Benchmark", ""]
+    for suite in suites:
+        mine = [r for r in results if r.suite == suite]
+        n_cases = len({c.case for c in cases if c.suite == suite})
+        title = f"{SUITE_TITLES[suite]}: {n_cases} cases, {mine[0].metrics.objects_total} objects"
+        sections += [f"## {title}", ""]
+        if suite == "paper":
+            sections += ["Table 2 of the paper:", "", table2_markdown(mine), _TABLE2_NOTES, ""]
+        sections += ["VPG's metrics:", "", vpg_markdown(mine, published=suite == "vpg"), ""]
+        suffix = "" if suite == "paper" else f"-{suite}"
+        written.append(bar_chart(mine, out / f"methods{suffix}.png", title=title))
+    sections += ["## Per case", "", per_case_markdown(cases)]
+    written.append(_write(out / "report.md", "\n".join(sections)))
+    document = {**info, "results": [r.to_dict() for r in results], "per_case": [vars(c) for c in cases]}
+    written.append(_write(out / "results.json", json.dumps(document, indent=2) + "\n"))
+    written.append(_write_csv(out / "metrics.csv", [_flat(r.to_dict()) for r in results]))
+    written.append(_write_csv(out / "per_case.csv", [vars(c) for c in cases]))
+    lines = [json.dumps(o.to_dict()) for o in outcomes]
+    written.append(_write(out / "runs.jsonl", "\n".join(lines) + "\n"))
+    strip = image_strip(outcomes, out / "strip.png")
+    if strip is not None:
+        written.append(strip)
+    return written
+
+
+_TABLE2_NOTES = (
+    "Success rate = objects picked / objects to pick, averaged over runs; mean time = simulated motion "
+    "time + measured inference time per action; efficiency = successful picks per hour (± the standard "
+    "deviation over passes, one pass = one run of every case). The paper does not say what its Actions row "
+    "counts: with 2 x m actions per run, 10 runs of 147 objects allow at most 2,940."
+)
+
+
+def _flat(row: dict[str, object]) -> dict[str, object]:
+    return {key: value for key, value in row.items() if not isinstance(value, dict)}
+
+
+def _write(path: Path, text: str) -> Path:
+    path.write_text(text)
+    return path
+
+
+def _write_csv(path: Path, rows: Sequence[dict[str, object]]) -> Path:
+    with path.open("w", newline="") as handle:
+        if rows:
+            writer = csv.DictWriter(handle, fieldnames=list(rows[0]))
+            writer.writeheader()
+            writer.writerows(rows)
+    return path

@@ -1,0 +1,110 @@
+"""Reports from hand-made runs: Table 2 numbers, VPG's metrics, per-case rows and every output file."""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from adqn.eval.metrics import ActionRecord, RunRecord, picks_per_hour_by_run
+from adqn.eval.protocol import RunOutcome
+from adqn.eval.report import per_case, summarize, table2_markdown, vpg_markdown, write_report
+
+
+def _a(primitive: str, success: bool, motion: float = 10.0) -> ActionRecord:
+    return ActionRecord(primitive=primitive, success=success, motion_time=motion, inference_time=0.5)
+
+
+def _outcomes() -> list[RunOutcome]:
+    """Method "m": case A (2 objects) run twice, case B (3 objects) once; method "n": case A once."""
+    a0 = RunRecord("A", 2, [_a("grasp", True), _a("grasp", True)], run=0)
+    a1 = RunRecord(
+        "A", 2, [_a("shift", True), _a("grasp", False), _a("grasp", True), _a("grasp", False)], run=1
+    )
+    b0 = RunRecord("B", 3, [_a("grasp", True), _a("grasp", True), _a("grasp", True)], objects_lost=0, run=0)
+    n0 = RunRecord("A", 2, [_a("grasp", False), _a("grasp", False)], objects_lost=1, run=0)
+    frame = np.full((20, 30, 3), 90, np.uint8)
+    return [
+        RunOutcome("m", "paper", 0, a0, "cleared", frames=[frame, frame]),
+        RunOutcome("m", "paper", 0, a1, "action-limit"),
+        RunOutcome("m", "paper", 1, b0, "cleared"),
+        RunOutcome("n", "paper", 0, n0, "sim-error", error="ValueError: test"),
+    ]
+
+
+def test_picks_per_hour_per_pass() -> None:
+    records = [o.record for o in _outcomes() if o.method == "m"]
+    # Pass 0: runs a0 + b0, 5 picks in 5 actions of 10.5 s; pass 1: run a1, 1 pick in 4 actions.
+    rates = picks_per_hour_by_run(records)
+    assert rates == pytest.approx({0: 3600 * 5 / 52.5, 1: 3600 * 1 / 42.0})
+
+
+def test_table2_rows_and_the_papers_column() -> None:
+    results = summarize(_outcomes())
+    assert [(r.suite, r.metrics.method) for r in results] == [("paper", "m"), ("paper", "n")]
+    m, n = results
+    assert m.ends == {"cleared": 2, "action-limit": 1}
+    assert n.ends == {"sim-error": 1}
+    rates = [3600 * 5 / 52.5, 3600 / 42.0]
+    assert m.hourly_std == pytest.approx(float(np.std(rates, ddof=1)))
+    table = table2_markdown(results)
+    lines = {line.split(" | ")[0].lstrip("| "): line for line in table.splitlines()}
+    assert "| m | n | ADQN (paper) |" in table.splitlines()[0]
+    # m: objects 1.5 + 3 = 4.5 of 5 -> 90.0 %; mean time 10.5 s; 6 picks in 9 actions.
+    assert lines["Objects (of 5, mean per pass)"].endswith("| 4.5 | 0.0 | 133 |")
+    assert lines["Success rate (%)"].endswith("| 90.0 | 0.0 | 90.4 |")
+    assert lines["Mean time (s)"].endswith("| 10.50 | 10.50 | 11.5 |")
+    assert f"| {3600 / 10.5 * 6 / 9:.0f} ± {m.hourly_std:.0f} |" in lines["Efficiency (per hour)"]
+    assert lines["Actions (all runs)"].endswith("| 9 | 2 | 5.39 k |")
+    assert lines["Objects lost (all runs)"].endswith("| 0 | 1 | – |")
+    assert lines["Runs (cleared / ended by a simulator error)"].endswith("| 3 (2 / 0) | 1 (0 / 1) | – |")
+
+
+def test_vpg_table_and_per_case_rows() -> None:
+    outcomes = _outcomes()
+    vpg = vpg_markdown(summarize(outcomes), published=True)
+    # m: a1 not completed -> 2 of 3 runs; grasp success and action efficiency 100 % over a0 and b0.
+    assert "| m | 66.7 | 100.0 | 100.0 | 0 | 3 |" in vpg
+    assert "| VPG (VPG paper) | 82.7 | 77.2 | 60.1 | – | – |" in vpg
+    rows = {(r.method, r.case): r for r in per_case(outcomes)}
+    assert rows[("m", "A")].picks == pytest.approx(1.5)
+    assert rows[("m", "A")].success_rate == pytest.approx(0.75)
+    assert rows[("m", "A")].actions == pytest.approx(3.0)
+    assert rows[("m", "A")].vpg_completion == pytest.approx(0.5)
+    assert rows[("n", "A")].objects_lost == pytest.approx(1.0)
+
+
+def test_write_report_writes_every_output(tmp_path: Path) -> None:
+    files = write_report(_outcomes(), tmp_path / "out", info={"command_line": "adqn eval --quick"})
+    names = sorted(f.name for f in files)
+    assert names == [
+        "methods.png",
+        "metrics.csv",
+        "per_case.csv",
+        "report.md",
+        "results.json",
+        "runs.jsonl",
+        "strip.png",
+    ]
+    out = tmp_path / "out"
+    document = json.loads((out / "results.json").read_text())
+    assert document["command_line"] == "adqn eval --quick"
+    assert [r["method"] for r in document["results"]] == ["m", "n"]
+    assert document["results"][0]["success_rate"] == pytest.approx(0.9)
+    with (out / "metrics.csv").open() as handle:
+        assert [row["method"] for row in csv.DictReader(handle)] == ["m", "n"]
+    with (out / "per_case.csv").open() as handle:
+        assert len(list(csv.DictReader(handle))) == 3
+    runs = [json.loads(line) for line in (out / "runs.jsonl").read_text().splitlines()]
+    assert [r["end"] for r in runs] == ["cleared", "action-limit", "cleared", "sim-error"]
+    assert runs[3]["error"] == "ValueError: test"
+    chart = cv2.imread(str(out / "methods.png"))
+    assert chart is not None and chart.shape[0] > 100
+    strip = cv2.imread(str(out / "strip.png"))
+    assert strip is not None and strip.shape[1] >= 2 * 30  # the one run with two pictures
+    report = (out / "report.md").read_text()
+    assert "Table 2" in report and "## Per case" in report and "| paper | m | A | 2 | 2 |" in report

@@ -1,0 +1,55 @@
+"""Property-based checks against the server's own /openapi.json: no 5xx and no off-schema response.
+
+The schema is fetched from the running server over HTTP, and every generated case is sent to it over
+HTTP; both valid (positive) and invalid (negative) requests are generated for every operation.
+"""
+
+from __future__ import annotations
+
+import schemathesis
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from schemathesis import GenerationMode
+from schemathesis.checks import not_a_server_error
+from schemathesis.core.result import Err, Ok
+from schemathesis.specs.openapi.checks import (
+    content_type_conformance,
+    response_headers_conformance,
+    response_schema_conformance,
+    status_code_conformance,
+)
+
+from server.app import BackgroundServer
+
+CHECKS = [
+    not_a_server_error,
+    status_code_conformance,
+    content_type_conformance,
+    response_headers_conformance,
+    response_schema_conformance,
+]
+
+
+def test_api_conforms_to_its_own_schema(server: BackgroundServer) -> None:
+    schema = schemathesis.openapi.from_url(f"{server.base_url}/openapi.json")
+    results = list(schema.get_all_operations())
+    assert not [r.err() for r in results if isinstance(r, Err)], "the server's own schema is invalid"
+    operations = [r.ok() for r in results if isinstance(r, Ok)]
+    assert {op.label for op in operations} >= {
+        "POST /v1/grasps",
+        "POST /v1/grasps/visualize",
+        "GET /v1/model",
+    }
+    cases = st.one_of(
+        schema.as_strategy(GenerationMode.POSITIVE), schema.as_strategy(GenerationMode.NEGATIVE)
+    )
+    seen: set[str] = set()
+
+    @given(case=cases)
+    @settings(max_examples=80, deadline=None, suppress_health_check=list(HealthCheck), derandomize=True)
+    def call(case: schemathesis.Case) -> None:
+        seen.add(case.operation.label)
+        case.call_and_validate(checks=CHECKS, timeout=30)
+
+    call()
+    assert seen == {op.label for op in operations}
