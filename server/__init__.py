@@ -1,0 +1,1 @@
+"""The grasp server: FastAPI app over adqn.inference (settings, schemas, routes, deps)."""

@@ -1,0 +1,1 @@
+"""One router per resource: grasps, model, operations (health and metrics)."""

@@ -1,0 +1,206 @@
+"""Request and response schemas of the HTTP API, kept apart from the internal types they carry."""
+
+from __future__ import annotations
+
+from typing import Annotated, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+
+from hardware.transforms import rigidity_error
+
+MAX_VIEWS = 8
+MAX_IMAGE_SIDE = 4096
+
+Matrix4 = Annotated[
+    list[list[float]],
+    Field(description="4x4 row-major rigid transform (metres); the last row is [0, 0, 0, 1]"),
+]
+PrimitiveName = Literal["shift", "grasp"]
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+
+class IntrinsicsIn(_Strict):
+    """Pinhole intrinsics of the (undistorted) colour image; depth must be aligned to colour."""
+
+    width: int = Field(gt=0, le=MAX_IMAGE_SIDE)
+    height: int = Field(gt=0, le=MAX_IMAGE_SIDE)
+    fx: float = Field(gt=0, allow_inf_nan=False)
+    fy: float = Field(gt=0, allow_inf_nan=False)
+    cx: float = Field(allow_inf_nan=False)
+    cy: float = Field(allow_inf_nan=False)
+
+    @model_validator(mode="after")
+    def _principal_point_inside(self) -> IntrinsicsIn:
+        if not (0.0 <= self.cx <= self.width and 0.0 <= self.cy <= self.height):
+            raise ValueError(
+                f"the principal point ({self.cx}, {self.cy}) lies outside the {self.width} x {self.height} "
+                "image: check that the intrinsics belong to this image size"
+            )
+        return self
+
+
+class ViewIn(_Strict):
+    """One camera view: its intrinsics, depth scale and camera pose (directly or via the flange)."""
+
+    intrinsics: IntrinsicsIn
+    depth_scale: float = Field(
+        0.001, gt=0, allow_inf_nan=False, description="metres per unit of a 16-bit depth PNG (.npy is metres)"
+    )
+    T_base_cam: Matrix4 | None = Field(None, description="camera optical frame in the robot base frame")
+    T_base_flange: Matrix4 | None = Field(
+        None, description="flange pose at capture time; the server applies its hand-eye calibration"
+    )
+
+    @field_validator("T_base_cam", "T_base_flange")
+    @classmethod
+    def _rigid(cls, value: list[list[float]] | None) -> list[list[float]] | None:
+        return _check_rigid(value)
+
+    @model_validator(mode="after")
+    def _one_pose(self) -> ViewIn:
+        _check_one_pose(self.T_base_cam, self.T_base_flange)
+        return self
+
+
+class GraspRequestMeta(_Strict):
+    """The JSON ``meta`` part of a grasp request.
+
+    One view: put ``intrinsics``, ``depth_scale`` and the pose at the top level. Several views: list them
+    under ``views``, in the order of the repeated ``color`` and ``depth`` parts.
+    """
+
+    views: list[ViewIn] | None = Field(None, min_length=1, max_length=MAX_VIEWS)
+    intrinsics: IntrinsicsIn | None = None
+    depth_scale: float = Field(0.001, gt=0, allow_inf_nan=False)
+    T_base_cam: Matrix4 | None = None
+    T_base_flange: Matrix4 | None = None
+    top_k: int = Field(10, ge=1, description="number of ranked actions to return")
+    primitives: list[PrimitiveName] = Field(
+        default_factory=lambda: list[PrimitiveName](["shift", "grasp"]), min_length=1
+    )
+    min_score: float | None = Field(None, allow_inf_nan=False, description="drop actions scoring below this")
+
+    @field_validator("T_base_cam", "T_base_flange")
+    @classmethod
+    def _rigid(cls, value: list[list[float]] | None) -> list[list[float]] | None:
+        return _check_rigid(value)
+
+    @model_validator(mode="after")
+    def _views_or_single(self) -> GraspRequestMeta:
+        single = self.intrinsics is not None or self.T_base_cam is not None or self.T_base_flange is not None
+        if self.views is not None and single:
+            raise ValueError("give either 'views' or the single-view fields (intrinsics, pose), not both")
+        if self.views is None:
+            if self.intrinsics is None:
+                raise ValueError("give 'intrinsics' and a pose for one view, or a 'views' list for several")
+            _check_one_pose(self.T_base_cam, self.T_base_flange)
+        return self
+
+    def view_list(self) -> list[ViewIn]:
+        """The views, whether given as a list or as single-view fields."""
+        if self.views is not None:
+            return self.views
+        assert self.intrinsics is not None  # guaranteed by the validator
+        return [
+            ViewIn(
+                intrinsics=self.intrinsics,
+                depth_scale=self.depth_scale,
+                T_base_cam=self.T_base_cam,
+                T_base_flange=self.T_base_flange,
+            )
+        ]
+
+
+def _check_rigid(value: list[list[float]] | None) -> list[list[float]] | None:
+    if value is None:
+        return value
+    if len(value) != 4 or any(len(row) != 4 for row in value):
+        raise ValueError("must be a 4x4 matrix given as 4 rows of 4 numbers")
+    problem = rigidity_error(value)
+    if problem is not None:
+        raise ValueError(f"not a rigid transform: {problem}")
+    return value
+
+
+def _check_one_pose(T_base_cam: object, T_base_flange: object) -> None:
+    if (T_base_cam is None) == (T_base_flange is None):
+        raise ValueError("give exactly one of T_base_cam or T_base_flange for each view")
+
+
+class PoseOut(BaseModel):
+    """TCP pose in the robot base frame."""
+
+    position: list[float] = Field(description="x, y, z (m)")
+    quat_xyzw: list[float] = Field(description="orientation quaternion (x, y, z, w), top-down approach")
+
+
+class ActionOut(BaseModel):
+    """One ranked action."""
+
+    rank: int = Field(description="0 is the best")
+    primitive: PrimitiveName
+    score: float = Field(description="Q value")
+    pose: PoseOut = Field(description="grasp: TCP target; shift: where the closed fingers touch down")
+    pixel: list[int] = Field(description="(row, col) on the heightmap")
+    rotation: int = Field(description="rotation index k; yaw = k * 2 pi / rotations")
+    yaw: float = Field(description="rad, direction of the jaws' closing axis (grasp) or of the push")
+    width: float | None = Field(None, description="grasp: jaw opening before closing (m)")
+    approach_height: float | None = Field(None, description="grasp: TCP height above the table (m)")
+    push: list[float] | None = Field(None, description="shift: push vector (m)")
+    end_position: list[float] = Field(description="shift: where the push ends; grasp: the grasp position")
+
+
+class TimingsOut(BaseModel):
+    """Where the request's time went (seconds)."""
+
+    decode: float
+    heightmap: float
+    inference: float
+    ranking: float
+    total: float
+
+
+class ModelRef(BaseModel):
+    """Which model answered."""
+
+    id: str
+    sha256: str
+
+
+class HeightmapSpecOut(BaseModel):
+    """The heightmap grid the actions refer to."""
+
+    x_min: float
+    x_max: float
+    y_min: float
+    y_max: float
+    resolution: float
+    table_height: float
+    max_height: float
+    rows: int
+    cols: int
+
+
+class GraspResponse(BaseModel):
+    """Ranked actions for one scene."""
+
+    model: ModelRef
+    timings: TimingsOut
+    actions: list[ActionOut]
+    heightmap_spec: HeightmapSpecOut
+
+
+class ErrorResponse(BaseModel):
+    """Every 4xx/5xx answer: what went wrong and what to change."""
+
+    detail: str
+    errors: list[str] = Field(default_factory=list, description="one line per invalid field, when known")
+
+
+class StatusResponse(BaseModel):
+    """Liveness or readiness."""
+
+    status: str

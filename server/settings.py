@@ -1,0 +1,111 @@
+"""Server settings: the one place that reads the environment (``ADQN_*`` variables).
+
+Unsafe combinations are refused at construction: a server bound to anything but a loopback address
+needs an API key.
+"""
+
+from __future__ import annotations
+
+import ipaddress
+import json
+from pathlib import Path
+
+import numpy as np
+from pydantic import Field, SecretStr, model_validator
+from pydantic_settings import BaseSettings, SettingsConfigDict
+
+from hardware.transforms import Matrix4, rigidity_error
+
+
+def is_loopback(host: str) -> bool:
+    """Whether ``host`` names only this machine (127.0.0.0/8, ::1 or localhost)."""
+    if host.lower() == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        # A host name other than localhost may resolve anywhere: treat it as public.
+        return False
+
+
+class ServerSettings(BaseSettings):
+    """Configuration of the grasp server, from arguments or ``ADQN_<FIELD>`` environment variables.
+
+    Attributes:
+        model: path of the ONNX model; its model card (same name, ``.json``) must lie beside it.
+        host: bind address. Anything other than loopback needs ``api_key``.
+        port: TCP port.
+        api_key: shared secret expected in the ``X-API-Key`` header. Required off loopback; when set on
+            loopback it is enforced there too.
+        calibration: JSON file holding the hand-eye calibration T_flange_cam as a 4x4 under key ``"T"``;
+            needed for requests that send the flange pose instead of ``T_base_cam``.
+        threads: onnxruntime intra-op threads (None: onnxruntime's default).
+        workers: inference threads; requests beyond them wait, up to ``max_in_flight`` in total.
+        max_in_flight: requests to the grasp routes being served or waiting; more get 503.
+        retry_after_s: the Retry-After hint sent with a 503.
+        max_request_bytes: largest request body accepted; larger ones get 413.
+        max_top_k: largest ``top_k`` a request may ask for.
+        warmup_runs: forward passes run at start-up before the server reports ready.
+    """
+
+    model_config = SettingsConfigDict(env_prefix="ADQN_", extra="ignore", protected_namespaces=())
+
+    model: Path
+    host: str = "127.0.0.1"
+    port: int = Field(8000, ge=0, le=65535)
+    api_key: SecretStr | None = None
+    calibration: Path | None = None
+    threads: int | None = Field(None, ge=1)
+    workers: int = Field(1, ge=1)
+    max_in_flight: int = Field(4, ge=1)
+    retry_after_s: int = Field(1, ge=0)
+    max_request_bytes: int = Field(32 * 1024 * 1024, ge=1024)
+    max_top_k: int = Field(100, ge=1)
+    warmup_runs: int = Field(1, ge=0)
+
+    @model_validator(mode="after")
+    def _safe(self) -> ServerSettings:
+        if not is_loopback(self.host) and not self.api_key_value:
+            raise ValueError(
+                f"refusing to serve on {self.host!r} without an API key: set ADQN_API_KEY (or --api-key) "
+                "to a long random secret, or bind to 127.0.0.1"
+            )
+        if self.api_key_value is not None and len(self.api_key_value) < 16:
+            raise ValueError("ADQN_API_KEY must be at least 16 characters long")
+        if not self.model.is_file():
+            raise ValueError(f"model file {self.model} does not exist: export one with `adqn export`")
+        if self.calibration is not None:
+            load_hand_eye(self.calibration)
+        if self.workers > self.max_in_flight:
+            raise ValueError(f"workers ({self.workers}) must not exceed max_in_flight ({self.max_in_flight})")
+        return self
+
+    @property
+    def api_key_value(self) -> str | None:
+        """The API key in plain text, or None when none is configured (an empty one counts as none)."""
+        if self.api_key is None or not self.api_key.get_secret_value():
+            return None
+        return self.api_key.get_secret_value()
+
+
+def load_hand_eye(path: Path) -> Matrix4:
+    """The hand-eye calibration T_flange_cam stored as a 4x4 under key ``"T"`` of a JSON file.
+
+    Raises:
+        ValueError: if the file is missing, is not JSON or does not hold a rigid 4x4 under "T".
+    """
+    if not path.is_file():
+        raise ValueError(
+            f"calibration file {path} does not exist: run `adqn calibrate` or unset ADQN_CALIBRATION"
+        )
+    try:
+        data = json.loads(path.read_text())
+        T = np.asarray(data["T"], dtype=np.float64)
+    except (ValueError, KeyError, TypeError) as error:
+        raise ValueError(
+            f"calibration file {path} must be JSON with a 4x4 T_flange_cam under key 'T'"
+        ) from error
+    problem = rigidity_error(T)
+    if problem is not None:
+        raise ValueError(f"calibration file {path}: 'T' is not a rigid transform: {problem}")
+    return T
