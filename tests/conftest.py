@@ -3,6 +3,11 @@
 from __future__ import annotations
 
 import pytest
+import torch
+
+# Test models are tiny: one thread each avoids OpenMP oversubscription when tests share 2 cores with
+# other processes (a multi-threaded tiny update can run 100x slower then).
+torch.set_num_threads(1)
 
 
 def pytest_addoption(parser: pytest.Parser) -> None:

@@ -54,7 +54,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     try:
         return int(args.func(args) or 0)
-    except (UserError, FileNotFoundError, ValueError) as err:
+    except (UserError, FileNotFoundError, FileExistsError, ValueError) as err:
         # Bad input: say what is wrong, no traceback. Anything else is a bug and keeps its traceback.
         print(f"adqn {args.command}: error: {err}", file=sys.stderr)
         return 2

@@ -57,9 +57,20 @@ def parse_overrides(items: list[str]) -> dict[str, Any]:
     return overrides
 
 
+def deep_merge(base: dict[str, Any], extra: dict[str, Any]) -> dict[str, Any]:
+    """``base`` with ``extra`` written over it, nested mappings merged key by key."""
+    merged = dict(base)
+    for key, value in extra.items():
+        if isinstance(value, dict) and isinstance(merged.get(key), dict):
+            merged[key] = deep_merge(merged[key], value)
+        else:
+            merged[key] = value
+    return merged
+
+
 def run(args: argparse.Namespace) -> int:
     """Build the config, the environment and the trainer; train; report."""
-    from adqn.rl.config import make_train_config
+    from adqn.rl.config import TrainConfig, make_train_config
     from adqn.rl.trainer import Trainer
     from adqn.sim.env import SimEnv
     from hardware.config import CellConfig
@@ -73,7 +84,12 @@ def run(args: argparse.Namespace) -> int:
         saved = args.out / "config.json"
         if not saved.exists():
             raise UserError(f"--resume: {args.out} holds no run (no config.json)")
-        config = make_train_config(args.preset, args.method, **{**json.loads(saved.read_text()), **overrides})
+        # The run's own config, with any --set applied on top (the trainer refuses real changes).
+        config = TrainConfig.model_validate(deep_merge(json.loads(saved.read_text()), overrides))
+        if (config.preset, config.method) != (args.preset, args.method):
+            raise UserError(
+                f"--resume: {args.out} was trained with --preset {config.preset} --method {config.method}"
+            )
     else:
         config = make_train_config(args.preset, args.method, **overrides)
     env = SimEnv(

@@ -39,7 +39,6 @@ from adqn.sim.env import SimEnv, StepResult
 from adqn.viz import draw_actions, heightmap_image
 from hardware.config import CellConfig
 
-SCRIPTED = ("random", "heuristic")
 EndReason = Literal["cleared", "workspace-empty", "action-limit", "stalled", "no-action", "sim-error"]
 
 
@@ -334,19 +333,7 @@ def run_episode(
             outcome.end = "no-action"
             break
         action = decision.actions[0]
-        started = env.cell.clock.now()
-        try:
-            result = env.step(action)
-        except (ValueError, p.error) as err:
-            # The simulated cell refused to go on (e.g. a trajectory that no longer starts where the arm
-            # is). The action counts as a failure and the run ends; the report counts such runs.
-            record.actions.append(
-                ActionRecord(
-                    action.primitive.value, False, env.cell.clock.now() - started, decision.inference_time
-                )
-            )
-            outcome.end, outcome.error = "sim-error", f"{type(err).__name__}: {err}"
-            break
+        result, sim_error = _step(env, action)
         record.actions.append(
             ActionRecord(action.primitive.value, result.success, result.sim_time, decision.inference_time)
         )
@@ -355,7 +342,34 @@ def run_episode(
         outcome.steps.append(_step_log(action, result, decision.inference_time))
         if len(outcome.frames) < frames:
             outcome.frames.append(step_picture(heightmaps, action, result, step=len(record.actions)))
+        if sim_error:
+            outcome.end, outcome.error = "sim-error", result.error
+            break
     return outcome
+
+
+def _step(env: SimEnv, action: Action) -> tuple[StepResult, bool]:
+    """Execute an action; a simulator failure becomes a failed step (and True) instead of an exception.
+
+    The simulated cell may refuse to go on (e.g. a trajectory that no longer starts where contact has
+    pushed the arm). That action counts as a failure and the run ends there; the report counts such runs.
+    """
+    started = env.cell.clock.now()
+    try:
+        return env.step(action), False
+    except (ValueError, p.error) as err:
+        failed = StepResult(
+            primitive=action.primitive,
+            success=False,
+            scene_changed=False,
+            dx=None,
+            picked=None,
+            objects_left=env.objects_left,
+            objects_lost=0,
+            sim_time=env.cell.clock.now() - started,
+            error=f"simulator error: {type(err).__name__}: {err}",
+        )
+        return failed, True
 
 
 def _step_log(action: Action, result: StepResult, inference_time: float) -> StepLog:
@@ -380,7 +394,9 @@ def step_picture(
     image = draw_actions(
         heightmap_image(heightmaps, scale=1), [action], resolution=heightmaps.spec.resolution, label=False
     )
-    verdict = "ok" if result.success else ("unreachable" if result.error else "failed")
+    verdict = "ok" if result.success else "failed"
+    if result.error:
+        verdict = "simulator error" if result.error.startswith("simulator") else "not executable"
     if result.objects_lost:
         verdict += f", {result.objects_lost} lost"
     caption = np.full((18, image.shape[1], 3), 255, np.uint8)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import hashlib
 import time
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -99,6 +100,18 @@ def test_action_limit_and_vpg_failure_streak(env: SimEnv) -> None:
     stalled = run_episode(env, miss, _edge_case(limit=9), failure_streak=0)
     assert (len(stalled.record.actions), stalled.end) == (1, "stalled")
     assert not stalled.record.vpg_completed()
+
+
+def test_a_simulator_failure_ends_the_run_and_is_counted(env: SimEnv) -> None:
+    # The cell refuses this action (jaws wider than the gripper) by raising ValueError, as it does when a
+    # planned trajectory no longer starts at the arm's posture.
+    too_wide = replace(_action(Primitive.GRASP, EDGE_X, 0.0), width=0.2)
+    outcome = run_episode(env, ScriptedAgent(too_wide), _edge_case(limit=4), frames=1)
+    assert outcome.end == "sim-error"
+    assert outcome.error is not None and "grasp width" in outcome.error
+    assert [a.success for a in outcome.record.actions] == [False]
+    assert len(outcome.steps) == 1 and len(outcome.frames) == 1
+    assert compute_metrics("scripted", [outcome.record]).actions == 1
 
 
 def test_runs_differ_by_seed_and_methods_share_seeds() -> None:

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import numpy as np
-import torch
 
 from adqn.perception.grid import HeightmapSpec
 from adqn.perception.heightmap import Heightmaps
@@ -39,7 +38,6 @@ def _batch(rng: np.random.Generator, n: int, spec: HeightmapSpec) -> tuple[Batch
 
 
 def test_fixed_minibatch_is_overfit() -> None:
-    torch.set_num_threads(2)
     config = make_train_config(
         "cpu", "adqn", **tiny_overrides(learning_rate=1e-3, grasp_symmetry_labels=False)
     )
