@@ -62,11 +62,16 @@ def _time(fn, repeats: int) -> float:  # type: ignore[no-untyped-def]
     return statistics.median(samples)
 
 
-def measure(preset: str, repeats: int) -> dict[str, float]:
-    """Seconds per forward and per update for the preset's settings and for plain fp32 eager."""
+def measure(preset: str, repeats: int, batch_size: int | None = None) -> dict[str, float]:
+    """Seconds per forward and per update for the preset's settings and for plain fp32 eager.
+
+    ``batch_size`` overrides the preset's mini-batch (the paper's 64 does not fit a CPU's memory with
+    ResNet-50 trunks at 320 x 320; the update time then scales about linearly with the batch).
+    """
     rng = np.random.default_rng(0)
-    configured = make_train_config(preset, "adqn")
-    plain = make_train_config(preset, "adqn", precision="fp32", channels_last=False)
+    extra = {} if batch_size is None else {"batch_size": batch_size}
+    configured = make_train_config(preset, "adqn", **extra)
+    plain = make_train_config(preset, "adqn", precision="fp32", channels_last=False, **extra)
     out: dict[str, float] = {}
     for label, config in (("plain", plain), ("configured", configured)):
         learner = QLearner(config.network, config)
@@ -86,6 +91,9 @@ def main() -> None:
     parser.add_argument("--presets", nargs="+", default=["cpu", "paper"])
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument(
+        "--paper-batch", type=int, default=4, help="mini-batch for the paper preset's update (64 needs a GPU)"
+    )
+    parser.add_argument(
         "--sim-step", type=float, default=None, help="seconds per simulated action (measured if absent)"
     )
     args = parser.parse_args()
@@ -101,7 +109,7 @@ def main() -> None:
     )
     print("|---|---|---|---|---|---|---|---|---|")
     for preset in args.presets:
-        m = measure(preset, args.repeats)
+        m = measure(preset, args.repeats, args.paper_batch if preset == "paper" else None)
         per_action = m["configured_forward"] + m["configured_update"] + sim_step
         print(
             f"| {preset} | {int(m['batch_size'])} | {m['plain_forward']:.2f} | "
