@@ -7,14 +7,13 @@ needs an API key.
 from __future__ import annotations
 
 import ipaddress
-import json
 from pathlib import Path
 
-import numpy as np
 from pydantic import Field, SecretStr, model_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
-from hardware.transforms import Matrix4, rigidity_error
+from hardware.safety import read_calibration
+from hardware.transforms import Matrix4
 
 
 def is_loopback(host: str) -> bool:
@@ -37,7 +36,7 @@ class ServerSettings(BaseSettings):
         port: TCP port.
         api_key: shared secret expected in the ``X-API-Key`` header. Required off loopback; when set on
             loopback it is enforced there too.
-        calibration: JSON file holding the hand-eye calibration T_flange_cam as a 4x4 under key ``"T"``;
+        calibration: eye-in-hand calibration file (from ``adqn calibrate``) giving T_flange_cam;
             needed for requests that send the flange pose instead of ``T_base_cam``.
         threads: onnxruntime intra-op threads (None: onnxruntime's default).
         workers: inference threads; requests beyond them wait, up to ``max_in_flight`` in total.
@@ -89,23 +88,20 @@ class ServerSettings(BaseSettings):
 
 
 def load_hand_eye(path: Path) -> Matrix4:
-    """The hand-eye calibration T_flange_cam stored as a 4x4 under key ``"T"`` of a JSON file.
+    """The eye-in-hand calibration T_flange_cam from a file written by ``adqn calibrate``.
+
+    Read by the one calibration-file reader the hardware layer uses too.
 
     Raises:
-        ValueError: if the file is missing, is not JSON or does not hold a rigid 4x4 under "T".
+        ValueError: if the file is missing, does not parse, holds no rigid 4x4, or is an eye-to-hand file.
     """
-    if not path.is_file():
-        raise ValueError(
-            f"calibration file {path} does not exist: run `adqn calibrate` or unset ADQN_CALIBRATION"
-        )
     try:
-        data = json.loads(path.read_text())
-        T = np.asarray(data["T"], dtype=np.float64)
-    except (ValueError, KeyError, TypeError) as error:
+        record = read_calibration(path)
+    except FileNotFoundError as err:
+        raise ValueError(f"{err}, or unset ADQN_CALIBRATION") from err
+    if record.mode not in (None, "eye_in_hand"):
         raise ValueError(
-            f"calibration file {path} must be JSON with a 4x4 T_flange_cam under key 'T'"
-        ) from error
-    problem = rigidity_error(T)
-    if problem is not None:
-        raise ValueError(f"calibration file {path}: 'T' is not a rigid transform: {problem}")
-    return T
+            f"calibration file {path} is {record.mode}: the server needs an eye_in_hand calibration "
+            "(T_flange_cam) to place a flange-mounted camera"
+        )
+    return record.T

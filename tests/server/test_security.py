@@ -6,6 +6,7 @@ import json
 from pathlib import Path
 
 import httpx
+import numpy as np
 import pytest
 from pydantic import ValidationError
 
@@ -99,10 +100,14 @@ def test_broken_configurations_fail_at_construction(model_path: Path, tmp_path: 
         ServerSettings(model=model_path, calibration=tmp_path / "missing.json")
     bad = tmp_path / "bad.json"
     bad.write_text(json.dumps({"T": [[2, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]]}))
-    with pytest.raises(ValidationError, match="not a rigid transform"):
+    with pytest.raises(ValidationError, match="transform is not rigid"):
         ServerSettings(model=model_path, calibration=bad)
-    bad.write_text(json.dumps({"matrix": []}))
-    with pytest.raises(ValidationError, match="under key 'T'"):
+    bad.write_text(json.dumps({"method": "park"}))
+    with pytest.raises(ValidationError, match="no 4x4 transform"):
+        ServerSettings(model=model_path, calibration=bad)
+    eye_to_hand = {"mode": "eye_to_hand", "transform": {"matrix": np.eye(4).tolist()}}
+    bad.write_text(json.dumps(eye_to_hand))
+    with pytest.raises(ValidationError, match="needs an eye_in_hand calibration"):
         ServerSettings(model=model_path, calibration=bad)
     with pytest.raises(ValidationError, match="must not exceed max_in_flight"):
         ServerSettings(model=model_path, workers=4, max_in_flight=2)
