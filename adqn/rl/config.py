@@ -46,7 +46,7 @@ class TrainConfig(BaseModel):
     method: Method = "adqn"
     learning_rate: float = Field(1e-4, gt=0.0)
     gamma: float = Field(0.9, ge=0.0, lt=1.0)
-    batch_size: int = Field(8, ge=1)
+    batch_size: int = Field(4, ge=1)
     replay_capacity: int = Field(20_000, ge=1)
     updates_per_action: int = Field(1, ge=0)
     min_replay: int = Field(4, ge=1, description="updates start once this many transitions are ready")
