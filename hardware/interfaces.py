@@ -134,3 +134,88 @@ class WallClock(Clock):
         """Block for ``seconds`` (non-positive values return at once)."""
         if seconds > 0:
             time.sleep(seconds)
+
+
+class ArmWrapper(Arm):
+    """An Arm that forwards every call to ``inner``: the base of arm decorators (safety, recording).
+
+    Subclasses override what they add to (usually ``execute``); everything else reaches the device as is.
+    """
+
+    def __init__(self, arm: Arm) -> None:
+        self.inner = arm
+
+    @property
+    def dof(self) -> int:
+        """Joints of the wrapped arm."""
+        return self.inner.dof
+
+    @property
+    def is_connected(self) -> bool:
+        """Whether the wrapped arm is connected."""
+        return self.inner.is_connected
+
+    def connect(self) -> None:
+        """Connect the wrapped arm."""
+        self.inner.connect()
+
+    def disconnect(self) -> None:
+        """Disconnect the wrapped arm."""
+        self.inner.disconnect()
+
+    def joint_positions(self) -> NDArray[np.float64]:
+        """Measured joint positions of the wrapped arm (rad)."""
+        return self.inner.joint_positions()
+
+    def flange_pose(self) -> NDArray[np.float64]:
+        """Measured T_base_flange of the wrapped arm."""
+        return self.inner.flange_pose()
+
+    def execute(self, trajectory: JointTrajectory) -> None:
+        """Run the trajectory on the wrapped arm."""
+        self.inner.execute(trajectory)
+
+    def stop(self) -> None:
+        """Stop the wrapped arm."""
+        self.inner.stop()
+
+
+class GripperWrapper(Gripper):
+    """A Gripper that forwards every call to ``inner``: the base of gripper decorators."""
+
+    def __init__(self, gripper: Gripper) -> None:
+        self.inner = gripper
+
+    @property
+    def max_width(self) -> float:
+        """Full opening of the wrapped gripper."""
+        return self.inner.max_width
+
+    @property
+    def is_connected(self) -> bool:
+        """Whether the wrapped gripper is connected."""
+        return self.inner.is_connected
+
+    def connect(self) -> None:
+        """Connect the wrapped gripper."""
+        self.inner.connect()
+
+    def disconnect(self) -> None:
+        """Disconnect the wrapped gripper."""
+        self.inner.disconnect()
+
+    def move(self, width: float, *, speed: float | None = None, force: float | None = None) -> float:
+        """Move the wrapped gripper's jaws."""
+        return self.inner.move(width, speed=speed, force=force)
+
+    def grasp(self, *, speed: float | None = None, force: float | None = None) -> float:
+        """Close the wrapped gripper."""
+        return self.inner.grasp(speed=speed, force=force)
+
+    def state(self) -> GripperState:
+        """State of the wrapped gripper."""
+        return self.inner.state()
+
+    def open(self, *, speed: float | None = None) -> float:
+        """Open the wrapped gripper."""
+        return self.inner.open(speed=speed)

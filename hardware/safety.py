@@ -22,7 +22,7 @@ from pydantic import Field, field_validator, model_validator
 
 from hardware.config import RIZON4_MAX_VELOCITY, StrictModel
 from hardware.errors import SafetyViolation
-from hardware.interfaces import Arm
+from hardware.interfaces import Arm, ArmWrapper
 from hardware.transforms import Matrix4, rigidity_error
 from hardware.types import JointTrajectory
 
@@ -157,7 +157,7 @@ def _parse_date(value: object) -> datetime | None:
     return None
 
 
-class SafeArm(Arm):
+class SafeArm(ArmWrapper):
     """An Arm that checks each trajectory against the safety limits before the wrapped arm sees it.
 
     Args:
@@ -179,38 +179,12 @@ class SafeArm(Arm):
         calibration_file: Path | None = None,
         require_calibration: bool = False,
     ) -> None:
-        self.inner = arm
+        super().__init__(arm)
         self.config = config
         self.model = model
         self.table_height = table_height
         self.calibration_file = calibration_file
         self.require_calibration = require_calibration
-
-    @property
-    def dof(self) -> int:
-        """Joints of the wrapped arm."""
-        return self.inner.dof
-
-    @property
-    def is_connected(self) -> bool:
-        """Whether the wrapped arm is connected."""
-        return self.inner.is_connected
-
-    def connect(self) -> None:
-        """Connect the wrapped arm."""
-        self.inner.connect()
-
-    def disconnect(self) -> None:
-        """Disconnect the wrapped arm."""
-        self.inner.disconnect()
-
-    def joint_positions(self) -> NDArray[np.float64]:
-        """Measured joint positions of the wrapped arm (rad)."""
-        return self.inner.joint_positions()
-
-    def flange_pose(self) -> Matrix4:
-        """Measured T_base_flange of the wrapped arm."""
-        return self.inner.flange_pose()
 
     def stop(self) -> None:
         """Stop the wrapped arm (never refused)."""

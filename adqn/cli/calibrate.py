@@ -27,14 +27,7 @@ def register(subparsers: Any) -> None:
     parser.add_argument("--poses", type=Path, default=None, help="poses file (default: generated)")
     parser.add_argument("--n-poses", type=int, default=20, help="poses to generate")
     parser.add_argument("--record", type=Path, default=None, help="also save the samples for `solve`")
-    parser.add_argument(
-        "--mount-error",
-        type=float,
-        nargs=2,
-        default=(4.0, 1.5),
-        metavar=("MM", "DEG"),
-        help="sim only: how far the simulated camera is mounted from its nominal pose",
-    )
+    _mount_error_option(parser)
     parser.set_defaults(func=run)
     actions = parser.add_subparsers(dest="calibrate_command", metavar="ACTION")
 

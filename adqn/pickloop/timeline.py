@@ -27,11 +27,10 @@ from scipy.spatial import Delaunay
 from adqn.actions import Action
 from hardware.cell import Cell
 from hardware.errors import UnreachablePoseError
-from hardware.interfaces import Arm, Gripper
+from hardware.interfaces import Arm, ArmWrapper, Gripper, GripperWrapper
 from hardware.kinematics import RobotModel
 from hardware.motion import MotionPlanner
 from hardware.primitives import Phase
-from hardware.transforms import Matrix4
 from hardware.types import GripperState, JointTrajectory
 
 # Phase names the primitives give their gripper moves and their straight-line moves.
@@ -271,47 +270,17 @@ def _compute_from(flat: list[PhaseRecord], at: int, end: int) -> float:
     return total
 
 
-class RecordingArm(Arm):
+class RecordingArm(ArmWrapper):
     """An Arm decorator that keeps every trajectory it executed, so the loop can analyse its motions."""
 
     def __init__(self, arm: Arm) -> None:
-        self.inner = arm
+        super().__init__(arm)
         self.executed: list[JointTrajectory] = []
-
-    @property
-    def dof(self) -> int:
-        """Joints of the wrapped arm."""
-        return self.inner.dof
-
-    @property
-    def is_connected(self) -> bool:
-        """Whether the wrapped arm is connected."""
-        return self.inner.is_connected
-
-    def connect(self) -> None:
-        """Connect the wrapped arm."""
-        self.inner.connect()
-
-    def disconnect(self) -> None:
-        """Disconnect the wrapped arm."""
-        self.inner.disconnect()
-
-    def joint_positions(self) -> NDArray[np.float64]:
-        """Measured joints of the wrapped arm."""
-        return self.inner.joint_positions()
-
-    def flange_pose(self) -> Matrix4:
-        """Measured flange pose of the wrapped arm."""
-        return self.inner.flange_pose()
 
     def execute(self, trajectory: JointTrajectory) -> None:
         """Run the trajectory on the wrapped arm; keep it once it has run."""
         self.inner.execute(trajectory)
         self.executed.append(trajectory)
-
-    def stop(self) -> None:
-        """Stop the wrapped arm."""
-        self.inner.stop()
 
     def drain(self) -> list[JointTrajectory]:
         """The trajectories executed since the last drain."""
@@ -319,7 +288,7 @@ class RecordingArm(Arm):
         return executed
 
 
-class WatchedGripper(Gripper):
+class WatchedGripper(GripperWrapper):
     """A Gripper decorator that reads the jaws' state just before every full opening.
 
     Opening over the bin is the last moment a pick can be verified; :attr:`before_open` tells the
@@ -327,38 +296,8 @@ class WatchedGripper(Gripper):
     """
 
     def __init__(self, gripper: Gripper) -> None:
-        self.inner = gripper
+        super().__init__(gripper)
         self.before_open: GripperState | None = None
-
-    @property
-    def max_width(self) -> float:
-        """Full opening of the wrapped gripper, m."""
-        return self.inner.max_width
-
-    @property
-    def is_connected(self) -> bool:
-        """Whether the wrapped gripper is connected."""
-        return self.inner.is_connected
-
-    def connect(self) -> None:
-        """Connect the wrapped gripper."""
-        self.inner.connect()
-
-    def disconnect(self) -> None:
-        """Disconnect the wrapped gripper."""
-        self.inner.disconnect()
-
-    def move(self, width: float, *, speed: float | None = None, force: float | None = None) -> float:
-        """Move the wrapped gripper's jaws; returns the time taken (s)."""
-        return self.inner.move(width, speed=speed, force=force)
-
-    def grasp(self, *, speed: float | None = None, force: float | None = None) -> float:
-        """Close the wrapped gripper; returns the time taken (s)."""
-        return self.inner.grasp(speed=speed, force=force)
-
-    def state(self) -> GripperState:
-        """The wrapped gripper's state."""
-        return self.inner.state()
 
     def open(self, *, speed: float | None = None) -> float:
         """Read the state, then open fully; returns the time the opening took (s)."""
