@@ -79,12 +79,10 @@ class ModelConfig(BaseModel):
 
 MODEL_PRESETS: dict[str, ModelConfig] = {
     # Sized for 2 CPU cores: CBAM-ResNet-18 trunks of half width (32 channels in the first stage), two
-    # 256-channel streams fused to the paper's 512 x 14 x 14. The input is not padded to the diagonal
-    # (padded_size 224): rotated views lose the workspace's far corners, outside the inscribed circle,
-    # but a 16-rotation forward costs half as much as at 320. Measured: benchmarks/train_speed.py.
-    "cpu": ModelConfig(
-        trunk_depth=18, trunk_width=32, trunk_channels=256, fused_channels=512, padded_size=224
-    ),
+    # 256-channel streams fused to the paper's 512 (x 14 x 14 for an unpadded 224 input; 20 x 20 for the
+    # 320 input padded to the diagonal, which keeps the workspace corners in view at every rotation).
+    # Measured: benchmarks/train_speed.py.
+    "cpu": ModelConfig(trunk_depth=18, trunk_width=32, trunk_channels=256, fused_channels=512),
     # The paper: CBAM-ResNet-50 trunks (2048 channels each at stride 16) fused to 512 x 14 x 14.
     "paper": ModelConfig(trunk_depth=50, trunk_width=64, trunk_channels=2048, fused_channels=512),
 }

@@ -142,7 +142,7 @@ def rotated_pixel(
     loss taken there trains the same cell that ``unrotate_maps`` reads for (row, col).
 
     Raises:
-        ValueError: if the rotation index is out of range.
+        ValueError: if the rotation index is out of range, or the pixel falls outside the padded input.
     """
     _indices([rotation], num_rotations)
     top, left = pad_offsets(height, width, padded_size)
@@ -154,7 +154,13 @@ def rotated_pixel(
     # The inverse of the sampling map p -> R(yaw) p used by rotate_inputs.
     rotated_col = c * d_col + s * d_row
     rotated_row = -s * d_col + c * d_row
-    return RotatedPixel(row=math.floor(rotated_row + half), col=math.floor(rotated_col + half))
+    pixel = RotatedPixel(row=math.floor(rotated_row + half), col=math.floor(rotated_col + half))
+    if not (0 <= pixel.row < padded_size and 0 <= pixel.col < padded_size):
+        raise ValueError(
+            f"heightmap pixel ({row}, {col}) leaves the {padded_size} x {padded_size} input at rotation "
+            f"{rotation}: pad the input to at least the heightmap's diagonal (padded_size)"
+        )
+    return pixel
 
 
 def _indices(rotations: Sequence[int] | range | None, num_rotations: int) -> list[int]:

@@ -75,9 +75,7 @@ def test_presets_follow_the_design() -> None:
     assert (paper.trunk_depth, paper.fused_channels) == (50, 512)
     for config in (cpu, paper):
         assert config.attention and config.num_rotations == 16
-    # The paper preset pads to the diagonal; the cpu preset keeps 224 and so the paper's 512 x 14 x 14.
-    assert (paper.heightmap_size, paper.padded_size, paper.feature_size) == (224, 320, 20)
-    assert (cpu.heightmap_size, cpu.padded_size, cpu.feature_size) == (224, 224, 14)
+        assert (config.heightmap_size, config.padded_size, config.feature_size) == (224, 320, 20)
     with pytest.raises(KeyError, match="cpu"):
         model_preset("gpu")
 
