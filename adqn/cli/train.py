@@ -1,4 +1,4 @@
-"""`adqn train`: deep Q-learning in the simulated cell, resumable across sessions."""
+"""`adqn train`: deep Q-learning in the simulated cell, resumable across days."""
 
 from __future__ import annotations
 
