@@ -16,9 +16,8 @@ from adqn.sim.scene import Scene
 from hardware.cell import Cell
 from hardware.config import CellConfig, Workspace
 from hardware.errors import RobotFaultError
-from hardware.interfaces import Arm, Gripper, RGBDCamera
-from hardware.transforms import Matrix4
-from hardware.types import CameraIntrinsics, GripperState, JointTrajectory, RGBDFrame
+from hardware.interfaces import Arm, ArmWrapper, Gripper, GripperWrapper, RGBDCamera
+from hardware.types import CameraIntrinsics, JointTrajectory, RGBDFrame
 
 # Objects dropped here pile up around the workspace centre (the scene generator shrinks it by 0.10 m).
 CENTRE = Workspace(x_min=0.47, x_max=0.70, y_min=-0.115, y_max=0.115)
@@ -101,34 +100,14 @@ class EmptyDepthCamera(RGBDCamera):
         return frame
 
 
-class FaultyArm(Arm):
+class FaultyArm(ArmWrapper):
     """An arm that reports a controller fault on its ``fail_at``-th trajectory (1-based)."""
 
     def __init__(self, inner: Arm, *, fail_at: int) -> None:
-        self.inner = inner
+        super().__init__(inner)
         self.fail_at = fail_at
         self.executed = 0
         self.stops = 0
-
-    @property
-    def dof(self) -> int:
-        return self.inner.dof
-
-    @property
-    def is_connected(self) -> bool:
-        return self.inner.is_connected
-
-    def connect(self) -> None:
-        self.inner.connect()
-
-    def disconnect(self) -> None:
-        self.inner.disconnect()
-
-    def joint_positions(self) -> np.ndarray:
-        return self.inner.joint_positions()
-
-    def flange_pose(self) -> Matrix4:
-        return self.inner.flange_pose()
 
     def execute(self, trajectory: JointTrajectory) -> None:
         self.executed += 1
@@ -141,33 +120,13 @@ class FaultyArm(Arm):
         self.inner.stop()
 
 
-class HookedGripper(Gripper):
+class HookedGripper(GripperWrapper):
     """A gripper that calls ``on_grasp`` as each grasp starts (to inject events mid-motion)."""
 
     def __init__(self, inner: Gripper, on_grasp: Callable[[], None]) -> None:
-        self.inner = inner
+        super().__init__(inner)
         self.on_grasp = on_grasp
-
-    @property
-    def max_width(self) -> float:
-        return self.inner.max_width
-
-    @property
-    def is_connected(self) -> bool:
-        return self.inner.is_connected
-
-    def connect(self) -> None:
-        self.inner.connect()
-
-    def disconnect(self) -> None:
-        self.inner.disconnect()
-
-    def move(self, width: float, *, speed: float | None = None, force: float | None = None) -> float:
-        return self.inner.move(width, speed=speed, force=force)
 
     def grasp(self, *, speed: float | None = None, force: float | None = None) -> float:
         self.on_grasp()
         return self.inner.grasp(speed=speed, force=force)
-
-    def state(self) -> GripperState:
-        return self.inner.state()
