@@ -11,8 +11,7 @@ import shlex
 from pathlib import Path
 from typing import Any
 
-MODELS = Path(__file__).resolve().parents[2] / "models"
-SHIPPED_MODEL = MODELS / "adqn.onnx"
+from adqn import SHIPPED_MODEL
 
 
 def register(subparsers: Any) -> None:

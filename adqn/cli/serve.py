@@ -6,7 +6,7 @@ import argparse
 from pathlib import Path
 from typing import Any
 
-DEFAULT_MODEL = Path("models") / "adqn.onnx"
+from adqn import SHIPPED_MODEL
 
 
 def register(subparsers: Any) -> None:
@@ -19,7 +19,7 @@ def register(subparsers: Any) -> None:
         "address needs an API key (--api-key or ADQN_API_KEY). Settings may also come from ADQN_* "
         "environment variables.",
     )
-    parser.add_argument("--model", type=Path, default=None, help=f"ONNX model (default: {DEFAULT_MODEL})")
+    parser.add_argument("--model", type=Path, default=None, help="ONNX model (default: models/adqn.onnx)")
     parser.add_argument("--host", default=None, help="bind address (default 127.0.0.1)")
     parser.add_argument("--port", type=int, default=None, help="TCP port (default 8000)")
     parser.add_argument("--api-key", default=None, help="shared secret expected in X-API-Key")
@@ -51,7 +51,7 @@ def run(args: argparse.Namespace) -> int:
         if value is not None
     }
     if "model" not in values and "ADQN_MODEL" not in os.environ:
-        values["model"] = DEFAULT_MODEL
+        values["model"] = SHIPPED_MODEL
     try:
         settings = ServerSettings(**values)
     except ValidationError as err:
