@@ -27,18 +27,8 @@ from adqn.client import GraspRequestError, ServerUnavailableError
 from adqn.perception.grid import HeightmapSpec
 from adqn.perception.heightmap import make_heightmaps
 from adqn.pickloop.decide import Decider, Observation, Proposal, check_action
-from adqn.pickloop.timeline import (
-    CycleRecord,
-    MotionTimer,
-    Outcome,
-    PhaseKind,
-    PhaseRecord,
-    RecordingArm,
-    Rejection,
-    Timeline,
-    ViewGuard,
-    WatchedGripper,
-)
+from adqn.pickloop.timeline import CycleRecord, Outcome, PhaseKind, PhaseRecord, Rejection, Timeline
+from adqn.pickloop.timing import MotionTimer, RecordingArm, ViewGuard, WatchedGripper
 from hardware.cell import Cell
 from hardware.errors import HardwareError, JointLimitError, SafetyViolation, UnreachablePoseError
 from hardware.primitives import Phase, execute_grasp, execute_shift, move_to_observation, place_in_bin

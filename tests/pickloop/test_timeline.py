@@ -12,15 +12,8 @@ import pytest
 from adqn.actions import Primitive, make_action
 from adqn.perception.grid import HeightmapSpec
 from adqn.pickloop import LoopConfig, check_action
-from adqn.pickloop.timeline import (
-    CycleRecord,
-    MotionTimer,
-    Outcome,
-    PhaseKind,
-    PhaseRecord,
-    Timeline,
-    ViewGuard,
-)
+from adqn.pickloop.timeline import CycleRecord, Outcome, PhaseKind, PhaseRecord, Timeline
+from adqn.pickloop.timing import MotionTimer, ViewGuard
 from hardware.config import CellConfig, MotionLimits, Workspace
 from hardware.pybullet.cell import SimCell, build_sim_cell
 
