@@ -27,6 +27,7 @@ from adqn.rl.checkpoint import CHECKPOINT_NAME, load_checkpoint, restore_rng_sta
 from adqn.rl.config import TrainConfig, epsilon_at
 from adqn.rl.curve import plot_training_curves
 from adqn.rl.learner import QLearner, QMaps
+from adqn.rl.provenance import source_commit, train_command
 from adqn.rl.replay import Observation, ReplayBuffer
 from adqn.rl.reward import RewardModel, ShiftExpectation
 
@@ -88,8 +89,13 @@ class Trainer:
         self._pending_slot: int | None = None
         self._recent_grasps: deque[bool] = deque(maxlen=50)
         self._recent_loss: deque[float] = deque(maxlen=20)
+        # Every commit that trained this run, oldest first (a run resumed across sessions may see several).
+        self.commits: list[str] = []
         if resume:
             self._restore()
+        commit = source_commit()
+        if commit is not None and commit not in self.commits[-1:]:
+            self.commits.append(commit)
 
     # -- the loop -------------------------------------------------------------------------------
     def run(self, max_actions: int, *, progress: bool = True) -> dict[str, Any]:
@@ -272,6 +278,9 @@ class Trainer:
                 "preset": self.config.preset,
                 "actions": self.state.actions,
                 "run": self.run_dir.name,
+                "train_command": train_command(self.config, self.run_dir.name, self.state.actions),
+                "commit": self.commits[-1] if self.commits else None,
+                "commits": list(self.commits),
                 "learner": self.learner.state_dict(),
                 "state": vars(self.state).copy(),
                 "shift_expectation": vars(self.rewards.expectation).copy(),
@@ -289,6 +298,7 @@ class Trainer:
         self.rewards.expectation = ShiftExpectation(**ckpt["shift_expectation"])
         self._recent_grasps.extend(ckpt["recent_grasps"])
         restore_rng_state(ckpt["rng"], self.rng)
+        self.commits = list(ckpt.get("commits", []))
         _truncate_log(self.log_path, self.state.actions)
 
     def _prepare_run_dir(self, resume: bool) -> None:

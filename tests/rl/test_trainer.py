@@ -15,6 +15,7 @@ import pytest
 
 from adqn.cli.main import main
 from adqn.rl.checkpoint import load_checkpoint
+from adqn.rl.provenance import source_commit
 from tests.rl.conftest import tiny_overrides
 
 pytestmark = pytest.mark.slow
@@ -71,6 +72,9 @@ def test_training_survives_a_kill_and_resumes(tmp_path: Path) -> None:
     assert final["actions"] == 30
     assert final["learner"]["updates"] > 0
     assert (run / "curve.png").stat().st_size > 0
+    # What the model card will say: how to reproduce the run, and which code trained it.
+    assert final["train_command"].endswith("--out runs/run --max-actions 30")
+    assert final["commit"] == source_commit()
 
 
 def test_a_second_run_into_the_same_folder_is_refused(tmp_path: Path) -> None:
