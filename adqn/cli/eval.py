@@ -86,6 +86,17 @@ def parse_methods(methods: list[str], models: list[str]) -> list[Any]:
     return specs
 
 
+def method_info(method: Any) -> dict[str, str]:
+    """What results.json says about a method; a model file is named by its sha256 too, so a model card
+    can tell whether these results are its own."""
+    from adqn.inference.model_card import sha256_of
+
+    info = {"name": method.name, "kind": method.kind, "model": str(method.model_path or "")}
+    if method.model_path is not None and method.model_path.is_file():
+        info["sha256"] = sha256_of(method.model_path)
+    return info
+
+
 def run(args: argparse.Namespace) -> int:
     """Check the inputs, run the protocol, write the report."""
     from adqn.agents import PredictorUnavailableError
@@ -131,12 +142,12 @@ def run(args: argparse.Namespace) -> int:
     )
     wall = time.perf_counter() - start
     info = {
-        "command_line": shlex.join(sys.argv),
+        "command_line": shlex.join(["adqn", *sys.argv[1:]]),
         "arguments": {k: str(v) for k, v in vars(args).items() if k != "func"},
         "wall_time_s": wall,
         "workers": args.workers,
         "config": {**vars(config), "cameras": list(config.cameras)},
-        "methods": [{"name": m.name, "kind": m.kind, "model": str(m.model_path or "")} for m in methods],
+        "methods": [method_info(m) for m in methods],
         "cases": [
             {"name": c.name, "suite": c.suite, "objects": c.objects, "limit": c.action_limit} for c in cases
         ],

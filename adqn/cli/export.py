@@ -24,18 +24,35 @@ def register(subparsers: Any) -> None:
     parser.add_argument("--out", type=Path, required=True, help="ONNX file to write, e.g. models/adqn.onnx")
     parser.add_argument("--verify-states", type=int, default=50, help="states to verify the export on")
     parser.add_argument(
-        "--evaluation", type=Path, default=None, help="evaluation results JSON to record in the card"
+        "--evaluation",
+        type=Path,
+        default=None,
+        help="results.json of an `adqn eval` of this same model file, to record in the card",
     )
     parser.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    """Export and print the card's summary."""
+    """Export, record the model's own evaluation results when given, and print the card's summary."""
+    from adqn.cli.main import UserError
     from adqn.inference.export import export_checkpoint
+    from adqn.inference.model_card import EvaluationMismatchError, card_evaluation, card_path
 
-    evaluation = json.loads(args.evaluation.read_text()) if args.evaluation else None
-    card = export_checkpoint(
-        args.checkpoint, args.out, verify_states=args.verify_states, evaluation=evaluation
-    )
+    results = None
+    if args.evaluation is not None:
+        try:
+            results = json.loads(args.evaluation.read_text())
+        except (OSError, json.JSONDecodeError) as err:
+            raise UserError(f"--evaluation {args.evaluation}: not a readable results.json ({err})") from err
+    card = export_checkpoint(args.checkpoint, args.out, verify_states=args.verify_states)
     print(f"wrote {args.out} and its model card (sha256 {card.onnx_sha256[:12]}...)")
+    if results is not None:
+        try:
+            evaluation = card_evaluation(results, card.onnx_sha256)
+        except EvaluationMismatchError as err:
+            raise UserError(
+                f"--evaluation {args.evaluation}: {err}; the model was exported without it"
+            ) from err
+        card.model_copy(update={"evaluation": evaluation}).save(card_path(args.out))
+        print(f"recorded the evaluation of {args.evaluation} in the card")
     return 0

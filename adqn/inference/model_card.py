@@ -73,6 +73,37 @@ class ModelCard(BaseModel):
         path.write_text(self.model_dump_json(indent=2) + "\n")
 
 
+class EvaluationMismatchError(ValueError):
+    """An evaluation's results are not of the model file they would be recorded for."""
+
+
+def card_evaluation(results: dict[str, Any], onnx_sha256: str) -> dict[str, Any]:
+    """The part of an ``adqn eval`` results.json that belongs on a model's card.
+
+    The model is found among the evaluated methods by its file's sha256, so a card can only record
+    results measured on exactly its own file.
+
+    Raises:
+        EvaluationMismatchError: if no method of the evaluation was this file.
+    """
+    methods = [m for m in results.get("methods", []) if m.get("sha256") == onnx_sha256]
+    if not methods:
+        evaluated = ", ".join(
+            f"{m.get('name')} ({str(m.get('sha256', 'no sha256'))[:12]})" for m in results.get("methods", [])
+        )
+        raise EvaluationMismatchError(
+            f"the evaluation holds no results for this model file (sha256 {onnx_sha256[:12]}); it evaluated "
+            f"{evaluated or 'nothing'}: run `adqn eval --model NAME=THIS.onnx` on the exported file"
+        )
+    name = methods[0]["name"]
+    return {
+        "command": results.get("command_line"),
+        "runs_per_case": results.get("config", {}).get("runs"),
+        "wall_time_s": results.get("wall_time_s"),
+        "results": [row for row in results.get("results", []) if row.get("method") == name],
+    }
+
+
 def card_path(onnx_path: Path) -> Path:
     """Where the card of an ONNX model lives: beside it, with the suffix .json."""
     return onnx_path.with_suffix(".json")

@@ -19,7 +19,7 @@ from adqn.cli.main import UserError
 from adqn.eval.cases import QUICK_CASES, CaseError, EvalCase, load_cases
 from adqn.eval.metrics import compute_metrics
 from adqn.eval.protocol import MethodSpec, ProtocolConfig, evaluate, make_tasks, prepare_methods, run_episode
-from adqn.inference.model_card import ModelCard, TensorInfo
+from adqn.inference.model_card import ModelCard, TensorInfo, sha256_of
 from adqn.perception.grid import HeightmapSpec
 from adqn.perception.heightmap import Heightmaps
 from adqn.sim.env import SimEnv
@@ -186,6 +186,18 @@ def test_cli_refuses_bad_input_before_running(tmp_path: Path) -> None:
         ("adqn", "model", "models/adqn.onnx"),
         ("vpg", "model", "models/vpg.onnx"),
     ]
+
+
+def test_results_name_an_evaluated_model_file_by_its_sha256(tmp_path: Path) -> None:
+    model = tmp_path / "m.onnx"
+    model.write_bytes(b"not really a model, but a file with a hash")
+    info = eval_cli.method_info(MethodSpec(name="m", kind="model", model_path=model))
+    assert info == {"name": "m", "kind": "model", "model": str(model), "sha256": sha256_of(model)}
+    assert eval_cli.method_info(MethodSpec(name="random", kind="random")) == {
+        "name": "random",
+        "kind": "random",
+        "model": "",
+    }
 
 
 class _TablePredictor:

@@ -106,3 +106,57 @@ def test_synthetic_states_are_deterministic_boxes_on_a_table() -> None:
         assert state.spec == TINY_SPEC and state.valid.all()
         assert (state.depth == 0).any() and (state.depth > 0.005).any()
         assert state.depth.max() <= TINY_SPEC.max_height
+
+
+def test_the_card_records_only_an_evaluation_of_its_own_file(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from adqn.cli.main import main
+
+    checkpoint = write_checkpoint(tmp_path / "run" / "checkpoints" / "latest.pt", seed=6)
+    out = tmp_path / "models" / "m.onnx"
+    assert main(["export", str(checkpoint), "--out", str(out), "--verify-states", "1"]) == 0
+    sha = sha256_of(out)  # the export is deterministic: the same checkpoint gives the same file
+    row = {"suite": "paper", "method": "m", "success_rate": 0.9, "picks_per_hour": 700.0}
+    results = {
+        "command_line": "adqn eval --model m=models/m.onnx --out runs/eval",
+        "config": {"runs": 5},
+        "wall_time_s": 12.0,
+        "methods": [
+            {"name": "heuristic", "kind": "heuristic"},
+            {"name": "m", "kind": "model", "sha256": sha},
+        ],
+        "results": [{**row, "method": "heuristic"}, row],
+    }
+    evaluation = tmp_path / "results.json"
+    evaluation.write_text(json.dumps(results))
+    argv = [
+        "export",
+        str(checkpoint),
+        "--out",
+        str(out),
+        "--verify-states",
+        "1",
+        "--evaluation",
+        str(evaluation),
+    ]
+    assert main(argv) == 0
+    card = load_model_card(out)
+    assert card.onnx_sha256 == sha
+    assert card.evaluation == {
+        "command": results["command_line"],
+        "runs_per_case": 5,
+        "wall_time_s": 12.0,
+        "results": [row],
+    }
+
+    results["methods"][1]["sha256"] = "0" * 64  # results of another file
+    evaluation.write_text(json.dumps(results))
+    capsys.readouterr()
+    assert main(argv) == 2
+    assert "holds no results for this model file" in capsys.readouterr().err
+    assert out.is_file() and load_model_card(out).evaluation is None  # the export itself stands
+
+    evaluation.write_text("{not json")
+    assert main(argv) == 2
+    assert "not a readable results.json" in capsys.readouterr().err
