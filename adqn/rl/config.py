@@ -45,7 +45,11 @@ class TrainConfig(BaseModel):
     preset: PresetName = "cpu"
     method: Method = "adqn"
     learning_rate: float = Field(1e-4, gt=0.0)
-    gamma: float = Field(0.9, ge=0.0, lt=1.0)
+    # The cpu preset discounts by 0.5 (VPG's value), the paper preset by Table 1's 0.9. With 0.9 the
+    # bootstrapped max over 16 x 224 x 224 actions swamps the 0/1 grasp reward: a cpu run at 0.9 had Q
+    # near 1 / (1 - 0.9) after 500 actions, and its Q at executed grasps no better than chance at telling
+    # successes from failures (BENCHMARKS.md, training run).
+    gamma: float = Field(0.5, ge=0.0, lt=1.0)
     batch_size: int = Field(4, ge=1)
     replay_capacity: int = Field(20_000, ge=1)
     updates_per_action: int = Field(1, ge=0)

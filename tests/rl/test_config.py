@@ -18,6 +18,10 @@ def test_paper_preset_is_table_1() -> None:
     assert config.network.trunk_depth == 50 and config.network.fused_channels == 512
 
 
+def test_the_cpu_preset_discounts_like_vpg() -> None:
+    assert make_train_config("cpu").gamma == 0.5
+
+
 def test_methods_choose_attention_reward_and_primitives() -> None:
     assert make_train_config("cpu", "adqn").network.attention
     assert not make_train_config("cpu", "vpg").network.attention
