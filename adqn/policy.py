@@ -58,6 +58,7 @@ class QChoice:
     row: int
     col: int
     q: float
+    explored: bool = False  # drawn at random by epsilon-greedy, not the greedy choice
 
 
 def greedy(
@@ -106,7 +107,7 @@ def epsilon_greedy(
     occupied = np.flatnonzero(heights > OBJECT_HEIGHT)
     pixel = int(rng.choice(occupied)) if occupied.size else int(rng.integers(heights.size))
     row, col = divmod(pixel, heights.shape[1])
-    return QChoice(primitive, rotation, row, col, float(maps[primitive][rotation, row, col]))
+    return QChoice(primitive, rotation, row, col, float(maps[primitive][rotation, row, col]), explored=True)
 
 
 def to_action(

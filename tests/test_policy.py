@@ -88,6 +88,7 @@ def test_epsilon_one_explores_only_occupied_pixels() -> None:
     assert {c.primitive for c in choices} == {Primitive.SHIFT, Primitive.GRASP}
     assert len({c.rotation for c in choices}) == R
     assert len({(c.row, c.col) for c in choices}) > 20
+    assert all(c.explored for c in choices)  # the training log tells exploration from the greedy policy
     for c in choices[:20]:
         q_map = shift if c.primitive is Primitive.SHIFT else grasp
         assert c.q == pytest.approx(float(q_map[c.rotation, c.row, c.col]))
@@ -97,6 +98,7 @@ def test_epsilon_one_explores_only_occupied_pixels() -> None:
     assert epsilon_greedy(shift, grasp, depth, epsilon=0.0, rng=rng) == greedy(
         *restrict_to_objects(shift, grasp, depth)
     )
+    assert not epsilon_greedy(shift, grasp, depth, epsilon=0.0, rng=rng).explored
 
 
 def test_grasp_only_never_returns_a_shift() -> None:

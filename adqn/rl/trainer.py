@@ -148,7 +148,9 @@ class Trainer:
             else:
                 self._pending_slot = slot
             loss = self._learn()
-            self._account(action, outcome, reward, loss, q, wall=time.monotonic() - wall0)
+            self._account(
+                action, outcome, reward, loss, q, explored=choice.explored, wall=time.monotonic() - wall0
+            )
             bar.update(1)
             elapsed = max(time.monotonic() - started, 1e-6)
             bar.set_postfix(
@@ -232,6 +234,7 @@ class Trainer:
         loss: float | None,
         q: QMaps,
         *,
+        explored: bool,
         wall: float,
     ) -> None:
         self.state.actions += 1
@@ -249,6 +252,7 @@ class Trainer:
             "pixel": [action.row, action.col],
             "rotation": action.rotation,
             "q": float(action.score),
+            "explored": explored,
             "max_shift_q": float(q.shift.max()),
             "max_grasp_q": float(q.grasp.max()),
             "reward": float(reward),

@@ -68,6 +68,7 @@ def test_training_survives_a_kill_and_resumes(tmp_path: Path) -> None:
     assert main([*resume, *_set_flags(tiny_overrides())]) == 0
 
     assert _actions(log) == list(range(1, 31))
+    assert all(isinstance(json.loads(line)["explored"], bool) for line in log.read_text().splitlines())
     final = load_checkpoint(checkpoint)
     assert final["actions"] == 30
     assert final["learner"]["updates"] > 0
