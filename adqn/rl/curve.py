@@ -1,8 +1,13 @@
-"""Training curves (the paper's Figure 6: rolling grasp success against actions) as PNG."""
+"""Training curves (the paper's Figure 6: rolling grasp success against actions) as PNG, and the
+per-block figures that say whether a run is learning: the greedy policy's grasp success apart from
+exploration's, and how well the Q value of an executed grasp ranks its success (AUC).
+"""
 
 from __future__ import annotations
 
 import json
+from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -16,11 +21,14 @@ def read_log(path: Path) -> list[dict[str, object]]:
 
 
 def rolling_grasp_success(
-    records: list[dict[str, object]], window: int = 50
+    records: list[dict[str, object]], window: int = 50, *, greedy_only: bool = False
 ) -> tuple[np.ndarray, np.ndarray]:
-    """(action index, success rate of the last ``window`` grasps) at every grasp."""
+    """(action index, success rate of the last ``window`` grasps) at every grasp; ``greedy_only`` leaves
+    out the grasps epsilon-greedy explored."""
     actions, outcomes = [], []
     for rec in records:
+        if greedy_only and rec.get("explored", False):
+            continue
         if rec.get("primitive") == "grasp":
             actions.append(int(rec["action"]))  # type: ignore[call-overload]
             outcomes.append(1.0 if rec.get("success") else 0.0)
@@ -42,9 +50,14 @@ def plot_training_curves(runs: dict[str, Path], out: Path, *, window: int = 50) 
 
     fig, ax = plt.subplots(figsize=(7, 4), dpi=120)
     for label, log_path in runs.items():
-        x, y = rolling_grasp_success(read_log(log_path), window)
-        if len(x):
-            ax.plot(x, 100 * y, label=label)
+        records = read_log(log_path)
+        x, y = rolling_grasp_success(records, window)
+        if not len(x):
+            continue
+        (line,) = ax.plot(x, 100 * y, label=f"{label}, all grasps")
+        if any("explored" in rec for rec in records):
+            x, y = rolling_grasp_success(records, window, greedy_only=True)
+            ax.plot(x, 100 * y, "--", color=line.get_color(), label=f"{label}, greedy grasps only")
     ax.set_xlabel("training actions")
     ax.set_ylabel(f"grasp success, last {window} grasps (%)")
     ax.set_ylim(0, 100)
@@ -56,3 +69,72 @@ def plot_training_curves(runs: dict[str, Path], out: Path, *, window: int = 50) 
     fig.savefig(out)
     plt.close(fig)
     return out
+
+
+@dataclass(frozen=True)
+class LearningBlock:
+    """What one block of consecutive training actions shows.
+
+    Attributes:
+        first, last: the block's first and last action numbers.
+        grasps, grasp_success: grasps and their success rate, exploration included.
+        greedy_grasps, greedy_success: the same for the greedy policy's grasps (None in logs that do
+            not say which actions were explored).
+        shifts: shift actions.
+        q_auc: probability that a successful grasp had a higher Q than a failed one (0.5: Q says
+            nothing about success; None without both outcomes).
+        mean_q: mean Q of the executed grasps.
+        epsilon: exploration rate at the block's end.
+    """
+
+    first: int
+    last: int
+    grasps: int
+    grasp_success: float | None
+    greedy_grasps: int | None
+    greedy_success: float | None
+    shifts: int
+    q_auc: float | None
+    mean_q: float | None
+    epsilon: float
+
+
+def ranking_auc(positives: Sequence[float], negatives: Sequence[float]) -> float | None:
+    """P(a positive scores above a negative), ties counting half (the Mann-Whitney U statistic)."""
+    if not positives or not negatives:
+        return None
+    pos, neg = np.asarray(positives)[:, None], np.asarray(negatives)[None, :]
+    return float(((pos > neg).sum() + 0.5 * (pos == neg).sum()) / (pos.size * neg.size))
+
+
+def learning_blocks(records: Sequence[dict[str, object]], block: int = 250) -> list[LearningBlock]:
+    """The run's actions in blocks of ``block``, each summarised as a :class:`LearningBlock`."""
+    if block < 1:
+        raise ValueError(f"block must be at least 1 action, got {block}")
+    blocks = []
+    for start in range(0, len(records), block):
+        chunk = records[start : start + block]
+        grasps = [r for r in chunk if r.get("primitive") == "grasp"]
+        knows = all("explored" in r for r in chunk)
+        greedy = [r for r in grasps if not r.get("explored", False)] if knows else None
+        q_ok = [float(r["q"]) for r in grasps if r.get("success")]  # type: ignore[arg-type]
+        q_bad = [float(r["q"]) for r in grasps if not r.get("success")]  # type: ignore[arg-type]
+        blocks.append(
+            LearningBlock(
+                first=int(chunk[0]["action"]),  # type: ignore[call-overload]
+                last=int(chunk[-1]["action"]),  # type: ignore[call-overload]
+                grasps=len(grasps),
+                grasp_success=_rate(grasps),
+                greedy_grasps=None if greedy is None else len(greedy),
+                greedy_success=None if greedy is None else _rate(greedy),
+                shifts=sum(1 for r in chunk if r.get("primitive") == "shift"),
+                q_auc=ranking_auc(q_ok, q_bad),
+                mean_q=float(np.mean(q_ok + q_bad)) if grasps else None,
+                epsilon=float(chunk[-1].get("epsilon", 0.0)),  # type: ignore[arg-type]
+            )
+        )
+    return blocks
+
+
+def _rate(grasps: Sequence[dict[str, object]]) -> float | None:
+    return sum(1 for r in grasps if r.get("success")) / len(grasps) if grasps else None
