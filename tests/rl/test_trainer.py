@@ -84,3 +84,24 @@ def test_a_second_run_into_the_same_folder_is_refused(tmp_path: Path) -> None:
     (run / "log.jsonl").write_text("")
     code = main(["train", "--out", str(run), "--max-actions", "1", *_set_flags(tiny_overrides())])
     assert code == 2
+
+
+@pytest.mark.parametrize("method", ["grasp-only", "vpg", "dqn"])
+def test_each_baseline_trains_from_the_same_code(tmp_path: Path, method: str) -> None:
+    run = tmp_path / method
+    argv = ["train", "--method", method, "--out", str(run), "--max-actions", "6", "--no-progress"]
+    assert main([*argv, *_set_flags(tiny_overrides(epsilon_start=1.0, epsilon_min=1.0))]) == 0
+    records = [json.loads(line) for line in (run / "log.jsonl").read_text().splitlines()]
+    assert [r["action"] for r in records] == list(range(1, 7))
+    checkpoint = load_checkpoint(run / "checkpoints" / "latest.pt")
+    assert checkpoint["method"] == method and f"--method {method}" in checkpoint["train_command"]
+    # No attention in the VPG and DQN networks (baselines 2 and 3); grasp-only keeps ADQN's trunks.
+    has_attention = any("attention" in key for key in checkpoint["model_state"])
+    assert has_attention == (method == "grasp-only")
+    if method == "grasp-only":
+        assert {r["primitive"] for r in records} == {"grasp"}
+    for r in records:
+        if r["primitive"] == "grasp":
+            assert r["reward"] == (1.0 if r["success"] else 0.0)
+        elif method == "vpg":
+            assert r["reward"] in (0.0, 0.5)  # VPG's reward: 0.5 when the push changed the scene
