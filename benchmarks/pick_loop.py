@@ -1,0 +1,121 @@
+"""Picks per hour of the pick loop over several 10-object test scenes: serial, pipelined and the bound.
+
+Runs `adqn pick-loop` once per seed for each decider (the scripted heuristic, an ONNX model, ...) and
+prints one table per decider plus the phase breakdown per action. Motion is simulated at the cell's
+configured limits; compute is measured here, so run the deciders in the same invocation to compare them.
+With --reports it only summarises reports an earlier run wrote.
+
+Usage:
+    python benchmarks/pick_loop.py --decider heuristic --decider models/adqn.onnx --seeds 0 1 2 --out runs/pl
+    python benchmarks/pick_loop.py --reports runs/pl/adqn
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+from typing import Any
+
+from adqn.cli.main import main as adqn
+
+COLUMNS = (
+    "| seed | picks / grasps | in bin (simulator) | actions | serial s | picks/h serial | pipelined s "
+    "| picks/h pipelined | bound s | picks/h bound |"
+)
+
+
+def run_decider(decider: str, seeds: list[int], objects: int, out: Path) -> list[Path]:
+    """One pick-loop run per seed; returns the report paths."""
+    who = ["--agent", decider] if decider in ("heuristic", "random") else ["--model", decider]
+    reports = []
+    for seed in seeds:
+        report = out / f"seed{seed}.json"
+        argv = ["pick-loop", *who, "--objects", str(objects), "--seed", str(seed), "--report", str(report)]
+        code = adqn([*argv, "--quiet"])
+        if code not in (0, 1):  # 1: a fault ended the run; its report is still written and counted
+            raise SystemExit(f"pick-loop {' '.join(argv)} failed with exit status {code}")
+        reports.append(report)
+    return reports
+
+
+def _per_hour(count: int, seconds: float) -> float:
+    return 3600.0 * count / seconds if seconds > 0 else 0.0
+
+
+def summarise(name: str, reports: list[Path]) -> str:
+    """The markdown table of one decider's runs and its phase breakdown per action."""
+    rows, data = (
+        [COLUMNS, "|---|---|---|---|---|---|---|---|---|---|"],
+        [json.loads(p.read_text()) for p in reports],
+    )
+    total: dict[str, Any] = {"picks": 0, "grasps": 0, "binned": 0, "objects": 0, "actions": 0}
+    times = {"serial": 0.0, "pipelined": 0.0, "bound": 0.0}
+    phases: dict[str, float] = {}
+    for path, report in zip(reports, data, strict=True):
+        n, judge = report["counts"], report.get("judge") or {}
+        seconds = {mode: report[mode]["total_s"] for mode in times}
+        rows.append(
+            f"| {path.stem.removeprefix('seed')} | {n['picks']}/{n['grasps']} | "
+            f"{judge.get('in_bin', '-')}/{judge.get('objects', '-')} | {n['actions']} | "
+            + " | ".join(f"{seconds[m]:.1f} | {_per_hour(n['picks'], seconds[m]):.0f}" for m in times)
+            + " |"
+        )
+        for key, value in (("picks", n["picks"]), ("grasps", n["grasps"]), ("actions", n["actions"])):
+            total[key] += value
+        total["binned"] += int(judge.get("in_bin", 0))
+        total["objects"] += int(judge.get("objects", 0))
+        for mode in times:
+            times[mode] += seconds[mode]
+        for phase, values in report["phases"].items():
+            phases[phase] = phases.get(phase, 0.0) + values["total_s"]
+    success = f"{100 * total['picks'] / total['grasps']:.0f} %" if total["grasps"] else "-"
+    rows.append(
+        f"| all | {total['picks']}/{total['grasps']} ({success}) | {total['binned']}/{total['objects']} | "
+        f"{total['actions']} | "
+        + " | ".join(f"{times[m]:.1f} | **{_per_hour(total['picks'], times[m]):.0f}**" for m in times)
+        + " |"
+    )
+    actions = max(total["actions"], 1)
+    breakdown = ", ".join(
+        f"{phase} {seconds / actions:.2f}" for phase, seconds in sorted(phases.items(), key=lambda kv: -kv[1])
+    )
+    share = {m: times["bound"] / times[m] if times[m] > 0 else 0.0 for m in ("serial", "pipelined")}
+    return "\n".join(
+        [
+            f"**{name}** ({data[0]['decider'] if data else '-'})",
+            "",
+            *rows,
+            "",
+            f"Bound / serial {100 * share['serial']:.0f} %, "
+            f"bound / pipelined {100 * share['pipelined']:.0f} %. "
+            f"Per action (serial, {times['serial'] / actions:.2f} s): {breakdown}.",
+        ]
+    )
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument("--decider", action="append", default=[], help="heuristic, random or an .onnx model")
+    parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2], help="scene seeds")
+    parser.add_argument("--objects", type=int, default=10, help="objects per scene")
+    parser.add_argument("--out", type=Path, default=Path("runs/pick-loop-benchmark"), help="report folder")
+    parser.add_argument("--reports", type=Path, nargs="*", default=[], help="only summarise these folders")
+    args = parser.parse_args()
+    if not args.decider and not args.reports:
+        parser.error("give --decider (repeatable) to run, or --reports to summarise earlier runs")
+    folders = {folder.name: sorted(folder.glob("seed*.json")) for folder in args.reports}
+    for decider in args.decider:
+        name = Path(decider).stem
+        folders[name] = run_decider(decider, args.seeds, args.objects, args.out / name)
+    for name, reports in folders.items():
+        if not reports:
+            parser.error(f"no seed*.json reports for {name}")
+        print(summarise(name, reports))
+        print()
+
+
+if __name__ == "__main__":
+    main()
