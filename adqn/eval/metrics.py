@@ -147,3 +147,17 @@ def picks_per_hour_by_run(runs: Sequence[RunRecord]) -> dict[int, float]:
         seconds = sum(a.motion_time + a.inference_time for a in actions)
         rates[index] = 3600.0 * sum(r.picks for r in group) / seconds if seconds > 0 else 0.0
     return rates
+
+
+def success_rate_by_run(runs: Sequence[RunRecord]) -> dict[int, float]:
+    """Objects picked / objects to pick of each pass over the cases (all runs with the same run index).
+
+    Their spread is the noise across seeds of Table 2's success rate.
+    """
+    passes: dict[int, list[RunRecord]] = {}
+    for r in runs:
+        passes.setdefault(r.run, []).append(r)
+    return {
+        index: sum(r.picks for r in group) / total if (total := sum(r.objects for r in group)) else 0.0
+        for index, group in sorted(passes.items())
+    }

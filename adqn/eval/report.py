@@ -11,7 +11,7 @@ import csv
 import json
 from collections import Counter
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import cv2
@@ -19,7 +19,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from adqn.eval.cases import Suite
-from adqn.eval.metrics import MethodMetrics, compute_metrics, picks_per_hour_by_run
+from adqn.eval.metrics import MethodMetrics, compute_metrics, picks_per_hour_by_run, success_rate_by_run
 from adqn.eval.protocol import RunOutcome
 from adqn.viz import write_png
 
@@ -36,12 +36,20 @@ SUITE_TITLES = {"paper": "Test cases, paper protocol", "vpg": "VPG's hard cases"
 
 @dataclass(frozen=True)
 class MethodResult:
-    """One method on one suite: Table 2's metrics and the spread of picks per hour over passes."""
+    """One method on one suite: Table 2's metrics and their spread over passes (one pass = one run of
+    every case, each with its own seeds)."""
 
     suite: Suite
     metrics: MethodMetrics
     hourly_by_run: dict[int, float]
     ends: dict[str, int]  # how the runs ended: cleared, action-limit, sim-error, ...
+    success_by_run: dict[int, float] = field(default_factory=dict)
+
+    @property
+    def success_std(self) -> float:
+        """Standard deviation of the success rate over the passes (0 for a single pass)."""
+        values = list(self.success_by_run.values())
+        return float(np.std(values, ddof=1)) if len(values) > 1 else 0.0
 
     @property
     def hourly_std(self) -> float:
@@ -56,6 +64,8 @@ class MethodResult:
             **self.metrics.to_dict(),
             "picks_per_hour_std": self.hourly_std,
             "picks_per_hour_by_run": self.hourly_by_run,
+            "success_rate_std": self.success_std,
+            "success_rate_by_run": self.success_by_run,
             "ends": self.ends,
         }
 
@@ -86,7 +96,13 @@ def summarize(outcomes: Sequence[RunOutcome]) -> list[MethodResult]:
         records = [o.record for o in group]
         ends: dict[str, int] = dict(Counter(str(o.end) for o in group))
         results.append(
-            MethodResult(suite, compute_metrics(method, records), picks_per_hour_by_run(records), ends)
+            MethodResult(
+                suite,
+                compute_metrics(method, records),
+                picks_per_hour_by_run(records),
+                ends,
+                success_rate_by_run(records),
+            )
         )
     return results
 
@@ -130,7 +146,11 @@ def table2_markdown(results: Sequence[MethodResult], *, paper_column: bool = Tru
     ms = [r.metrics for r in results]
     add("Actions (all runs)", [_thousands(m.actions) for m in ms], PAPER_ADQN["actions"])
     add(f"Objects (of {total}, mean per pass)", [f"{m.objects_picked_per_runset:.1f}" for m in ms], "133")
-    add("Success rate (%)", [f"{100 * m.success_rate:.1f}" for m in ms], PAPER_ADQN["success"])
+    add(
+        "Success rate (%)",
+        [f"{100 * m.success_rate:.1f} ± {100 * r.success_std:.1f}" for m, r in zip(ms, results, strict=True)],
+        PAPER_ADQN["success"],
+    )
     add("Mean time (s)", [f"{m.mean_time_per_action:.2f}" for m in ms], PAPER_ADQN["time"])
     add(
         "Efficiency (per hour)",

@@ -56,7 +56,10 @@ def test_table2_rows_and_the_papers_column() -> None:
     assert "| m | n | ADQN (paper) |" in table.splitlines()[0]
     # m: objects 1.5 + 3 = 4.5 of 5 -> 90.0 %; mean time 10.5 s; 6 picks in 9 actions.
     assert lines["Objects (of 5, mean per pass)"].endswith("| 4.5 | 0.0 | 133 |")
-    assert lines["Success rate (%)"].endswith("| 90.0 | 0.0 | 90.4 |")
+    # Pass 0 picked 5 of 5 objects, pass 1 (case A only) 1 of 2: the spread across seeds.
+    assert m.success_by_run == pytest.approx({0: 1.0, 1: 0.5})
+    assert m.success_std == pytest.approx(float(np.std([1.0, 0.5], ddof=1)))
+    assert lines["Success rate (%)"].endswith(f"| 90.0 ± {100 * m.success_std:.1f} | 0.0 ± 0.0 | 90.4 |")
     assert lines["Mean time (s)"].endswith("| 10.50 | 10.50 | 11.5 |")
     assert f"| {3600 / 10.5 * 6 / 9:.0f} ± {m.hourly_std:.0f} |" in lines["Efficiency (per hour)"]
     assert lines["Actions (all runs)"].endswith("| 9 | 2 | 5.39 k |")
