@@ -20,11 +20,13 @@ from adqn.perception.grid import HeightmapSpec
 ALL_PRIMITIVES: tuple[Primitive, ...] = (Primitive.SHIFT, Primitive.GRASP)
 # Pixels higher than this above the table count as "something there" for random exploration.
 OBJECT_HEIGHT = 0.01
-# Where actions may go when an object is in view: a grasp within 2 px (4 mm) of an object pixel, a shift
-# within 10 px (2 cm) of one, since it starts beside what it pushes. A grasp on bare table can never
-# succeed and a push through empty space changes nothing, so these cells are never chosen; this spares
-# the learner thousands of pointless actions without biasing any choice among sensible ones.
-GRASP_MARGIN_PX = 2
+# Where actions may go when an object is in view: a grasp on an object pixel, a shift within 10 px (2 cm)
+# of one, since it starts beside what it pushes. A grasp on bare table can never succeed and a push
+# through empty space changes nothing, so these cells are never chosen; this spares the learner thousands
+# of pointless actions without biasing any choice among sensible ones. Grasps beside an object fail more
+# often than on it: in a cpu training run that allowed 2 px (4 mm) around objects, grasps centred on
+# table pixels succeeded 48 % of the time (119 grasps), on objects 68-75 % (471 grasps).
+GRASP_MARGIN_PX = 0
 SHIFT_MARGIN_PX = 10
 
 

@@ -224,6 +224,7 @@ def test_actions_go_only_near_objects() -> None:
     depth[20:24, 20:24] = 0.05
     masks = object_masks(depth)
     assert masks[Primitive.GRASP][21, 21] and not masks[Primitive.GRASP][21, 30]
+    assert not masks[Primitive.GRASP][21, 19]  # grasps go on the object, not beside it
     assert masks[Primitive.SHIFT][21, 30] and not masks[Primitive.SHIFT][2, 2]
     for action in rank_actions(
         shift, grasp, depth, HeightmapSpec(x_min=0.0, x_max=0.16, y_min=0.0, y_max=0.16, resolution=0.004)
