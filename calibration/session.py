@@ -50,7 +50,7 @@ from calibration.result import (
 from calibration.solvers import best_closed_form, check_motion_diversity
 from calibration.uncertainty import bootstrap, leave_one_out
 from hardware.config import StrictModel
-from hardware.errors import SafetyViolation, UnreachablePoseError
+from hardware.errors import NOT_EXECUTABLE
 from hardware.transforms import Matrix4, matrix_to_pose, rigidity_error
 from hardware.types import CameraIntrinsics
 
@@ -481,8 +481,8 @@ def capture_samples(
 
     Args:
         poses: target flange poses T_base_flange (generated or from a poses file).
-        move_to: moves the arm to a flange pose and returns once it is at rest; a SafetyViolation or
-            UnreachablePoseError it raises before moving skips that pose (reported in ``skipped``).
+        move_to: moves the arm to a flange pose and returns once it is at rest; a motion it refuses
+            before moving (``hardware.errors.NOT_EXECUTABLE``) skips that pose (reported in ``skipped``).
         read_flange_pose: the robot's measured T_base_flange.
         capture_image: one colour image (H x W x 3 RGB uint8).
         now: the cell clock (s).
@@ -506,7 +506,7 @@ def capture_samples(
             continue
         try:
             move_to(target)
-        except (SafetyViolation, UnreachablePoseError) as err:
+        except NOT_EXECUTABLE as err:
             # Refused before anything moved (the safety layer checks a whole trajectory first).
             skipped.append(RejectedView(index=index, stamp=now(), reason=f"motion refused: {err}"))
             continue

@@ -18,6 +18,11 @@ class SafetyViolation(ValueError):
     """A command would leave the safe envelope (workspace box, table margin, speed scale)."""
 
 
+# Errors that refuse one planned or commanded motion: the action fails, the cell carries on. The pick loop
+# and the simulated training/evaluation environment both catch exactly these.
+NOT_EXECUTABLE: tuple[type[ValueError], ...] = (UnreachablePoseError, JointLimitError, SafetyViolation)
+
+
 class HardwareError(RuntimeError):
     """A device reported a fault, lost connection or refused a command."""
 

@@ -30,11 +30,10 @@ from adqn.pickloop.decide import Decider, Observation, Proposal, check_action
 from adqn.pickloop.timeline import CycleRecord, Outcome, PhaseKind, PhaseRecord, Rejection, Timeline
 from adqn.pickloop.timing import MotionTimer, RecordingArm, ViewGuard, WatchedGripper
 from hardware.cell import Cell
-from hardware.errors import HardwareError, JointLimitError, SafetyViolation, UnreachablePoseError
+from hardware.errors import NOT_EXECUTABLE, HardwareError
 from hardware.primitives import Phase, execute_grasp, execute_shift, move_to_observation, place_in_bin
 
 D435_FRAME_TIME = 1.0 / 30.0  # s: one frame of a RealSense D435 at 30 fps
-NOT_EXECUTABLE = (UnreachablePoseError, JointLimitError, SafetyViolation)
 # Cell-clock time of a refused primitive beyond its motions that counts as gripper time (less is the
 # rounding of trajectories to physics steps).
 ABORT_GRIPPER_MIN = 0.02  # s

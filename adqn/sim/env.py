@@ -22,7 +22,7 @@ from adqn.sim.arrangements import make_scene
 from adqn.sim.facts import held_object
 from adqn.sim.scene import Scene, load_scene
 from hardware.config import CellConfig
-from hardware.errors import SafetyViolation, UnreachablePoseError
+from hardware.errors import NOT_EXECUTABLE
 from hardware.primitives import Phase, execute_grasp, execute_shift, place_in_bin
 from hardware.pybullet.cell import SimCell, build_sim_cell
 from hardware.types import RGBDFrame
@@ -149,7 +149,7 @@ class SimEnv:
                 )
                 phases += result.phases
                 dx = self._nearest_object_distance(action.end_position)
-        except (UnreachablePoseError, SafetyViolation) as err:
+        except NOT_EXECUTABLE as err:
             error = str(err)
         phases += self._rest()
         self.cell.world.step(SETTLE_STEPS // 4)
