@@ -151,7 +151,14 @@ class SimEnv:
                 dx = self._nearest_object_distance(action.end_position)
         except NOT_EXECUTABLE as err:
             error = str(err)
-        phases += self._rest()
+        try:
+            phases += self._rest()
+        except NOT_EXECUTABLE as err:
+            # The action left the arm where no motion can start from (contact pushed a joint past its
+            # soft limit): put it back at rest, as an operator would recover a real cell, and say so.
+            self._rest(teleport=True)
+            error = f"{error}; " if error else ""
+            error += f"the arm could not return to rest and was reset there: {err}"
         self.cell.world.step(SETTLE_STEPS // 4)
         lost = self._drop_lost()
         after = self._positions()

@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 from collections.abc import Iterator
+from types import SimpleNamespace
 
+import numpy as np
 import pytest
 
 from adqn.actions import Primitive, make_action
@@ -41,6 +43,36 @@ def test_a_refused_motion_fails_the_action_and_the_env_carries_on(
     assert not result.success and result.error is not None and "joint4" in result.error
     assert result.objects_left == 2
     assert sim_env.observe().depth.shape == heightmaps.depth.shape  # the env still works
+
+
+def test_an_arm_that_cannot_return_to_rest_is_reset_there(
+    sim_env: SimEnv, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    rest = np.asarray(sim_env.cell_config.rest_joints)
+
+    def shift_leaving_the_arm_elsewhere(*args: object, **kwargs: object) -> SimpleNamespace:
+        sim_env.cell.sim_arm.reset(rest + 0.1)
+        return SimpleNamespace(phases=())
+
+    monkeypatch.setattr(env_module, "execute_shift", shift_leaving_the_arm_elsewhere)
+    planner = sim_env.cell.planner
+    plan = planner.move_joints
+    calls: list[int] = []
+
+    def first_refused(*args: object, **kwargs: object) -> object:
+        calls.append(1)
+        if len(calls) == 1:
+            raise JointLimitError("trajectory sample 0 (t = 0.000 s) puts joint4 at 157.5 deg")
+        return plan(*args, **kwargs)
+
+    monkeypatch.setattr(planner, "move_joints", first_refused)
+    action = make_action(
+        Primitive.SHIFT, row=30, col=30, rotation=3, surface_height=0.0, spec=sim_env.spec, num_rotations=16
+    )
+    result = sim_env.step(action)
+    assert result.error is not None and "reset there" in result.error and "joint4" in result.error
+    assert np.allclose(sim_env.cell.arm.joint_positions(), rest, atol=1e-3)
+    sim_env.step(action)  # the next action plans from rest again
 
 
 def test_the_joint_limit_error_is_among_the_refusals() -> None:
