@@ -133,16 +133,21 @@ def compute_metrics(method: str, runs: Sequence[RunRecord]) -> MethodMetrics:
     )
 
 
+def passes(runs: Sequence[RunRecord]) -> dict[int, list[RunRecord]]:
+    """The runs grouped by run index, in index order: pass k is run k of every case."""
+    grouped: dict[int, list[RunRecord]] = {}
+    for r in runs:
+        grouped.setdefault(r.run, []).append(r)
+    return dict(sorted(grouped.items()))
+
+
 def picks_per_hour_by_run(runs: Sequence[RunRecord]) -> dict[int, float]:
     """Successful picks per hour of each pass over the cases (all runs with the same run index).
 
     The spread of these values is the "+-" of Table 2's efficiency row.
     """
-    passes: dict[int, list[RunRecord]] = {}
-    for r in runs:
-        passes.setdefault(r.run, []).append(r)
     rates = {}
-    for index, group in sorted(passes.items()):
+    for index, group in passes(runs).items():
         actions = [a for r in group for a in r.actions]
         seconds = sum(a.motion_time + a.inference_time for a in actions)
         rates[index] = 3600.0 * sum(r.picks for r in group) / seconds if seconds > 0 else 0.0
@@ -154,10 +159,7 @@ def success_rate_by_run(runs: Sequence[RunRecord]) -> dict[int, float]:
 
     Their spread is the noise across seeds of Table 2's success rate.
     """
-    passes: dict[int, list[RunRecord]] = {}
-    for r in runs:
-        passes.setdefault(r.run, []).append(r)
     return {
         index: sum(r.picks for r in group) / total if (total := sum(r.objects for r in group)) else 0.0
-        for index, group in sorted(passes.items())
+        for index, group in passes(runs).items()
     }

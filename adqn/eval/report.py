@@ -10,7 +10,7 @@ from __future__ import annotations
 import csv
 import json
 from collections import Counter
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -48,14 +48,12 @@ class MethodResult:
     @property
     def success_std(self) -> float:
         """Standard deviation of the success rate over the passes (0 for a single pass)."""
-        values = list(self.success_by_run.values())
-        return float(np.std(values, ddof=1)) if len(values) > 1 else 0.0
+        return _std(self.success_by_run.values())
 
     @property
     def hourly_std(self) -> float:
         """Standard deviation of picks per hour over the passes (0 for a single pass)."""
-        values = list(self.hourly_by_run.values())
-        return float(np.std(values, ddof=1)) if len(values) > 1 else 0.0
+        return _std(self.hourly_by_run.values())
 
     def to_dict(self) -> dict[str, object]:
         """Plain-JSON form."""
@@ -206,6 +204,12 @@ def per_case_markdown(rows: Sequence[CaseRow]) -> str:
         cells += [f"{100 * c.success_rate:.0f}", f"{c.actions:.1f}", f"{c.objects_lost:.1f}"]
         lines.append(_row([*cells, f"{100 * c.vpg_completion:.0f}"]))
     return "\n".join(lines) + "\n"
+
+
+def _std(values: Iterable[float]) -> float:
+    """Sample standard deviation; 0 for fewer than two values."""
+    items = list(values)
+    return float(np.std(items, ddof=1)) if len(items) > 1 else 0.0
 
 
 def _runs(result: MethodResult) -> str:
