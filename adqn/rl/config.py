@@ -44,7 +44,11 @@ class TrainConfig(BaseModel):
 
     preset: PresetName = "cpu"
     method: Method = "adqn"
-    learning_rate: float = Field(1e-4, gt=0.0)
+    # The cpu preset steps Adam at 1e-3, Table 1 at 1e-4. On the 1,168 grasps of a 1,500-action cpu run,
+    # fitting grasp success from scratch reached a held-out ranking AUC of 0.73 in 300 updates at 1e-3
+    # and 0.62 at 1e-4 (benchmarks/replay_fit.py): with one small update per action the cpu budget has
+    # no room for the slower rate.
+    learning_rate: float = Field(1e-3, gt=0.0)
     # The cpu preset discounts by 0.5 (VPG's value), the paper preset by Table 1's 0.9. With 0.9 the
     # bootstrapped max over 16 x 224 x 224 actions swamps the 0/1 grasp reward: a cpu run at 0.9 had Q
     # near 1 / (1 - 0.9) after 500 actions, and its Q at executed grasps no better than chance at telling

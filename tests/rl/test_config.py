@@ -18,8 +18,9 @@ def test_paper_preset_is_table_1() -> None:
     assert config.network.trunk_depth == 50 and config.network.fused_channels == 512
 
 
-def test_the_cpu_preset_discounts_like_vpg() -> None:
+def test_the_cpu_preset_discounts_like_vpg_and_steps_faster_than_table_1() -> None:
     assert make_train_config("cpu").gamma == 0.5
+    assert make_train_config("cpu").learning_rate == 1e-3
 
 
 def test_methods_choose_attention_reward_and_primitives() -> None:
