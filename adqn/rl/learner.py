@@ -33,6 +33,18 @@ class QMaps:
         return float(max(self.shift.max(), self.grasp.max()))
 
 
+@dataclass(frozen=True)
+class _Executed:
+    """Rotated inputs of a mini-batch's executed actions and where each action sits in its frame."""
+
+    color: torch.Tensor
+    depth: torch.Tensor
+    row: torch.Tensor
+    col: torch.Tensor
+    grasp: torch.Tensor  # bool per entry: read the grasp map (else the shift map)
+    sample: torch.Tensor  # the batch index each entry labels
+
+
 class QLearner:
     """Online and target ADQN networks with Adam and a Huber TD loss on the executed action only."""
 
@@ -82,42 +94,10 @@ class QLearner:
         bootstrap = np.where(batch.done, 0.0, batch.next_max_q)
         targets = torch.as_tensor(batch.reward + cfg.gamma * bootstrap, dtype=torch.float32)
 
-        colors, depths, rows, cols, heads, target_list = [], [], [], [], [], []
-        for i, (color_in, depth_in) in enumerate(inputs):
-            rotations = [int(batch.rotation[i])]
-            if cfg.grasp_symmetry_labels and batch.primitive[i] == 1:
-                # A grasp at yaw + pi closes the same jaws on the same object: a second, free label.
-                rotations.append(
-                    (rotations[0] + self.model_config.num_rotations // 2) % self.model_config.num_rotations
-                )
-            color_rot, depth_rot = self._rotated(color_in, depth_in, rotations=rotations)
-            for j, rotation in enumerate(rotations):
-                r, c = rotated_pixel(
-                    int(batch.row[i]),
-                    int(batch.col[i]),
-                    rotation,
-                    height=color_in.shape[1],
-                    width=color_in.shape[2],
-                    num_rotations=self.model_config.num_rotations,
-                    padded_size=self.model_config.input_size,
-                )
-                colors.append(color_rot[j : j + 1])
-                depths.append(depth_rot[j : j + 1])
-                rows.append(r)
-                cols.append(c)
-                heads.append(int(batch.primitive[i]))
-                target_list.append(targets[i])
-
+        executed = self._executed(batch, inputs, symmetry=cfg.grasp_symmetry_labels)
         self.online.train()
-        with self._autocast():
-            shift_q, grasp_q = self.online(torch.cat(colors), torch.cat(depths))
-        idx = torch.arange(len(rows))
-        row_t, col_t = torch.as_tensor(rows), torch.as_tensor(cols)
-        # The loss reads only the executed pixel and rotation, in the rotated frame the net saw.
-        q_shift = shift_q[idx, 0, row_t, col_t].float()
-        q_grasp = grasp_q[idx, 0, row_t, col_t].float()
-        q_pred = torch.where(torch.as_tensor(heads) == 1, q_grasp, q_shift)
-        loss = F.smooth_l1_loss(q_pred, torch.stack(target_list), beta=cfg.huber_delta)
+        q_pred = self._q_at(executed)
+        loss = F.smooth_l1_loss(q_pred, targets[executed.sample], beta=cfg.huber_delta)
 
         self.optimizer.zero_grad(set_to_none=True)
         loss.backward()  # type: ignore[no-untyped-call]
@@ -126,6 +106,13 @@ class QLearner:
         if self.updates % cfg.target_sync_every == 0:
             self.sync_target()
         return float(loss.detach())
+
+    def executed_q(self, batch: Batch, inputs: list[tuple[np.ndarray, np.ndarray]]) -> NDArray[np.float32]:
+        """The online Q of each transition's executed action (the value its loss trains), without a step."""
+        executed = self._executed(batch, inputs, symmetry=False)
+        self.online.eval()
+        with torch.no_grad():
+            return self._q_at(executed).numpy().astype(np.float32)
 
     def sync_target(self) -> None:
         """Copy the online weights into the target network."""
@@ -163,6 +150,51 @@ class QLearner:
             color = color.contiguous(memory_format=torch.channels_last)
             depth = depth.contiguous(memory_format=torch.channels_last)
         return color, depth
+
+    def _executed(
+        self, batch: Batch, inputs: list[tuple[np.ndarray, np.ndarray]], *, symmetry: bool
+    ) -> _Executed:
+        rotations_of = self.model_config.num_rotations
+        colors, depths, rows, cols, heads, samples = [], [], [], [], [], []
+        for i, (color_in, depth_in) in enumerate(inputs):
+            rotations = [int(batch.rotation[i])]
+            if symmetry and batch.primitive[i] == 1:
+                # A grasp at yaw + pi closes the same jaws on the same object: a second, free label.
+                rotations.append((rotations[0] + rotations_of // 2) % rotations_of)
+            color_rot, depth_rot = self._rotated(color_in, depth_in, rotations=rotations)
+            for j, rotation in enumerate(rotations):
+                pixel = rotated_pixel(
+                    int(batch.row[i]),
+                    int(batch.col[i]),
+                    rotation,
+                    height=color_in.shape[1],
+                    width=color_in.shape[2],
+                    num_rotations=rotations_of,
+                    padded_size=self.model_config.input_size,
+                )
+                colors.append(color_rot[j : j + 1])
+                depths.append(depth_rot[j : j + 1])
+                rows.append(pixel.row)
+                cols.append(pixel.col)
+                heads.append(int(batch.primitive[i]))
+                samples.append(i)
+        return _Executed(
+            color=torch.cat(colors),
+            depth=torch.cat(depths),
+            row=torch.as_tensor(rows),
+            col=torch.as_tensor(cols),
+            grasp=torch.as_tensor(heads) == 1,
+            sample=torch.as_tensor(samples),
+        )
+
+    def _q_at(self, executed: _Executed) -> torch.Tensor:
+        with self._autocast():
+            shift_q, grasp_q = self.online(executed.color, executed.depth)
+        idx = torch.arange(len(executed.row))
+        # Only the executed pixel and rotation, in the rotated frame the net saw.
+        q_shift = shift_q[idx, 0, executed.row, executed.col].float()
+        q_grasp = grasp_q[idx, 0, executed.row, executed.col].float()
+        return torch.where(executed.grasp, q_grasp, q_shift)
 
     @contextlib.contextmanager
     def _autocast(self) -> Iterator[None]:

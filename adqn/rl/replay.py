@@ -130,16 +130,23 @@ class ReplayBuffer:
 
     def records(self) -> NDArray[np.void]:
         """The live transition records (a copy), oldest first."""
+        return self._slots[self.slots_oldest_first()]
+
+    def slots_oldest_first(self) -> NDArray[np.int64]:
+        """The live slots in the order their transitions were stored."""
         if self._size < self.capacity:
-            return self._slots[: self._size].copy()
-        return np.concatenate([self._slots[self._head :], self._slots[: self._head]])
+            return np.arange(self._size, dtype=np.int64)
+        return np.concatenate([np.arange(self._head, self.capacity), np.arange(self._head)]).astype(np.int64)
 
     def sample(self, batch_size: int, rng: np.random.Generator) -> Batch | None:
         """A uniformly random mini-batch of ready transitions, or None if there are none."""
         ready = self.ready_slots()
         if len(ready) == 0:
             return None
-        slots = rng.choice(ready, size=min(batch_size, len(ready)), replace=False)
+        return self.batch(rng.choice(ready, size=min(batch_size, len(ready)), replace=False))
+
+    def batch(self, slots: NDArray[np.int64]) -> Batch:
+        """The transitions in ``slots`` with their observations, as a mini-batch."""
         rec = self._slots[slots]
         observations = [self.observation(int(i)) for i in rec["obs_id"]]
         return Batch(

@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
+import pytest
 
 from adqn.perception.grid import HeightmapSpec
 from adqn.perception.heightmap import Heightmaps
@@ -56,3 +59,19 @@ def test_q_maps_cover_every_rotation_and_pixel() -> None:
     assert q.shift.shape == (16, 64, 64) and q.grasp.shape == (16, 64, 64)
     assert np.isfinite(q.shift).all() and np.isfinite(q.grasp).all()
     assert q.max_q == max(q.shift.max(), q.grasp.max())
+
+
+def test_the_trained_cell_is_the_cell_the_policy_reads() -> None:
+    # executed_q reads the same rotated-frame cell the loss trains; q_maps is what the policy picks from.
+    # At rotations 0 and 4 (0 and 90 deg) the resampling is exact, so the two must agree.
+    config = make_train_config("cpu", "adqn", **tiny_overrides())
+    learner = QLearner(config.network, config)
+    batch, maps = _batch(np.random.default_rng(2), 4, config.heightmap)
+    batch = replace(batch, rotation=np.array([0, 4, 4, 0], np.int16))
+    q = learner.q_maps(maps[0])
+    # Four actions on the first observation.
+    executed = learner.executed_q(batch, [(maps[0].color_input(), maps[0].depth_input())] * 4)
+    for i in range(4):
+        head = q.grasp if batch.primitive[i] == 1 else q.shift
+        expected = head[batch.rotation[i], batch.row[i], batch.col[i]]
+        assert executed[i] == pytest.approx(expected, abs=1e-4)

@@ -36,6 +36,15 @@ def test_capacity_and_eviction_of_the_oldest(tmp_path: Path) -> None:
     assert len(list((tmp_path / "obs").glob("*.npz"))) == 5
 
 
+def test_slots_oldest_first_follow_the_ring_after_it_wraps(tmp_path: Path) -> None:
+    buffer = ReplayBuffer(tmp_path, capacity=5)
+    _fill(buffer, 7)
+    slots = buffer.slots_oldest_first()
+    batch = buffer.batch(slots)
+    assert batch.reward.tolist() == [2.0, 3.0, 4.0, 5.0, 6.0]
+    assert buffer.records()["reward"].tolist() == [2.0, 3.0, 4.0, 5.0, 6.0]
+
+
 def test_samples_are_typed_and_hold_what_was_stored(tmp_path: Path) -> None:
     buffer = ReplayBuffer(tmp_path, capacity=10)
     _fill(buffer, 6)
