@@ -51,6 +51,22 @@ def restrict_to_objects(
     return shift, grasp
 
 
+def state_value(
+    shift_q: NDArray[np.floating],
+    grasp_q: NDArray[np.floating],
+    depth: NDArray[np.floating],
+    *,
+    primitives: Sequence[Primitive | str] = ALL_PRIMITIVES,
+) -> float:
+    """max_a Q(s, a) over the actions the policy can take in s: the bootstrap value of Algorithm 1.
+
+    Cells the policy never chooses (a grasp on bare table, a shift far from any object, the other head
+    of a grasp-only learner) are never trained either, so their Q is whatever the network extrapolates;
+    a max that included them would bootstrap from that noise and inflate every target.
+    """
+    return greedy(*restrict_to_objects(shift_q, grasp_q, depth), primitives=primitives).q
+
+
 @dataclass(frozen=True)
 class QChoice:
     """One cell of the Q maps: which primitive, rotation and pixel, and its Q value."""

@@ -2,19 +2,20 @@
 
 Takes the executed grasps of a training run's replay buffer, the oldest 80 % for fitting and the newest
 20 % held out, and trains a fresh network of the run's own config on the fitting part with the trainer's
-own update at gamma 0 (the target is the grasp reward alone, so this measures the supervised part of the
-problem without the bootstrap). Every --eval-every updates it prints how well the Q at the executed grasp
-ranks success (AUC; 0.5 = chance) on both parts. One fresh network per learning rate, from the same seed
-and on the same mini-batches, so the rates compare.
+own update. At --gamma 0 (the default) the target is the grasp reward alone, which measures the supervised
+part of the problem; a larger gamma adds the bootstrap value stored with each transition, as training
+does. Every --eval-every updates it prints how well the Q at the executed grasp ranks success (AUC; 0.5 =
+chance) on both parts. One fresh network per learning rate, from the same seed and on the same
+mini-batches, so the rates compare.
 
-Usage: python benchmarks/replay_fit.py runs/adqn-cpu [--lr 1e-4 1e-3] [--updates 450] [--eval-every 150]
+Usage: python benchmarks/replay_fit.py runs/adqn-cpu [--lr 1e-4 1e-3] [--gamma 0.5] [--updates 450]
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -52,14 +53,16 @@ class GraspSet:
         self.config = config
         self.replay = ReplayBuffer(run / "replay", config.replay_capacity)
         ordered = self.replay.slots_oldest_first()
-        self.slots = ordered[self.replay.records()["primitive"] == 1]
+        records = self.replay.records()
+        ready = np.isin(ordered, self.replay.ready_slots())  # their bootstrap value is known
+        self.slots = ordered[(records["primitive"] == 1) & ready]
         if len(self.slots) < 20:
             raise SystemExit(f"{run} holds {len(self.slots)} grasps; a fit needs at least 20")
         self._inputs: dict[int, tuple[np.ndarray, np.ndarray]] = {}
 
     def batch(self, slots: NDArray[np.int64]) -> tuple[Batch, NetworkInputs]:
-        """The grasps in ``slots`` as terminal transitions (target = reward) and their network inputs."""
-        batch = replace(self.replay.batch(slots), done=np.ones(len(slots), dtype=np.bool_))
+        """The grasps in ``slots`` as stored, and their network inputs."""
+        batch = self.replay.batch(slots)
         inputs = []
         for i, slot in enumerate(int(s) for s in slots):
             if slot not in self._inputs:
@@ -91,7 +94,7 @@ def fit(
 ) -> list[FitPoint]:
     """Train a fresh learner on the older grasps; AUC on both parts every ``eval_every`` updates."""
     fitting, held_out = grasps.split(holdout)
-    learner = QLearner(config.network, config.model_copy(update={"gamma": 0.0}))
+    learner = QLearner(config.network, config)
     rng = np.random.default_rng(config.seed)
     rows = []
     for update in tqdm(range(1, updates + 1), desc=f"lr {config.learning_rate:g}", unit="update"):
@@ -117,6 +120,7 @@ def main() -> None:
     parser.add_argument("--lr", type=float, nargs="+", default=[1e-4, 1e-3], help="learning rates to compare")
     parser.add_argument("--updates", type=int, default=450)
     parser.add_argument("--eval-every", type=int, default=150)
+    parser.add_argument("--gamma", type=float, default=0.0, help="discount of the stored bootstrap value")
     parser.add_argument("--holdout", type=float, default=0.2, help="newest fraction of grasps held out")
     args = parser.parse_args()
     config_path = args.run / "config.json"
@@ -129,7 +133,7 @@ def main() -> None:
     rows: list[FitPoint] = []
     for lr in args.lr:
         rows += fit(
-            base.model_copy(update={"learning_rate": lr}),
+            base.model_copy(update={"learning_rate": lr, "gamma": args.gamma}),
             grasps,
             updates=args.updates,
             eval_every=args.eval_every,

@@ -49,6 +49,7 @@ def _batch(states: list[Heightmaps], rng: np.random.Generator) -> Batch:
         reward=rng.uniform(0, 1, n).astype(np.float32),
         next_max_q=rng.uniform(0, 1, n).astype(np.float32),
         done=np.zeros(n, bool),
+        next_obs_id=np.full(n, -1, np.int64),
     )
 
 

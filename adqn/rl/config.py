@@ -59,6 +59,8 @@ class TrainConfig(BaseModel):
     updates_per_action: int = Field(1, ge=0)
     min_replay: int = Field(4, ge=1, description="updates start once this many transitions are ready")
     target_sync_every: int = Field(50, ge=1, description="copy the online net to the target every N updates")
+    # "stored": max_a Q(s', a) from the online net when s' is first seen; "target": recomputed by the target
+    # net for every replayed sample (Algorithm 1 as written; a 16-rotation forward pass per sample).
     bootstrap: Literal["stored", "target"] = "stored"
     epsilon_start: float = Field(0.5, ge=0.0, le=1.0)
     epsilon_discount: float = Field(0.98, gt=0.0, le=1.0, description="multiplied in once per episode")

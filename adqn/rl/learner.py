@@ -27,11 +27,6 @@ class QMaps:
     shift: NDArray[np.float32]
     grasp: NDArray[np.float32]
 
-    @property
-    def max_q(self) -> float:
-        """max_a Q(s, a) over both primitives (the bootstrap value of s)."""
-        return float(max(self.shift.max(), self.grasp.max()))
-
 
 @dataclass(frozen=True)
 class _Executed:

@@ -57,6 +57,7 @@ class Batch:
     reward: NDArray[np.float32]
     next_max_q: NDArray[np.float32]
     done: NDArray[np.bool_]
+    next_obs_id: NDArray[np.int64]  # -1 where s' is unseen or the transition is terminal
 
 
 class ReplayBuffer:
@@ -161,6 +162,7 @@ class ReplayBuffer:
             reward=rec["reward"].copy(),
             next_max_q=rec["next_max_q"].copy(),
             done=rec["done"].copy(),
+            next_obs_id=rec["next_obs_id"].copy(),
         )
 
     # -- persistence ----------------------------------------------------------------------------

@@ -1,8 +1,10 @@
 """Algorithm 1 of the paper as a resumable training loop.
 
-One iteration: observe s_t -> 16-rotation forward pass -> the forward's max Q completes the previous
-transition (its bootstrap value) -> checkpoint when due -> choose a_t (epsilon-greedy, or the method's
-rule) -> execute in the simulated cell -> reward -> store -> a TD update on a random mini-batch -> log.
+One iteration: observe s_t -> 16-rotation forward pass -> the forward's max Q over the actions the policy
+may take completes the previous transition (its bootstrap value) -> checkpoint when due -> choose a_t
+(epsilon-greedy, or the method's rule) -> execute in the simulated cell -> reward -> store -> a TD update
+on a random mini-batch -> log. With ``bootstrap="target"`` each update first recomputes the bootstrap
+value of its samples with the target network (a 16-rotation forward pass per sample: a GPU's job).
 
 Checkpoints are taken right after the pending transition is completed, so a resumed run loses nothing that
 was checkpointed: it starts a fresh scene and carries on counting.
@@ -13,7 +15,7 @@ from __future__ import annotations
 import json
 import time
 from collections import deque
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any, Protocol
 
@@ -22,13 +24,13 @@ from tqdm import tqdm
 
 from adqn.actions import Action, Primitive
 from adqn.perception.heightmap import Heightmaps
-from adqn.policy import QChoice, epsilon_greedy, to_action
+from adqn.policy import QChoice, epsilon_greedy, state_value, to_action
 from adqn.rl.checkpoint import CHECKPOINT_NAME, load_checkpoint, restore_rng_state, rng_state, save_checkpoint
 from adqn.rl.config import TrainConfig, epsilon_at
 from adqn.rl.curve import plot_training_curves
 from adqn.rl.learner import QLearner, QMaps
 from adqn.rl.provenance import source_commit, train_command
-from adqn.rl.replay import Observation, ReplayBuffer
+from adqn.rl.replay import Batch, Observation, ReplayBuffer
 from adqn.rl.reward import RewardModel, ShiftExpectation
 
 
@@ -111,7 +113,8 @@ class Trainer:
             q = self.learner.q_maps(heightmaps)
             obs_id = self.replay.add_observation(_observation(heightmaps))
             if self._pending_slot is not None:
-                self.replay.complete(self._pending_slot, next_obs_id=obs_id, next_max_q=q.max_q)
+                value = state_value(q.shift, q.grasp, heightmaps.depth, primitives=cfg.primitives)
+                self.replay.complete(self._pending_slot, next_obs_id=obs_id, next_max_q=value)
                 self._pending_slot = None
             due = self.state.actions % cfg.checkpoint_every == 0
             if due and not just_restored and self.state.actions > 0:
@@ -192,6 +195,8 @@ class Trainer:
             batch = self.replay.sample(cfg.batch_size, self.rng)
             if batch is None:
                 break
+            if cfg.bootstrap == "target":
+                batch = self._target_bootstrap(batch)
             inputs = [
                 _network_inputs(batch.color[i], batch.valid[i], batch.depth[i], cfg)
                 for i in range(len(batch.indices))
@@ -202,6 +207,19 @@ class Trainer:
         loss = float(np.mean(losses))
         self._recent_loss.append(loss)
         return loss
+
+    def _target_bootstrap(self, batch: Batch) -> Batch:
+        """The batch with max_a Q(s', a) recomputed by the target network (also kept in the replay)."""
+        cfg = self.config
+        live = np.flatnonzero(~batch.done & (batch.next_obs_id >= 0))
+        values = batch.next_max_q.copy()
+        for i in live:
+            obs = self.replay.observation(int(batch.next_obs_id[i]))
+            after = Heightmaps(color=obs.color, valid=obs.valid, depth=obs.depth, spec=cfg.heightmap)
+            q = self.learner.q_maps(after, network="target")
+            values[i] = state_value(q.shift, q.grasp, after.depth, primitives=cfg.primitives)
+        self.replay.refresh(batch.indices[live], values[live])
+        return replace(batch, next_max_q=values)
 
     def _episode_over(self) -> bool:
         ep = self.config.episode

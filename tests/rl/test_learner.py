@@ -36,6 +36,7 @@ def _batch(rng: np.random.Generator, n: int, spec: HeightmapSpec) -> tuple[Batch
         reward=rng.uniform(0, 1, n).astype(np.float32),
         next_max_q=rng.uniform(0, 1, n).astype(np.float32),
         done=np.zeros(n, bool),
+        next_obs_id=np.full(n, -1, np.int64),
     )
     return batch, maps
 
@@ -58,7 +59,6 @@ def test_q_maps_cover_every_rotation_and_pixel() -> None:
     q = learner.q_maps(maps[0])
     assert q.shift.shape == (16, 64, 64) and q.grasp.shape == (16, 64, 64)
     assert np.isfinite(q.shift).all() and np.isfinite(q.grasp).all()
-    assert q.max_q == max(q.shift.max(), q.grasp.max())
 
 
 def test_the_trained_cell_is_the_cell_the_policy_reads() -> None:

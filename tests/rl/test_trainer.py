@@ -11,11 +11,17 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from adqn.cli.main import main
+from adqn.perception.heightmap import Heightmaps
+from adqn.policy import state_value
 from adqn.rl.checkpoint import load_checkpoint
+from adqn.rl.config import TrainConfig, make_train_config
+from adqn.rl.learner import QLearner
 from adqn.rl.provenance import source_commit
+from adqn.rl.replay import ReplayBuffer
 from tests.rl.conftest import tiny_overrides
 
 pytestmark = pytest.mark.slow
@@ -105,3 +111,59 @@ def test_each_baseline_trains_from_the_same_code(tmp_path: Path, method: str) ->
             assert r["reward"] == (1.0 if r["success"] else 0.0)
         elif method == "vpg":
             assert r["reward"] in (0.0, 0.5)  # VPG's reward: 0.5 when the push changed the scene
+
+
+def _completed(run: Path, config: TrainConfig) -> list[tuple[int, float, Heightmaps]]:
+    """(slot, stored bootstrap value, s') of every completed, non-terminal transition, oldest first."""
+    replay = ReplayBuffer(run / "replay", config.replay_capacity)
+    out = []
+    for slot in replay.slots_oldest_first():
+        rec = replay.batch(np.array([slot]))
+        if rec.done[0] or rec.next_obs_id[0] < 0:
+            continue
+        obs = replay.observation(int(rec.next_obs_id[0]))
+        after = Heightmaps(color=obs.color, valid=obs.valid, depth=obs.depth, spec=config.heightmap)
+        out.append((int(slot), float(rec.next_max_q[0]), after))
+    return out
+
+
+def _value(learner: QLearner, after: Heightmaps, network: str, primitives: tuple[str, ...]) -> float:
+    q = learner.q_maps(after, network=network)
+    return state_value(q.shift, q.grasp, after.depth, primitives=primitives)
+
+
+@pytest.mark.parametrize("method", ["adqn", "grasp-only"])
+def test_the_stored_bootstrap_is_the_best_action_the_policy_may_take(tmp_path: Path, method: str) -> None:
+    # No updates, so the online net that stored each value is the one in the checkpoint.
+    overrides = tiny_overrides(updates_per_action=0)
+    run = tmp_path / method
+    argv = ["train", "--method", method, "--out", str(run), "--max-actions", "5", "--no-progress"]
+    assert main([*argv, *_set_flags(overrides)]) == 0
+    config = make_train_config("cpu", method, **overrides)
+    learner = QLearner(config.network, config)
+    learner.online.load_state_dict(load_checkpoint(run / "checkpoints" / "latest.pt")["model_state"])
+    completed = _completed(run, config)
+    assert completed
+    unrestricted = []
+    for _, stored, after in completed:
+        assert stored == pytest.approx(_value(learner, after, "online", config.primitives), abs=1e-5)
+        q = learner.q_maps(after)
+        unrestricted.append(float(max(q.shift.max(), q.grasp.max())))
+    # Cells the policy never picks hold larger, untrained values: the restriction is doing something.
+    assert any(u > v + 1e-6 for u, (_, v, _) in zip(unrestricted, completed, strict=True))
+
+
+def test_target_bootstrap_recomputes_sampled_values_with_the_target_net(tmp_path: Path) -> None:
+    # Every ready transition is sampled by every update, and the target net never syncs.
+    overrides = tiny_overrides(bootstrap="target", batch_size=64, target_sync_every=10_000)
+    run = tmp_path / "target"
+    argv = ["train", "--out", str(run), "--max-actions", "5", "--no-progress"]
+    assert main([*argv, *_set_flags(overrides)]) == 0
+    config = make_train_config("cpu", "adqn", **overrides)
+    learner = QLearner(config.network, config)  # same seed: the target net the run kept
+    completed = _completed(run, config)
+    # The newest was completed after the last update, from the online net.
+    refreshed = completed[:-1]
+    assert refreshed
+    for _, stored, after in refreshed:
+        assert stored == pytest.approx(_value(learner, after, "target", config.primitives), abs=1e-5)
