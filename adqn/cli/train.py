@@ -24,7 +24,12 @@ def register(subparsers: Any) -> None:
         "--method", choices=["adqn", "vpg", "grasp-only", "dqn"], default="adqn", help="method to train"
     )
     parser.add_argument("--out", type=Path, required=True, help="run directory, e.g. runs/adqn-cpu")
-    parser.add_argument("--max-actions", type=int, default=1500, help="stop after this many actions in total")
+    parser.add_argument(
+        "--max-actions",
+        type=int,
+        default=1500,
+        help="stop after this many actions in total (0 keeps the untrained network as a snapshot)",
+    )
     parser.add_argument("--resume", action="store_true", help="continue the run in --out")
     parser.add_argument(
         "--set",
@@ -75,8 +80,8 @@ def run(args: argparse.Namespace) -> int:
     from adqn.sim.env import SimEnv
     from hardware.config import CellConfig
 
-    if args.max_actions < 1:
-        raise UserError("--max-actions must be at least 1")
+    if args.max_actions < 0:
+        raise UserError("--max-actions must be 0 or more")
     overrides = parse_overrides(args.set)
     if args.seed is not None:
         overrides["seed"] = args.seed

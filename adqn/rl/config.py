@@ -71,6 +71,9 @@ class TrainConfig(BaseModel):
     precision: Literal["fp32", "bf16"] = "bf16"
     channels_last: bool = True
     checkpoint_every: int = Field(25, ge=1, description="actions between checkpoints")
+    snapshot_every: int = Field(
+        250, ge=0, description="actions between kept model snapshots (checkpoints/actions-N.pt); 0: none"
+    )
     seed: int = 0
     episode: EpisodeConfig = EpisodeConfig()
     reward: RewardConfig = RewardConfig()
@@ -87,6 +90,11 @@ class TrainConfig(BaseModel):
             raise ValueError("method 'vpg' trains with the VPG reward: set reward.kind to 'vpg'")
         if self.method != "vpg" and self.reward.kind == "vpg":
             raise ValueError(f"method {self.method!r} uses the paper reward, not the VPG reward")
+        if self.snapshot_every % self.checkpoint_every:
+            raise ValueError(
+                f"snapshot_every ({self.snapshot_every}) must be a multiple of checkpoint_every "
+                f"({self.checkpoint_every}): snapshots are taken at checkpoints"
+            )
         if self.epsilon_min > self.epsilon_start:
             raise ValueError("epsilon_min must not exceed epsilon_start")
         size = self.network.heightmap_size

@@ -287,22 +287,33 @@ class Trainer:
 
     # -- persistence ----------------------------------------------------------------------------
     def save(self) -> None:
-        """Checkpoint: model, optimiser, target net, replay index, RNG states, counters; then the curve."""
+        """Checkpoint: model, optimiser, target net, replay index, RNG states, counters; then the curve.
+
+        Every ``snapshot_every`` actions the model alone is also kept as checkpoints/actions-N.pt, which
+        ``adqn eval`` and ``adqn export`` read like any checkpoint: the run's learning, measured on held-out
+        scenes.
+        """
         self.replay.flush()
+        model = {
+            "model_state": self.learner.online.state_dict(),
+            "model_config": self.model_config.model_dump(),
+            "heightmap_spec": self.config.heightmap.model_dump(),
+            "train_config": self.config.model_dump(mode="json"),
+            "method": self.config.method,
+            "preset": self.config.preset,
+            "actions": self.state.actions,
+            "run": self.run_dir.name,
+            "train_command": train_command(self.config, self.run_dir.name, self.state.actions),
+            "commit": self.commits[-1] if self.commits else None,
+            "commits": list(self.commits),
+        }
+        every = self.config.snapshot_every
+        if every and self.state.actions % every == 0:
+            save_checkpoint(self.checkpoint_path.parent / snapshot_name(self.state.actions), model)
         save_checkpoint(
             self.checkpoint_path,
             {
-                "model_state": self.learner.online.state_dict(),
-                "model_config": self.model_config.model_dump(),
-                "heightmap_spec": self.config.heightmap.model_dump(),
-                "train_config": self.config.model_dump(mode="json"),
-                "method": self.config.method,
-                "preset": self.config.preset,
-                "actions": self.state.actions,
-                "run": self.run_dir.name,
-                "train_command": train_command(self.config, self.run_dir.name, self.state.actions),
-                "commit": self.commits[-1] if self.commits else None,
-                "commits": list(self.commits),
+                **model,
                 "learner": self.learner.state_dict(),
                 "state": vars(self.state).copy(),
                 "shift_expectation": vars(self.rewards.expectation).copy(),
@@ -328,7 +339,8 @@ class Trainer:
         if resume:
             if not config_path.exists():
                 raise FileNotFoundError(f"{self.run_dir} is not a training run (no config.json) to resume")
-            saved = json.loads(config_path.read_text())
+            # A field added since the run began reads as its default, so older runs still resume.
+            saved = TrainConfig.model_validate(json.loads(config_path.read_text())).model_dump(mode="json")
             current = self.config.model_dump(mode="json")
             if saved != current:
                 changed = sorted(k for k in current if saved.get(k) != current[k])
@@ -350,6 +362,11 @@ class Trainer:
             "updates": self.learner.updates,
             "replay": len(self.replay),
         }
+
+
+def snapshot_name(actions: int) -> str:
+    """File name of the model snapshot kept after ``actions`` actions."""
+    return f"actions-{actions:06d}.pt"
 
 
 def _observation(heightmaps: Heightmaps) -> Observation:

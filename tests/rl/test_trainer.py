@@ -13,8 +13,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import torch
 
 from adqn.cli.main import main
+from adqn.inference.predictor import load_checkpoint as load_model
 from adqn.perception.heightmap import Heightmaps
 from adqn.policy import state_value
 from adqn.rl.checkpoint import load_checkpoint
@@ -167,3 +169,39 @@ def test_target_bootstrap_recomputes_sampled_values_with_the_target_net(tmp_path
     assert refreshed
     for _, stored, after in refreshed:
         assert stored == pytest.approx(_value(learner, after, "target", config.primitives), abs=1e-5)
+
+
+def test_snapshots_keep_the_model_along_the_run(tmp_path: Path) -> None:
+    overrides = tiny_overrides(checkpoint_every=2, snapshot_every=4)
+    run = tmp_path / "run"
+    argv = ["train", "--out", str(run), "--no-progress", *_set_flags(overrides)]
+    # Zero actions keeps the untrained network: the baseline a learning curve starts from.
+    assert main([*argv, "--max-actions", "0"]) == 0
+    assert main([*argv, "--max-actions", "6", "--resume"]) == 0
+    kept = sorted(p.name for p in (run / "checkpoints").glob("actions-*.pt"))
+    assert kept == ["actions-000000.pt", "actions-000004.pt"]
+    snapshot = load_model(run / "checkpoints" / "actions-000004.pt")
+    assert snapshot.meta["actions"] == 4 and "learner" not in snapshot.meta
+    untrained = load_model(run / "checkpoints" / "actions-000000.pt")
+    assert untrained.meta["actions"] == 0
+    trained_state = snapshot.network.state_dict()
+    assert any(not torch.equal(v, trained_state[k]) for k, v in untrained.network.state_dict().items()), (
+        "the snapshot after 4 actions should hold updated weights"
+    )
+
+
+def test_a_run_saved_before_a_config_field_existed_resumes_with_its_default(tmp_path: Path) -> None:
+    run = tmp_path / "run"
+    argv = ["train", "--out", str(run), "--no-progress", *_set_flags(tiny_overrides())]
+    assert main([*argv, "--max-actions", "2"]) == 0
+    config_path = run / "config.json"
+    saved = json.loads(config_path.read_text())
+    del saved["snapshot_every"]
+    config_path.write_text(json.dumps(saved))
+    assert main([*argv, "--max-actions", "3", "--resume"]) == 0
+    assert _actions(run / "log.jsonl") == [1, 2, 3]
+
+
+def test_snapshots_must_fall_on_checkpoints() -> None:
+    with pytest.raises(ValueError, match="multiple of checkpoint_every"):
+        make_train_config("cpu", "adqn", checkpoint_every=25, snapshot_every=30)
