@@ -9,6 +9,7 @@ independent tasks spread over worker processes, each with its own PyBullet clien
 
 from __future__ import annotations
 
+import json
 import multiprocessing
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field, replace
@@ -130,6 +131,34 @@ class RunOutcome:
             "error": self.error,
             "steps": [vars(s) | {"pixel": list(s.pixel)} for s in self.steps],
         }
+
+
+def read_run_records(path: Path) -> dict[tuple[str, str], list[RunRecord]]:
+    """The runs of a runs.jsonl (as :meth:`RunOutcome.to_dict` wrote them) by (suite, method)."""
+    grouped: dict[tuple[str, str], list[RunRecord]] = {}
+    for line in path.read_text().splitlines():
+        if not line.strip():
+            continue
+        run = json.loads(line)
+        actions = [
+            ActionRecord(
+                primitive=s["primitive"],
+                success=bool(s["success"]),
+                motion_time=float(s["sim_time"]),
+                inference_time=float(s["inference_time"]),
+            )
+            for s in run["steps"]
+        ]
+        record = RunRecord(
+            case=run["case"],
+            objects=int(run["objects"]),
+            actions=actions,
+            objects_lost=int(run["objects_lost"]),
+            seed=int(run["seed"]),
+            run=int(run["run"]),
+        )
+        grouped.setdefault((run["suite"], run["method"]), []).append(record)
+    return grouped
 
 
 @dataclass(frozen=True)

@@ -11,8 +11,9 @@ import csv
 import json
 from collections import Counter
 from collections.abc import Iterable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from pathlib import Path
+from typing import Any
 
 import cv2
 import numpy as np
@@ -23,8 +24,19 @@ from adqn.eval.metrics import MethodMetrics, compute_metrics, picks_per_hour_by_
 from adqn.eval.protocol import RunOutcome
 from adqn.viz import write_png
 
-# Table 2 of the paper, ADQN's column: actions, objects (of 147), success %, mean time s, picks/hour.
-PAPER_ADQN = {"actions": "5.39 k", "objects": "133", "success": "90.4", "time": "11.5", "hourly": "282 ± 3"}
+# Table 2 of the paper (V-REP, UR5), every column. Our methods map onto its columns: dqn -> DQN,
+# grasp-only -> Grasping-Only, vpg -> VPG-Target, adqn -> ADQN (Ours).
+PAPER_ROWS = ("Actions", "Objects (of 147)", "Success rate (%)", "Mean time (s)", "Efficiency (per hour)")
+PAPER_TABLE2: dict[str, tuple[str, str, str, str, str]] = {
+    "Q-Learning": ("8.37 k", "61", "41.5", "14.6", "102 ± 5"),
+    "DQN": ("7.59 k", "77", "52.3", "13.9", "135 ± 3"),
+    "Grasping-Only": ("7.41 k", "82", "55.7", "13.4", "150 ± 4"),
+    "VPG-Target": ("6.57 k", "96", "65.3", "12.8", "183 ± 5"),
+    "ADQN (Ours)": ("5.39 k", "133", "90.4", "11.5", "282 ± 3"),
+}
+PAPER_ADQN = dict(
+    zip(("actions", "objects", "success", "time", "hourly"), PAPER_TABLE2["ADQN (Ours)"], strict=True)
+)
 # VPG's published results on its 11 hard cases: completion, grasp success, action efficiency (%).
 VPG_PUBLISHED = (
     ("grasping only (VPG paper)", 40.6, 51.7, 51.7),
@@ -54,6 +66,18 @@ class MethodResult:
     def hourly_std(self) -> float:
         """Standard deviation of picks per hour over the passes (0 for a single pass)."""
         return _std(self.hourly_by_run.values())
+
+    @classmethod
+    def from_dict(cls, row: dict[str, Any]) -> MethodResult:
+        """Read back what :meth:`to_dict` wrote (a row of results.json)."""
+        names = {f.name for f in fields(MethodMetrics)}
+        return cls(
+            suite=row["suite"],
+            metrics=MethodMetrics(**{k: v for k, v in row.items() if k in names}),
+            hourly_by_run={int(k): float(v) for k, v in row["picks_per_hour_by_run"].items()},
+            ends={str(k): int(v) for k, v in row["ends"].items()},
+            success_by_run={int(k): float(v) for k, v in row.get("success_rate_by_run", {}).items()},
+        )
 
     def to_dict(self) -> dict[str, object]:
         """Plain-JSON form."""
@@ -161,6 +185,15 @@ def table2_markdown(results: Sequence[MethodResult], *, paper_column: bool = Tru
     )
     add("Objects lost (all runs)", [str(m.objects_lost) for m in ms])
     add("Runs (cleared / ended by a simulator error)", [_runs(r) for r in results])
+    return "\n".join(lines) + "\n"
+
+
+def paper_table2_markdown() -> str:
+    """The paper's own Table 2, every column, as printed (V-REP with a UR5, not this simulator)."""
+    header = ["", *PAPER_TABLE2]
+    lines = [_row(header), _row(["---"] * len(header))]
+    for i, label in enumerate(PAPER_ROWS):
+        lines.append(_row([label, *[column[i] for column in PAPER_TABLE2.values()]]))
     return "\n".join(lines) + "\n"
 
 
@@ -303,6 +336,7 @@ def write_report(outcomes: Sequence[RunOutcome], out: Path, *, info: dict[str, o
         sections += [f"## {title}", ""]
         if suite == "paper":
             sections += ["Table 2 of the paper:", "", table2_markdown(mine), _TABLE2_NOTES, ""]
+            sections += ["The paper's own Table 2 (V-REP, UR5), for comparison:", "", paper_table2_markdown()]
         sections += ["VPG's metrics:", "", vpg_markdown(mine, published=suite == "vpg"), ""]
         suffix = "" if suite == "paper" else f"-{suite}"
         written.append(bar_chart(mine, out / f"methods{suffix}.png", title=title))

@@ -10,9 +10,23 @@ import cv2
 import numpy as np
 import pytest
 
-from adqn.eval.metrics import ActionRecord, RunRecord, picks_per_hour_by_run
-from adqn.eval.protocol import RunOutcome
-from adqn.eval.report import per_case, summarize, table2_markdown, vpg_markdown, write_report
+from adqn.eval.metrics import (
+    ActionRecord,
+    RunRecord,
+    compute_metrics,
+    picks_per_hour_by_run,
+    success_rate_by_run,
+)
+from adqn.eval.protocol import RunOutcome, StepLog, read_run_records
+from adqn.eval.report import (
+    MethodResult,
+    paper_table2_markdown,
+    per_case,
+    summarize,
+    table2_markdown,
+    vpg_markdown,
+    write_report,
+)
 
 
 def _a(primitive: str, success: bool, motion: float = 10.0) -> ActionRecord:
@@ -111,3 +125,27 @@ def test_write_report_writes_every_output(tmp_path: Path) -> None:
     assert strip is not None and strip.shape[1] >= 2 * 30  # the one run with two pictures
     report = (out / "report.md").read_text()
     assert "Table 2" in report and "## Per case" in report and "| paper | m | A | 2 | 2 |" in report
+
+
+def test_results_json_and_runs_jsonl_read_back_into_the_same_figures(tmp_path: Path) -> None:
+    outcomes = _outcomes()
+    for outcome in outcomes:  # the protocol logs one step per recorded action
+        outcome.steps = [
+            StepLog(a.primitive, a.success, (1, 2), 3, 0.5, a.motion_time, a.inference_time, 0, 0, None)
+            for a in outcome.record.actions
+        ]
+    write_report(outcomes, tmp_path, info={})
+    document = json.loads((tmp_path / "results.json").read_text())
+    read = [MethodResult.from_dict(row) for row in document["results"]]
+    assert read == summarize(outcomes)
+    records = read_run_records(tmp_path / "runs.jsonl")
+    assert sorted(records) == [("paper", "m"), ("paper", "n")]
+    assert success_rate_by_run(records[("paper", "m")]) == pytest.approx(read[0].success_by_run)
+    assert compute_metrics("m", records[("paper", "m")]) == read[0].metrics
+
+
+def test_the_papers_own_table_2_has_every_column() -> None:
+    table = paper_table2_markdown().splitlines()
+    assert table[0] == "|  | Q-Learning | DQN | Grasping-Only | VPG-Target | ADQN (Ours) |"
+    assert "| Success rate (%) | 41.5 | 52.3 | 55.7 | 65.3 | 90.4 |" in table
+    assert "| Efficiency (per hour) | 102 ± 5 | 135 ± 3 | 150 ± 4 | 183 ± 5 | 282 ± 3 |" in table
