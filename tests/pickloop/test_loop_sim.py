@@ -170,6 +170,8 @@ def test_a_camera_that_never_sees_depth_stops_the_loop_with_a_report(tmp_path: P
 
 
 def test_ctrl_c_during_a_grasp_finishes_the_pick_then_stops() -> None:
+    # Whatever SIGINT did before (a shell may start background jobs with it ignored), it does again after.
+    before = signal.getsignal(signal.SIGINT)
     with sim_env(objects=2, seed=1) as env:
         sent: list[bool] = []
 
@@ -189,7 +191,7 @@ def test_ctrl_c_during_a_grasp_finishes_the_pick_then_stops() -> None:
     assert len(result.timeline.cycles) == 1
     assert result.timeline.cycles[0].outcome is Outcome.PICKED  # the motion in progress was completed
     assert result.judge is not None and result.judge["in_bin"] == 1
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    assert signal.getsignal(signal.SIGINT) is before
 
 
 def test_a_robot_fault_stops_the_loop_and_is_reported() -> None:
