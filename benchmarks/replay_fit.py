@@ -22,11 +22,11 @@ import numpy as np
 from numpy.typing import NDArray
 from tqdm import tqdm
 
-from adqn.perception.heightmap import Heightmaps
 from adqn.rl.config import TrainConfig
 from adqn.rl.curve import ranking_auc
 from adqn.rl.learner import QLearner
 from adqn.rl.replay import Batch, ReplayBuffer
+from adqn.rl.trainer import network_inputs
 
 NetworkInputs = list[tuple[np.ndarray, np.ndarray]]
 
@@ -66,9 +66,9 @@ class GraspSet:
         inputs = []
         for i, slot in enumerate(int(s) for s in slots):
             if slot not in self._inputs:
-                spec = self.config.heightmap
-                hm = Heightmaps(color=batch.color[i], valid=batch.valid[i], depth=batch.depth[i], spec=spec)
-                self._inputs[slot] = (hm.color_input(), hm.depth_input())
+                self._inputs[slot] = network_inputs(
+                    batch.color[i], batch.valid[i], batch.depth[i], self.config
+                )
             inputs.append(self._inputs[slot])
         return batch, inputs
 

@@ -198,7 +198,7 @@ class Trainer:
             if cfg.bootstrap == "target":
                 batch = self._target_bootstrap(batch)
             inputs = [
-                _network_inputs(batch.color[i], batch.valid[i], batch.depth[i], cfg)
+                network_inputs(batch.color[i], batch.valid[i], batch.depth[i], cfg)
                 for i in range(len(batch.indices))
             ]
             losses.append(self.learner.update(batch, inputs))
@@ -215,7 +215,7 @@ class Trainer:
         values = batch.next_max_q.copy()
         for i in live:
             obs = self.replay.observation(int(batch.next_obs_id[i]))
-            after = Heightmaps(color=obs.color, valid=obs.valid, depth=obs.depth, spec=cfg.heightmap)
+            after = stored_heightmaps(obs.color, obs.valid, obs.depth, cfg)
             q = self.learner.q_maps(after, network="target")
             values[i] = state_value(q.shift, q.grasp, after.depth, primitives=cfg.primitives)
         self.replay.refresh(batch.indices[live], values[live])
@@ -373,10 +373,18 @@ def _observation(heightmaps: Heightmaps) -> Observation:
     return Observation(color=heightmaps.color, valid=heightmaps.valid, depth=heightmaps.depth)
 
 
-def _network_inputs(
+def stored_heightmaps(
+    color: np.ndarray, valid: np.ndarray, depth: np.ndarray, config: TrainConfig
+) -> Heightmaps:
+    """A replayed observation as heightmaps on the run's grid."""
+    return Heightmaps(color=color, valid=valid, depth=depth, spec=config.heightmap)
+
+
+def network_inputs(
     color: np.ndarray, valid: np.ndarray, depth: np.ndarray, config: TrainConfig
 ) -> tuple[np.ndarray, np.ndarray]:
-    hm = Heightmaps(color=color, valid=valid, depth=depth, spec=config.heightmap)
+    """The (colour, depth) network inputs of a replayed observation."""
+    hm = stored_heightmaps(color, valid, depth, config)
     return hm.color_input(), hm.depth_input()
 
 
