@@ -136,23 +136,25 @@ class SimGripper(Gripper):
         self._target_width = width
         self._force = force
         target = width / 2
-        start = self._jaw_positions()
-        command = sum(start) / 2
-        distance = abs(target - command)
+        # Each jaw ramps from where it is. Jaws stalled on an off-centre object sit at different
+        # positions; one shared ramp from their mean would first drive the more open jaw inward with the
+        # full force while the other opens, and fling the object sideways as it is released.
+        commands = self._jaw_positions()
+        distance = max(abs(target - c) for c in commands)
         # ``speed`` is the rate of change of the width, so each jaw moves at half of it.
         step_size = 0.5 * speed * TIME_STEP
         max_steps = math.ceil((2 * distance / speed + MAX_SETTLE_TIME) / TIME_STEP)
         still = 0
         steps = 0
         while steps < max_steps:
-            command += max(-step_size, min(step_size, target - command))
-            self._command(command, force)
+            commands = [c + max(-step_size, min(step_size, target - c)) for c in commands]
+            self._command_jaws(commands, force)
             self.world.step()
             steps += 1
             jaws, velocities = self._jaw_states()
             if all(abs(q - target) < SETTLED for q in jaws):
                 break
-            lagging = any(abs(command - q) > STALL_LAG for q in jaws)
+            lagging = any(abs(c - q) > STALL_LAG for c, q in zip(commands, jaws, strict=True))
             stopped = all(abs(v) < STALL_SPEED for v in velocities)
             still = still + 1 if lagging and stopped else 0
             if still >= STALL_STEPS:
@@ -191,11 +193,14 @@ class SimGripper(Gripper):
             raise ValueError(f"gripper width must be in [0, {self.config.max_width}] m, got {width}")
 
     def _command(self, jaw: float, force: float) -> None:
+        self._command_jaws([jaw, jaw], force)
+
+    def _command_jaws(self, jaws: list[float], force: float) -> None:
         p.setJointMotorControlArray(
             self.arm.body,
             self.finger_joints,
             p.POSITION_CONTROL,
-            targetPositions=[jaw, jaw],
+            targetPositions=jaws,
             targetVelocities=[0.0, 0.0],
             forces=[force, force],
             positionGains=[SERVO_GAIN, SERVO_GAIN],

@@ -12,6 +12,7 @@ from hardware.config import CellConfig
 from hardware.errors import DeviceNotConnectedError, JointLimitError
 from hardware.primitives import execute_grasp, move_home, place_in_bin
 from hardware.pybullet.cell import SimCell, build_sim_cell
+from hardware.pybullet.gripper import JawCommand
 from hardware.pybullet.world import TIME_STEP
 from hardware.types import JointTrajectory
 
@@ -124,6 +125,31 @@ def test_gripper_moves_at_its_speed_and_closes_on_nothing(cell: SimCell) -> None
         gripper.move(0.1)
     with pytest.raises(ValueError, match="speed"):
         gripper.move(0.02, speed=0.5)
+
+
+def test_opening_from_uneven_jaws_moves_neither_inward(
+    cell: SimCell, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # Jaws stalled on an off-centre object sit at different positions. Opening must move each jaw
+    # outward from where it is: a jaw driven inward first pushes the released object sideways.
+    gripper = cell.sim_gripper
+    cid = cell.world.client
+    for joint, position in zip(gripper.finger_joints, (0.032, 0.012), strict=True):
+        p.resetJointState(cell.arm_body, joint, position, 0.0, physicsClientId=cid)
+    gripper.restore_command(JawCommand(width=0.044, force=gripper.command.force))
+    jaws: list[list[float]] = []
+    step = cell.world.step
+
+    def recording_step(n: int = 1) -> None:
+        step(n)
+        states = p.getJointStates(cell.arm_body, gripper.finger_joints, physicsClientId=cid)
+        jaws.append([s[0] for s in states])
+
+    monkeypatch.setattr(cell.world, "step", recording_step)
+    gripper.move(gripper.max_width)
+    track = np.array([[0.032, 0.012], *jaws])
+    assert np.all(np.diff(track, axis=0) > -5e-4), "a jaw moved inward while opening"
+    np.testing.assert_allclose(track[-1], gripper.max_width / 2, atol=1e-3)
 
 
 def test_devices_refuse_commands_when_disconnected(cell: SimCell) -> None:

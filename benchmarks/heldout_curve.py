@@ -1,0 +1,117 @@
+"""Held-out learning curve: a training run's snapshots evaluated on the 30 test cases, against actions.
+
+The training log's rolling success mixes exploration, the training scenes and a moving network; this
+asks the question that matters - how well does the network of action N clear scenes it never saw? Name
+each evaluated snapshot FAMILY@ACTIONS in `adqn eval` (the untrained network is @0):
+
+    adqn eval --model adqn@0=runs/adqn-untrained \
+        --model adqn@500=runs/adqn-cpu/checkpoints/actions-000500.pt ... --runs 1 --out runs/eval-snapshots
+
+Usage: python benchmarks/heldout_curve.py runs/eval-snapshots/results.json [...] [--plot curve.png]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+from adqn.eval.report import MethodResult
+
+
+@dataclass(frozen=True)
+class CurvePoint:
+    """One snapshot's result on the paper's test cases."""
+
+    family: str
+    actions: int
+    result: MethodResult
+
+
+def snapshot_name(name: str) -> tuple[str, int] | None:
+    """(family, actions) of a method named FAMILY@ACTIONS, None for any other name."""
+    family, sep, actions = name.rpartition("@")
+    if not sep or not family or not actions.isdigit():
+        return None
+    return family, int(actions)
+
+
+def read_points(paths: list[Path]) -> list[CurvePoint]:
+    """Every FAMILY@ACTIONS method on the paper's suite in these results.json files."""
+    points = []
+    for path in paths:
+        if not path.is_file():
+            raise SystemExit(f"no results at {path}: give the results.json an `adqn eval --out` folder holds")
+        for row in json.loads(path.read_text())["results"]:
+            parsed = snapshot_name(row["method"])
+            if row["suite"] == "paper" and parsed is not None:
+                points.append(CurvePoint(*parsed, MethodResult.from_dict(row)))
+    return sorted(points, key=lambda p: (p.family, p.actions))
+
+
+def markdown(points: list[CurvePoint]) -> str:
+    """The curve as a table: one row per snapshot."""
+    lines = [
+        "| run | actions trained | runs/case | objects picked | success rate | grasp efficiency "
+        "| picks / h |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for p in points:
+        m = p.result.metrics
+        spread = f" ± {100 * p.result.success_std:.1f}" if len(p.result.success_by_run) > 1 else ""
+        lines.append(
+            f"| {p.family} | {p.actions} | {len(p.result.hourly_by_run)} "
+            f"| {m.objects_picked_per_runset:.1f} / {m.objects_total} | {100 * m.success_rate:.1f}{spread} % "
+            f"| {100 * m.grasp_efficiency:.1f} % | {m.picks_per_hour:.0f} |"
+        )
+    return "\n".join(lines)
+
+
+def plot(points: list[CurvePoint], out: Path) -> None:
+    """Success rate and grasp efficiency of each family's snapshots against actions trained."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4), sharex=True)
+    for family in sorted({p.family for p in points}):
+        mine = [p for p in points if p.family == family]
+        actions = [p.actions for p in mine]
+        success = [100 * p.result.metrics.success_rate for p in mine]
+        spread = [100 * p.result.success_std for p in mine]
+        axes[0].errorbar(actions, success, yerr=spread, marker="o", capsize=3, label=family)
+        efficiency = [100 * p.result.metrics.grasp_efficiency for p in mine]
+        axes[1].plot(actions, efficiency, marker="o", label=family)
+    axes[0].set_title("objects picked on the 30 test cases")
+    axes[1].set_title("grasp efficiency (picks / grasps)")
+    for axis in axes:
+        axis.set_xlabel("training actions")
+        axis.set_ylabel("%")
+        axis.grid(alpha=0.3)
+        axis.legend()
+    fig.tight_layout()
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument("results", nargs="+", type=Path, help="results.json files written by adqn eval")
+    parser.add_argument("--plot", type=Path, default=None, help="write the curve to this PNG")
+    args = parser.parse_args()
+    points = read_points(args.results)
+    if not points:
+        raise SystemExit("no method named FAMILY@ACTIONS on the paper's test cases in these files")
+    print(markdown(points))
+    if args.plot is not None:
+        plot(points, args.plot)
+        print(f"\ncurve: {args.plot}")
+
+
+if __name__ == "__main__":
+    main()
