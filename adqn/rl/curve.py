@@ -48,7 +48,7 @@ def plot_training_curves(runs: dict[str, Path], out: Path, *, window: int = 50) 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(7, 4), dpi=120)
+    fig, ax = plt.subplots(figsize=(7, 5), dpi=120)
     for label, log_path in runs.items():
         records = read_log(log_path)
         x, y = rolling_grasp_success(records, window)
@@ -63,7 +63,8 @@ def plot_training_curves(runs: dict[str, Path], out: Path, *, window: int = 50) 
     ax.set_ylim(0, 100)
     ax.grid(alpha=0.3)
     if runs:
-        ax.legend(loc="upper left")
+        # Below the axes: inside, it hides the early part of the curves.
+        ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.13), ncol=2, fontsize="small")
     fig.tight_layout()
     out.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(out)
