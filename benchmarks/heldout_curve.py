@@ -85,7 +85,7 @@ def plot(points: list[CurvePoint], out: Path) -> None:
         efficiency = [100 * p.result.metrics.grasp_efficiency for p in mine]
         axes[1].plot(actions, efficiency, marker="o", label=family)
     axes[0].set_title("objects picked on the 30 test cases")
-    axes[1].set_title("grasp efficiency (picks / grasps)")
+    axes[1].set_title("grasp efficiency (picks / actions)")
     for axis in axes:
         axis.set_xlabel("training actions")
         axis.set_ylabel("%")
