@@ -13,11 +13,10 @@ Usage: python benchmarks/heldout_curve.py runs/eval-snapshots/results.json [...]
 from __future__ import annotations
 
 import argparse
-import json
 from dataclasses import dataclass
 from pathlib import Path
 
-from adqn.eval.report import MethodResult
+from adqn.eval.report import MethodResult, read_paper_results
 
 
 @dataclass(frozen=True)
@@ -41,12 +40,14 @@ def read_points(paths: list[Path]) -> list[CurvePoint]:
     """Every FAMILY@ACTIONS method on the paper's suite in these results.json files."""
     points = []
     for path in paths:
-        if not path.is_file():
-            raise SystemExit(f"no results at {path}: give the results.json an `adqn eval --out` folder holds")
-        for row in json.loads(path.read_text())["results"]:
-            parsed = snapshot_name(row["method"])
-            if row["suite"] == "paper" and parsed is not None:
-                points.append(CurvePoint(*parsed, MethodResult.from_dict(row)))
+        try:
+            results = read_paper_results(path)
+        except FileNotFoundError as err:
+            raise SystemExit(str(err)) from err
+        for result in results:
+            parsed = snapshot_name(result.metrics.method)
+            if parsed is not None:
+                points.append(CurvePoint(*parsed, result))
     return sorted(points, key=lambda p: (p.family, p.actions))
 
 

@@ -11,7 +11,7 @@ import csv
 import json
 from collections import Counter
 from collections.abc import Iterable, Sequence
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
@@ -21,7 +21,7 @@ from numpy.typing import NDArray
 
 from adqn.eval.cases import Suite
 from adqn.eval.metrics import MethodMetrics, compute_metrics, picks_per_hour_by_run, success_rate_by_run
-from adqn.eval.protocol import RunOutcome
+from adqn.eval.protocol import RunOutcome, read_run_records
 from adqn.viz import write_png
 
 # Table 2 of the paper (V-REP, UR5), every column. Our methods map onto its columns: dqn -> DQN,
@@ -154,6 +154,33 @@ def per_case(outcomes: Sequence[RunOutcome]) -> list[CaseRow]:
             )
         )
     return rows
+
+
+def read_paper_results(path: Path) -> list[MethodResult]:
+    """The paper-suite results of an ``adqn eval`` results.json, in its order.
+
+    A results.json written before the success rate's spread was recorded gets it from the runs.jsonl
+    beside it, with the same definition.
+
+    Raises:
+        FileNotFoundError: if there is no file at ``path``.
+    """
+    if not path.is_file():
+        raise FileNotFoundError(
+            f"no results at {path}: give the results.json an `adqn eval --out` folder holds"
+        )
+    runs_file = path.parent / "runs.jsonl"
+    records = read_run_records(runs_file) if runs_file.is_file() else {}
+    results = []
+    for row in json.loads(path.read_text())["results"]:
+        if row["suite"] != "paper":
+            continue
+        result = MethodResult.from_dict(row)
+        if not result.success_by_run and ("paper", result.metrics.method) in records:
+            by_run = success_rate_by_run(records[("paper", result.metrics.method)])
+            result = replace(result, success_by_run=by_run)
+        results.append(result)
+    return results
 
 
 def table2_markdown(results: Sequence[MethodResult], *, paper_column: bool = True) -> str:

@@ -22,6 +22,7 @@ from adqn.eval.report import (
     MethodResult,
     paper_table2_markdown,
     per_case,
+    read_paper_results,
     summarize,
     table2_markdown,
     vpg_markdown,
@@ -48,6 +49,17 @@ def _outcomes() -> list[RunOutcome]:
         RunOutcome("m", "paper", 1, b0, "cleared"),
         RunOutcome("n", "paper", 0, n0, "sim-error", error="ValueError: test"),
     ]
+
+
+def _logged_outcomes() -> list[RunOutcome]:
+    """:func:`_outcomes` with one logged step per recorded action, as the protocol writes them."""
+    outcomes = _outcomes()
+    for outcome in outcomes:
+        outcome.steps = [
+            StepLog(a.primitive, a.success, (1, 2), 3, 0.5, a.motion_time, a.inference_time, 0, 0, None)
+            for a in outcome.record.actions
+        ]
+    return outcomes
 
 
 def test_picks_per_hour_per_pass() -> None:
@@ -128,12 +140,7 @@ def test_write_report_writes_every_output(tmp_path: Path) -> None:
 
 
 def test_results_json_and_runs_jsonl_read_back_into_the_same_figures(tmp_path: Path) -> None:
-    outcomes = _outcomes()
-    for outcome in outcomes:  # the protocol logs one step per recorded action
-        outcome.steps = [
-            StepLog(a.primitive, a.success, (1, 2), 3, 0.5, a.motion_time, a.inference_time, 0, 0, None)
-            for a in outcome.record.actions
-        ]
+    outcomes = _logged_outcomes()
     write_report(outcomes, tmp_path, info={})
     document = json.loads((tmp_path / "results.json").read_text())
     read = [MethodResult.from_dict(row) for row in document["results"]]
@@ -142,6 +149,20 @@ def test_results_json_and_runs_jsonl_read_back_into_the_same_figures(tmp_path: P
     assert sorted(records) == [("paper", "m"), ("paper", "n")]
     assert success_rate_by_run(records[("paper", "m")]) == pytest.approx(read[0].success_by_run)
     assert compute_metrics("m", records[("paper", "m")]) == read[0].metrics
+
+
+def test_paper_results_read_back_and_an_old_file_gets_its_spread_from_runs_jsonl(tmp_path: Path) -> None:
+    outcomes = _logged_outcomes()
+    write_report(outcomes, tmp_path, info={})
+    assert read_paper_results(tmp_path / "results.json") == summarize(outcomes)
+    # A results.json written before the success-rate spread was recorded.
+    document = json.loads((tmp_path / "results.json").read_text())
+    for row in document["results"]:
+        del row["success_rate_by_run"]
+    (tmp_path / "results.json").write_text(json.dumps(document))
+    assert read_paper_results(tmp_path / "results.json") == summarize(outcomes)
+    with pytest.raises(FileNotFoundError, match="adqn eval --out"):
+        read_paper_results(tmp_path / "missing.json")
 
 
 def test_the_papers_own_table_2_has_every_column() -> None:
