@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import enum
 import os
 import shlex
 import sys
@@ -13,6 +14,14 @@ from typing import Any
 from adqn.cli.main import UserError
 
 SCRIPTED = ("random", "heuristic")
+
+
+class VpgCases(enum.Enum):
+    """The value of a bare ``--vpg-cases``. Not a string, so argparse does not turn it into a Path and no
+    DIR typed on the command line equals it; the folder is looked up in run() so that registering the
+    subcommand does not import the simulator."""
+
+    BUNDLED = "the cases shipped with adqn"
 
 
 def register(subparsers: Any) -> None:
@@ -49,9 +58,12 @@ def register(subparsers: Any) -> None:
     parser.add_argument(
         "--vpg-cases",
         type=Path,
+        nargs="?",
+        const=VpgCases.BUNDLED,
         default=None,
         metavar="DIR",
-        help="also run VPG's hard cases (test-10-obj-*.txt) from DIR, 3 x N actions per run, VPG's metrics",
+        help="also run VPG's 11 hard cases (test-10-obj-*.txt), 3 x N actions per run, VPG's metrics; "
+        "from DIR, or the cases shipped with adqn when DIR is left out",
     )
     parser.add_argument("--vpg-only", action="store_true", help="run only the VPG cases of --vpg-cases")
     parser.add_argument("--seed", type=int, default=0, help="base seed of the runs")
@@ -86,6 +98,15 @@ def parse_methods(methods: list[str], models: list[str]) -> list[Any]:
     return specs
 
 
+def vpg_case_folder(value: Path | VpgCases | None) -> Path | None:
+    """The folder ``--vpg-cases`` names: DIR as given, the shipped cases for a bare flag, None without it."""
+    if value is VpgCases.BUNDLED:
+        from adqn.eval.cases import VPG_CASES_DIR
+
+        return VPG_CASES_DIR
+    return None if value is None else Path(value)
+
+
 def method_info(method: Any) -> dict[str, str]:
     """What results.json says about a method; a model file is named by its sha256 too, so a model card
     can tell whether these results are its own."""
@@ -114,8 +135,9 @@ def run(args: argparse.Namespace) -> int:
 
     if args.runs < 1 or args.workers < 1 or args.strip_cases < 0:
         raise UserError("--runs and --workers must be at least 1, --strip-cases at least 0")
+    args.vpg_cases = vpg_case_folder(args.vpg_cases)
     if args.vpg_only and args.vpg_cases is None:
-        raise UserError("--vpg-only needs --vpg-cases DIR")
+        raise UserError("--vpg-only needs --vpg-cases (the shipped cases) or --vpg-cases DIR")
     methods = parse_methods(args.method, args.model)
     # Every input is checked before the first run starts.
     cases = []

@@ -1,7 +1,8 @@
 """Benchmark cases: the 30 committed test scenes of the paper's protocol and VPG's 11 hard cases.
 
 The committed cases live in ``cases/`` beside this module, listed by ``cases/index.json`` (written by
-``python -m adqn.eval.build_cases``). Loading checks everything a run relies on before any run starts:
+``python -m adqn.eval.build_cases``); VPG's eleven case files ship unchanged in ``vpg_cases/`` (with their
+licence). Loading checks everything a run relies on before any run starts:
 every file is there and valid, each scene holds the objects the index says, and only test objects
 (random URDFs 900-999 or procedural blocks of a "test" scene) appear.
 """
@@ -23,6 +24,7 @@ from adqn.sim.scene import Scene
 from hardware.config import Workspace
 
 CASES_DIR = Path(__file__).parent / "cases"
+VPG_CASES_DIR = Path(__file__).parent / "vpg_cases"
 INDEX_FILE = "index.json"
 PAPER_CASES = 30
 PAPER_OBJECTS = 147
@@ -147,7 +149,7 @@ def load_cases(
     return cases
 
 
-def load_vpg_cases(folder: Path, *, names: Sequence[str] | None = None) -> list[EvalCase]:
+def load_vpg_cases(folder: Path = VPG_CASES_DIR, *, names: Sequence[str] | None = None) -> list[EvalCase]:
     """VPG's hard cases (``test-10-obj-NN.txt``) through the importer, 3 x N actions per run.
 
     VPG ends a run after N successful grasps or once the scene has not changed for long; a fixed

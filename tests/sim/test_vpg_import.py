@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import math
 from pathlib import Path
 
@@ -9,23 +10,35 @@ import numpy as np
 import pybullet as p
 import pytest
 
+from adqn.cli import eval as eval_cli
+from adqn.eval.cases import VPG_CASES_DIR
 from adqn.sim.scene import Scene, SceneError, load_scene, settle
 from adqn.sim.vpg_import import import_vpg_case, import_vpg_cases, vpg_shift
 from hardware.config import Workspace
 from hardware.pybullet.furniture import add_table, connect_direct
 
-# The shared reference data lives in the `shared` folder beside the repository root.
-CASES = Path(__file__).resolve().parents[3] / "shared" / "reference" / "vpg" / "test-cases"
 EXPECTED_COUNTS = [4, 5, 3, 5, 5, 6, 3, 6, 6, 5, 4]
 
 
 @pytest.fixture(scope="module")
 def scenes() -> list[Scene]:
-    if not CASES.is_dir():
-        pytest.fail(
-            f"VPG test cases not found at {CASES}: the shared reference folder must sit beside the repo"
-        )
-    return import_vpg_cases(CASES)
+    return import_vpg_cases(VPG_CASES_DIR)
+
+
+def test_the_cases_ship_with_their_licence_and_are_evals_default() -> None:
+    assert sorted(f.name for f in VPG_CASES_DIR.glob("test-10-obj-*.txt")) == [
+        f"test-10-obj-{i:02d}.txt" for i in range(11)
+    ]
+    assert "BSD 2-Clause License" in (VPG_CASES_DIR / "LICENSE").read_text()
+    assert "github.com/andyzeng/visual-pushing-grasping" in (VPG_CASES_DIR / "README.md").read_text()
+    parser = argparse.ArgumentParser(prog="adqn")
+    eval_cli.register(parser.add_subparsers(dest="command"))
+    bare = parser.parse_args(["eval", "--vpg-cases", "--vpg-only", "--out", "x"])
+    assert eval_cli.vpg_case_folder(bare.vpg_cases) == VPG_CASES_DIR
+    named = parser.parse_args(["eval", "--vpg-cases", "bundled", "--out", "x"])
+    assert eval_cli.vpg_case_folder(named.vpg_cases) == Path("bundled")  # a DIR is taken as given
+    absent = parser.parse_args(["eval", "--out", "x"])
+    assert eval_cli.vpg_case_folder(absent.vpg_cases) is None
 
 
 def test_counts_match_vpg(scenes: list[Scene]) -> None:
