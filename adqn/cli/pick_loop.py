@@ -1,22 +1,31 @@
 """`adqn pick-loop`: run the cell controller loop and measure picks per hour.
 
-Builds the cell (the PyBullet cell with a scene, or the real cell from its YAML), the decider (a scripted
-agent, an ONNX model in process, or the grasp server over REST), runs :class:`~adqn.pickloop.PickLoop`
-and writes the report. Exit status: 0 when the run ended normally (workspace clear or a limit reached),
-1 when a fault stopped it (the report is still written), 130 when interrupted.
+Builds the cell (the PyBullet cell with a scene, or the real cell from its YAML), the decider (the shipped
+ADQN model by default, a scripted agent, an ONNX model in process, or the grasp server over REST), runs
+:class:`~adqn.pickloop.PickLoop` and writes the report with its two pictures beside it. Picks per hour are
+computed on the cell timeline (``t_cell``), never on wall time. Exit status: 0 when the run ended normally
+(workspace clear or a limit reached), 1 when a fault stopped it (the report is still written), 130 when
+interrupted.
 """
 
 from __future__ import annotations
 
 import argparse
+import logging
 import sys
+import time
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from adqn import SHIPPED_MODEL
+from adqn.cli.args import existing_file
+from adqn.cli.demo import model_available
 from adqn.cli.main import UserError
 
 if TYPE_CHECKING:
     from adqn.pickloop.decide import Decider
+
+logger = logging.getLogger(__name__)
 
 FAULTS = ("server_unavailable", "server_refused", "hardware_fault", "motion_refused", "no_observation")
 
@@ -32,21 +41,31 @@ def register(subparsers: Any) -> None:
     )
     cell = parser.add_argument_group("cell")
     cell.add_argument("--backend", choices=["sim", "real"], default="sim", help="simulated or physical cell")
-    cell.add_argument("--cell", type=Path, default=None, help="cell YAML (required for --backend real)")
+    cell.add_argument(
+        "--cell", type=existing_file, default=None, help="cell YAML (required for --backend real)"
+    )
     cell.add_argument(
         "--cameras", default=None, help="comma-separated camera names (default: the fixed ones)"
     )
     scene = parser.add_argument_group("scene (simulation)")
-    scene.add_argument("--scene", type=Path, default=None, help="scene JSON (default: a random clutter)")
+    scene.add_argument(
+        "--scene", type=existing_file, default=None, help="scene JSON (default: a random clutter)"
+    )
     scene.add_argument("--objects", type=int, default=10, help="objects of the random clutter (test split)")
     scene.add_argument("--kind", choices=["clutter", "adhesive", "stack"], default="clutter")
     scene.add_argument("--seed", type=int, default=0, help="scene and camera-noise seed")
     decide = parser.add_argument_group("decider (one of)")
     who = decide.add_mutually_exclusive_group()
     who.add_argument(
-        "--agent", choices=["heuristic", "random"], default=None, help="a scripted agent (default)"
+        "--agent", choices=["heuristic", "random"], default=None, help="a scripted agent instead of a model"
     )
-    who.add_argument("--model", type=Path, default=None, help="ONNX model run in process (card beside it)")
+    who.add_argument(
+        "--model",
+        type=existing_file,
+        default=None,
+        help="ONNX model run in process, its card beside it (default: the shipped models/adqn.onnx; "
+        "without it or its card, the scripted heuristic agent, with a warning)",
+    )
     who.add_argument("--server", default=None, metavar="URL", help="grasp server, e.g. http://127.0.0.1:8000")
     decide.add_argument("--api-key", default=None, help="X-API-Key for --server")
     decide.add_argument("--timeout", type=float, default=10.0, help="seconds per server request")
@@ -72,7 +91,13 @@ def register(subparsers: Any) -> None:
     timing.add_argument(
         "--min-coverage", type=float, default=0.5, help="fraction of the workspace an observation must see"
     )
-    timing.add_argument("--report", type=Path, default=None, help="JSON report to write (markdown beside it)")
+    timing.add_argument(
+        "--report",
+        type=Path,
+        default=None,
+        help="JSON report to write; the markdown summary and two PNGs (REPORT-timeline.png: each cycle's "
+        "phases; REPORT-rate.png: picks per hour over cell time) go beside it",
+    )
     timing.add_argument(
         "--summary", type=Path, default=None, help="markdown summary path (default: REPORT.md)"
     )
@@ -84,12 +109,14 @@ def register(subparsers: Any) -> None:
 def run(args: argparse.Namespace) -> int:
     """Build the cell and decider, run the loop, print and write the report."""
     from adqn.pickloop import LoopConfig, PickLoop
+    from adqn.pickloop.figures import write_figures
     from adqn.pickloop.loop import D435_FRAME_TIME
     from adqn.pickloop.record import CycleRecorder, SimJudge
     from adqn.pickloop.report import build_report, progress_line, write_report
 
     _validate(args)
     decider, spec, closer = _decider(args)
+    logger.info("pick-loop: decider %s", decider.name)
     env = cell = None
     try:
         if args.backend == "sim":
@@ -124,6 +151,9 @@ def run(args: argparse.Namespace) -> int:
     report = build_report(result, meta=_meta(args, env))
     if args.report is not None:
         write_report(report, args.report, summary_path=args.summary)
+        if result.timeline.cycles:
+            pictures = write_figures(result.timeline, args.report, title=result.decider)
+            logger.info("pick-loop: figures %s and %s", pictures.timeline, pictures.rate)
     _print_result(report, args.report, args.summary)
     if result.stop_reason.value == "interrupted":
         return 130
@@ -148,10 +178,28 @@ def _decider(args: argparse.Namespace) -> tuple[Decider, Any, Any]:
     from adqn.pickloop.decide import AgentDecider, PredictorDecider, ServerDecider
 
     primitives = tuple(p.strip() for p in args.primitives.split(",") if p.strip())
+    if args.model is None and args.agent is None and args.server is None:
+        if model_available(SHIPPED_MODEL):
+            args.model = SHIPPED_MODEL
+            logger.info("pick-loop: no decider named: running the shipped ADQN model %s", SHIPPED_MODEL)
+        else:
+            args.agent = "heuristic"
+            logger.warning(
+                "pick-loop: no shipped model at %s (or its card %s): running the scripted HEURISTIC "
+                "agent, not a learned policy; name one with --model or --agent",
+                SHIPPED_MODEL,
+                SHIPPED_MODEL.with_suffix(".json").name,
+            )
     if args.model is not None:
         from adqn.inference.predictor import Predictor
 
         predictor = Predictor(args.model, threads=args.threads)
+        logger.info(
+            "pick-loop: ONNX model %s (%s, card %s), run in process",
+            args.model,
+            predictor.model_id,
+            args.model.with_suffix(".json").name,
+        )
         return (
             PredictorDecider(predictor, primitives=primitives, name=predictor.model_id),
             predictor.spec,
@@ -179,6 +227,7 @@ def _decider(args: argparse.Namespace) -> tuple[Decider, Any, Any]:
     from adqn.agents import HeuristicAgent, RandomAgent
 
     agent = RandomAgent(seed=args.seed) if args.agent == "random" else HeuristicAgent()
+    logger.info("pick-loop: scripted %s agent (not a learned policy)", args.agent)
     return AgentDecider(agent), None, _nothing
 
 
@@ -259,9 +308,10 @@ def _progress(line: Any, *, quiet: bool) -> Any:
     if quiet:
         return None
     tty = sys.stderr.isatty()
+    started = time.perf_counter()
 
     def show(cycle: Any, timeline: Any) -> None:
-        text = f"{line(timeline)} | {cycle.outcome.value}"
+        text = f"{line(timeline, wall=time.perf_counter() - started)} | {cycle.outcome.value}"
         print(("\r" + text) if tty else text, end="" if tty else "\n", file=sys.stderr, flush=True)
 
     return show
@@ -285,6 +335,8 @@ def _meta(args: argparse.Namespace, env: Any) -> dict[str, Any]:
 
 
 def _print_result(report: dict[str, Any], path: Path | None, summary: Path | None) -> None:
+    from adqn.pickloop.report import time_line
+
     n = report["counts"]
     success = report["grasp_success"]
     print(f"stopped: {report['stop_reason']} ({report['stop_detail']})")
@@ -293,12 +345,14 @@ def _print_result(report: dict[str, Any], path: Path | None, summary: Path | Non
         + (f" (grasp success {100 * success:.1f} %)" if success is not None else "")
         + f", {n['drops']} dropped on the way, {n['shifts']} shifts, {n['actions']} actions"
     )
+    print(time_line(report))
+    print("picks/h below are on the cell timeline t_cell (as executed, pipelined, physical bound):")
     for mode in ("serial", "pipelined", "bound"):
         m = report[mode]
         per = m["seconds_per_action"]
         print(
             f"{mode:>9}: {m['picks_per_hour']:7.1f} picks/h, {m['actions_per_hour']:7.1f} actions/h, "
-            f"{m['total_s']:7.1f} s" + (f", {per:.2f} s/action" if per is not None else "")
+            f"t_cell {m['total_s']:7.1f} s" + (f", {per:.2f} s/action" if per is not None else "")
         )
     judge = report.get("judge")
     if judge:

@@ -4,6 +4,11 @@ A pick is a grasp whose jaws still held the object over the bin (a drop on the w
 grasp success = picks / grasp attempts. Picks per hour = picks / total time x 3600, the total taken
 three ways (serial, pipelined, physical bound; see :mod:`adqn.pickloop.timeline`). The JSON keeps every
 cycle and phase, so any figure in it can be recomputed from its own numbers.
+
+Three clocks, never mixed: ``t_cell`` (the cell timeline: the sum of every phase, its motions and gripper
+moves as the cell's clock ran them, simulated in simulation) is what picks per hour are computed on;
+``cell_clock`` is how far the cell's own clock advanced; ``wall`` is this machine's elapsed time, which in
+simulation includes rendering and physics and says nothing about a real cell's rate.
 """
 
 from __future__ import annotations
@@ -97,11 +102,44 @@ def build_report(result: LoopResult, *, meta: dict[str, Any] | None = None) -> d
         "physical_s": kinds[PhaseKind.MOTION.value] + kinds[PhaseKind.GRIPPER.value],
         "cell_clock_s": result.cell_clock_time,
         "wall_time_s": result.wall_time,
+        "clock": clock_block(result, simulated=_simulated(meta)),
         "timing_model": _timing_model(result, totals),
         "judge": _judge(result, totals),
         "cycles": [cycle.to_dict() for cycle in timeline.cycles],
     }
     return report
+
+
+def _simulated(meta: dict[str, Any] | None) -> bool | None:
+    backend = (meta or {}).get("backend")
+    return None if backend is None else backend == "sim"
+
+
+def clock_block(result: LoopResult, *, simulated: bool | None) -> dict[str, Any]:
+    """Which clock each time of the report is on, and which one picks per hour use.
+
+    Args:
+        result: what the loop returned.
+        simulated: whether the cell was simulated (None: not recorded).
+
+    Returns:
+        ``t_cell_s`` (serial cell timeline, the picks-per-hour basis), ``t_cell_pipelined_s``,
+        ``cell_clock_s``, ``wall_s``, ``simulated`` and ``picks_per_hour_basis``.
+    """
+    totals = result.timeline.totals()
+    cell_clock = "the simulated clock (PyBullet steps)" if simulated else "the cell's clock"
+    return {
+        "picks_per_hour_basis": "t_cell_s",
+        "t_cell_s": totals.serial,
+        "t_cell_pipelined_s": totals.pipelined,
+        "cell_clock_s": result.cell_clock_time,
+        "wall_s": result.wall_time,
+        "simulated": simulated,
+        "explanation": f"t_cell is the sum of every phase: motions and gripper moves timed by {cell_clock}, "
+        "capture as timing_model.capture says, compute measured; picks per hour = picks / t_cell x 3600. "
+        "wall is this machine's elapsed time for the run"
+        + (" (rendering and physics included): not a cell's rate" if simulated else ""),
+    }
 
 
 def _timing_model(result: LoopResult, totals: Totals) -> dict[str, str]:
@@ -184,7 +222,8 @@ def markdown_summary(report: dict[str, Any]) -> str:
         f"(success {_fmt(None if success is None else 100 * success)} %), "
         f"{n['drops']} dropped on the way, {n['shifts']} shifts, {n['actions']} actions, "
         f"{n['cycles']} observations",
-        f"- **picks per hour: {report['picks_per_hour']:.1f}** (serial, as executed)",
+        f"- **picks per hour: {report['picks_per_hour']:.1f}** (serial, as executed, on the cell timeline)",
+        f"- {time_line(report)}",
     ]
     judge = report.get("judge")
     if judge:
@@ -230,15 +269,35 @@ def markdown_summary(report: dict[str, Any]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def progress_line(timeline: Timeline) -> str:
-    """One line of live progress: picks, grasp success, picks per hour (serial and pipelined)."""
+def time_line(report: dict[str, Any]) -> str:
+    """The report's clocks in one labelled sentence (cell timeline, cell clock, wall)."""
+    clock = report["clock"]
+    cell = "sim clock" if clock["simulated"] else "cell clock"
+    return (
+        f"t_cell {clock['t_cell_s']:.1f} s (cell timeline: picks per hour are computed on it; "
+        f"{report['physical_s']:.1f} s of it motion and gripper, {clock['cell_clock_s']:.1f} s on the "
+        f"{cell}) | wall {clock['wall_s']:.1f} s (this machine"
+        + (", rendering and physics included)" if clock["simulated"] else ")")
+    )
+
+
+def progress_line(timeline: Timeline, *, wall: float | None = None) -> str:
+    """One line of live progress: picks, grasp success, picks per hour on the cell timeline, clocks.
+
+    Args:
+        timeline: the cycles so far.
+        wall: wall-clock seconds since the run started (omitted when None).
+    """
     n = counts(timeline)
     totals = timeline.totals()
     success = f"{100 * n['picks'] / n['grasps']:.0f} %" if n["grasps"] else "-"
     serial = _per_hour(n["picks"], totals.serial)
     pipelined = _per_hour(n["picks"], totals.pipelined)
+    clocks = f"t_cell {totals.serial:7.1f} s (cell timeline)"
+    if wall is not None:
+        clocks += f" | wall {wall:6.1f} s"
     return (
         f"cycle {n['cycles']:3d} | actions {n['actions']:3d} | "
         f"picks {n['picks']:3d}/{n['grasps']} ({success}) | "
-        f"{serial:6.1f} picks/h serial, {pipelined:6.1f} pipelined | {totals.serial:7.1f} s"
+        f"{serial:6.1f} picks/h serial, {pipelined:6.1f} pipelined (on t_cell) | {clocks}"
     )

@@ -35,8 +35,8 @@ def run_cli(argv: list[str]) -> int:
 
 def test_the_heuristic_clears_three_objects_and_the_report_adds_up(tmp_path: Path) -> None:
     report_path, record = tmp_path / "run" / "report.json", tmp_path / "record"
-    argv = ["--objects", "3", "--seed", "1", "--report", str(report_path), "--record", str(record), "--quiet"]
-    assert run_cli(argv) == 0
+    argv = ["--objects", "3", "--seed", "1", "--agent", "heuristic", "--report", str(report_path)]
+    assert run_cli([*argv, "--record", str(record), "--quiet"]) == 0
     report = json.loads(report_path.read_text())
     assert report["stop_reason"] == "clear"
     judge, n = report["judge"], report["counts"]
@@ -77,6 +77,16 @@ def test_the_heuristic_clears_three_objects_and_the_report_adds_up(tmp_path: Pat
     # Capture counts a D435's frame time (2 cameras x 1/30 s), not the simulator's rendering.
     assert report["phases"]["capture"]["mean_s"] == pytest.approx(2 / 30)
     assert "picks per hour" in report_path.with_suffix(".md").read_text()
+    # The clocks are labelled: picks per hour on the cell timeline, the simulated clock, wall time apart.
+    clock = report["clock"]
+    assert clock["picks_per_hour_basis"] == "t_cell_s" and clock["simulated"] is True
+    assert clock["t_cell_s"] == pytest.approx(report["total_s"])
+    assert clock["cell_clock_s"] == report["cell_clock_s"] and clock["wall_s"] == report["wall_time_s"]
+    # The two pictures lie beside the report, named after it.
+    for name, size in (("report-timeline.png", (1000, 550)), ("report-rate.png", (800, 450))):
+        picture = cv2.imread(str(report_path.parent / name))
+        assert picture is not None and picture.shape[:2] == size[::-1], name
+        assert picture.std() > 10  # bars and curves drawn, not a blank canvas
 
     first = load_cycle(record / "cycle_0000")
     assert first.record["outcome"] == report["cycles"][0]["outcome"]
@@ -247,3 +257,29 @@ def test_with_the_wrist_camera_the_arm_observes_from_its_pose_and_nothing_overla
     assert [p.name for p in cycle.phases][:2] == ["observe", "capture"]
     totals = result.timeline.totals()
     assert totals.pipelined == totals.serial and totals.hidden == 0.0
+
+
+def test_with_no_decider_named_the_shipped_model_runs(caplog: pytest.LogCaptureFixture) -> None:
+    parser = argparse.ArgumentParser(prog="adqn")
+    pick_loop.register(parser.add_subparsers())
+    args = parser.parse_args(["pick-loop"])
+    with caplog.at_level("INFO", logger="adqn.cli.pick_loop"):
+        decider, spec, _ = pick_loop._decider(args)
+    assert args.model == pick_loop.SHIPPED_MODEL and spec is not None
+    assert decider.name.startswith("predictor:adqn@")
+    assert "shipped ADQN model" in caplog.text
+
+
+def test_without_the_shipped_model_the_heuristic_runs_and_says_so(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, caplog: pytest.LogCaptureFixture
+) -> None:
+    monkeypatch.setattr(pick_loop, "SHIPPED_MODEL", tmp_path / "adqn.onnx")
+    parser = argparse.ArgumentParser(prog="adqn")
+    pick_loop.register(parser.add_subparsers())
+    args = parser.parse_args(["pick-loop"])
+    with caplog.at_level("INFO", logger="adqn.cli.pick_loop"):
+        decider, spec, _ = pick_loop._decider(args)
+    assert args.agent == "heuristic" and spec is None
+    assert isinstance(decider, AgentDecider)
+    warning = next(r for r in caplog.records if r.levelname == "WARNING")
+    assert "HEURISTIC" in warning.getMessage() and "adqn.onnx" in warning.getMessage()
