@@ -15,6 +15,7 @@ from functools import partial
 from types import TracebackType
 
 import anyio
+import onnxruntime
 import uvicorn
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
@@ -27,11 +28,13 @@ from adqn import __version__
 from adqn.inference.predictor import EmptyWorkspaceError, Predictor
 from server.decode import InputError, UnsupportedMediaTypeError
 from server.deps import NotReadyError, ServingState
+from server.docs import add_offline_docs
 from server.metrics import MetricsMiddleware, ServerMetrics
+from server.preflight import bind_listening_socket
 from server.routes import grasps, health, model
 from server.settings import ServerSettings, load_hand_eye
 
-logger = logging.getLogger("adqn.server")
+logger = logging.getLogger(__name__)
 
 # The inference routes: admission control (content type, size, requests in flight) guards these.
 ADMITTED_PATHS = frozenset({"/v1/grasps", "/v1/grasps/visualize"})
@@ -46,12 +49,22 @@ views, repeat `color` and `depth` in the same order as `meta.views`.
 
 def create_app(settings: ServerSettings) -> FastAPI:
     """The grasp server app; the model is loaded and warmed up in its lifespan, not here."""
-    app = FastAPI(title="ADQN grasp server", version=__version__, description=DESCRIPTION, lifespan=_lifespan)
+    app = FastAPI(
+        title="ADQN grasp server",
+        version=__version__,
+        description=DESCRIPTION,
+        lifespan=_lifespan,
+        # Served from this server by add_offline_docs: FastAPI's own pages load their assets from a CDN.
+        docs_url=None,
+        redoc_url=None,
+    )
     app.state.settings = settings
+    app.state.base_url = None  # set by whoever binds the socket; the log names the real address
     app.state.metrics = metrics = ServerMetrics()
     app.state.serving = None
     for router in (grasps.router, model.router, health.router):
         app.include_router(router)
+    add_offline_docs(app)
     _add_error_handlers(app)
     app.add_middleware(AdmissionMiddleware, paths=ADMITTED_PATHS, settings=settings, metrics=metrics)
     # Added last, so it is outermost and also counts the 413/415/503 answers of the admission check.
@@ -62,8 +75,14 @@ def create_app(settings: ServerSettings) -> FastAPI:
 @asynccontextmanager
 async def _lifespan(app: FastAPI) -> AsyncIterator[None]:
     settings: ServerSettings = app.state.settings
+    started = time.perf_counter()
+    logger.info("model: %s", settings.model)
     predictor = await anyio.to_thread.run_sync(partial(Predictor, settings.model, threads=settings.threads))
+    _log_model(predictor, settings)
     T_flange_cam = None if settings.calibration is None else load_hand_eye(settings.calibration)
+    if settings.calibration is not None:
+        logger.info("hand-eye calibration: %s", settings.calibration)
+    logger.info("address: %s", app.state.base_url or f"http://{_url_host(settings.host)}:{settings.port}")
     await anyio.to_thread.run_sync(predictor.warm_up, settings.warmup_runs)
     app.state.serving = ServingState(
         predictor=predictor,
@@ -71,11 +90,56 @@ async def _lifespan(app: FastAPI) -> AsyncIterator[None]:
         T_flange_cam=T_flange_cam,
         limiter=anyio.CapacityLimiter(settings.workers),
     )
-    logger.info("serving %s on %s:%d", predictor.model_id, settings.host, settings.port)
+    logger.info(
+        "ready in %.1f s (model loaded, %d warm-up inference%s)",
+        time.perf_counter() - started,
+        settings.warmup_runs,
+        "" if settings.warmup_runs == 1 else "s",
+    )
     try:
         yield
     finally:
         app.state.serving = None
+
+
+def _log_model(predictor: Predictor, settings: ServerSettings) -> None:
+    """What an operator checks first when answers look wrong: which model, on what, over which grid."""
+    card = predictor.card
+    trained = "not recorded" if card.actions is None else f"{card.actions} actions"
+    logger.info(
+        "model card: %s, preset %s, method %s, sha256 %s, trained %s",
+        card.name,
+        card.preset,
+        card.method,
+        card.onnx_sha256[:12],
+        trained,
+    )
+    threads = "onnxruntime's default" if settings.threads is None else str(settings.threads)
+    logger.info(
+        "backend: onnxruntime %s, providers %s, intra-op threads %s",
+        onnxruntime.__version__,
+        ", ".join(predictor.providers),
+        threads,
+    )
+    spec = predictor.spec
+    rows, cols = spec.shape
+    logger.info(
+        "workspace: x %.3f..%.3f m, y %.3f..%.3f m, table at z %.3f m; heightmap %d x %d at %.1f mm, "
+        "%d rotations",
+        spec.x_min,
+        spec.x_max,
+        spec.y_min,
+        spec.y_max,
+        spec.table_height,
+        rows,
+        cols,
+        spec.resolution * 1000,
+        predictor.num_rotations,
+    )
+
+
+def _url_host(host: str) -> str:
+    return f"[{host}]" if ":" in host else host
 
 
 def _error(
@@ -234,9 +298,35 @@ def _replay(body: bytes, receive: Receive) -> Receive:
     return replay
 
 
-def run_server(settings: ServerSettings) -> None:
-    """Serve until interrupted (``adqn serve``)."""
-    uvicorn.run(create_app(settings), host=settings.host, port=settings.port, log_level="info")
+def run_server(settings: ServerSettings, *, sock: socket.socket | None = None) -> bool:
+    """Serve until interrupted (``adqn serve``), logging through the caller's logging configuration.
+
+    Args:
+        settings: the server's settings.
+        sock: a socket already bound to ``settings.host:settings.port`` (see
+            :func:`server.preflight.bind_listening_socket`); bound here when None.
+
+    Returns:
+        False if the server did not start (its log says why), True after a clean shutdown.
+
+    Raises:
+        PortUnavailableError: if ``sock`` is None and the address cannot be bound.
+    """
+    sock = sock or bind_listening_socket(settings.host, settings.port)
+    app = create_app(settings)
+    host, port = sock.getsockname()[:2]
+    app.state.base_url = f"http://{_url_host(host)}:{port}"
+    # log_config=None: uvicorn's records go to the handlers the CLI configured, in the same format.
+    config = uvicorn.Config(app, log_config=None, log_level=logging.getLogger().getEffectiveLevel())
+    server = uvicorn.Server(config)
+    try:
+        server.run(sockets=[sock])
+    except SystemExit:
+        # uvicorn exits when the lifespan fails (the model did not load); its log has said why.
+        return False
+    finally:
+        sock.close()
+    return True
 
 
 class BackgroundServer:
@@ -253,6 +343,8 @@ class BackgroundServer:
         self._socket.bind((host, port))
         self.host, self.port = self._socket.getsockname()[:2]
         self._server = uvicorn.Server(uvicorn.Config(app, log_level="warning", lifespan="on"))
+        if isinstance(app, FastAPI):
+            app.state.base_url = self.base_url
         self._thread = threading.Thread(target=self._run, daemon=True)
         self._exit_code: int | str | None = None
         self._startup_timeout = startup_timeout

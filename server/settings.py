@@ -9,7 +9,7 @@ from __future__ import annotations
 import ipaddress
 from pathlib import Path
 
-from pydantic import Field, SecretStr, model_validator
+from pydantic import Field, SecretStr, field_validator, model_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
 from hardware.safety import read_calibration
@@ -51,7 +51,7 @@ class ServerSettings(BaseSettings):
 
     model: Path
     host: str = "127.0.0.1"
-    port: int = Field(8000, ge=0, le=65535)
+    port: int = 8000
     api_key: SecretStr | None = None
     calibration: Path | None = None
     threads: int | None = Field(None, ge=1)
@@ -62,6 +62,23 @@ class ServerSettings(BaseSettings):
     max_top_k: int = Field(100, ge=1)
     warmup_runs: int = Field(1, ge=0)
 
+    @field_validator("model")
+    @classmethod
+    def _model_exists(cls, model: Path) -> Path:
+        if not model.is_file():
+            raise ValueError(
+                f"{model} does not exist: give the path of an .onnx file, or export one with "
+                "`adqn export RUN --out MODEL.onnx`"
+            )
+        return model
+
+    @field_validator("port")
+    @classmethod
+    def _port_in_range(cls, port: int) -> int:
+        if not 1 <= port <= 65535:
+            raise ValueError(f"{port} is not a TCP port: pick one in the range 1-65535 (default 8000)")
+        return port
+
     @model_validator(mode="after")
     def _safe(self) -> ServerSettings:
         if not is_loopback(self.host) and not self.api_key_value:
@@ -71,8 +88,6 @@ class ServerSettings(BaseSettings):
             )
         if self.api_key_value is not None and len(self.api_key_value) < 16:
             raise ValueError("ADQN_API_KEY must be at least 16 characters long")
-        if not self.model.is_file():
-            raise ValueError(f"model file {self.model} does not exist: export one with `adqn export`")
         if self.calibration is not None:
             load_hand_eye(self.calibration)
         if self.workers > self.max_in_flight:

@@ -1,12 +1,27 @@
-"""`adqn serve`: the grasp server (FastAPI + uvicorn) over an exported ONNX model."""
+"""`adqn serve`: the grasp server (FastAPI + uvicorn) over an exported ONNX model.
+
+Everything that can be checked cheaply is checked before the model loads (settings, the model file and
+its card, the port), so a mistake costs one line and exit code 2, not a traceback after a long start.
+"""
 
 from __future__ import annotations
 
 import argparse
+import os
 from pathlib import Path
 from typing import Any
 
 from adqn import SHIPPED_MODEL
+
+# Settings field -> the flag that sets it (the environment variable is ADQN_<FIELD>).
+FLAGS = {
+    "model": "--model",
+    "host": "--host",
+    "port": "--port",
+    "api_key": "--api-key",
+    "calibration": "--calibration",
+    "threads": "--threads",
+}
 
 
 def register(subparsers: Any) -> None:
@@ -15,13 +30,13 @@ def register(subparsers: Any) -> None:
         "serve",
         help="serve ranked shift/grasp poses over HTTP",
         description="Serve an ONNX model: POST RGB-D frames to /v1/grasps and receive ranked shift and "
-        "grasp poses in the robot base frame. Binds to 127.0.0.1 unless --host says otherwise; any other "
-        "address needs an API key (--api-key or ADQN_API_KEY). Settings may also come from ADQN_* "
-        "environment variables.",
+        "grasp poses in the robot base frame; interactive docs at /docs (served offline). Binds to "
+        "127.0.0.1 unless --host says otherwise; any other address needs an API key (--api-key or "
+        "ADQN_API_KEY). Settings may also come from ADQN_* environment variables.",
     )
     parser.add_argument("--model", type=Path, default=None, help="ONNX model (default: models/adqn.onnx)")
     parser.add_argument("--host", default=None, help="bind address (default 127.0.0.1)")
-    parser.add_argument("--port", type=int, default=None, help="TCP port (default 8000)")
+    parser.add_argument("--port", type=int, default=None, help="TCP port, 1-65535 (default 8000)")
     parser.add_argument("--api-key", default=None, help="shared secret expected in X-API-Key")
     parser.add_argument("--calibration", type=Path, default=None, help="hand-eye calibration file")
     parser.add_argument("--threads", type=int, default=None, help="onnxruntime threads")
@@ -29,32 +44,52 @@ def register(subparsers: Any) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    """Build the settings (flags over ADQN_* variables) and run the server until interrupted."""
-    import os
+    """Build the settings (flags over ADQN_* variables), check them, and serve until interrupted.
 
+    Returns:
+        0 after a clean shutdown, 3 if the server did not start (the log says why).
+
+    Raises:
+        UserError: for bad settings, an unusable model file or a port that cannot be bound.
+    """
     from pydantic import ValidationError
 
     from adqn.cli.main import UserError
     from server.app import run_server
+    from server.preflight import ModelFileError, PortUnavailableError, bind_listening_socket, check_model_file
     from server.settings import ServerSettings
 
-    values = {
-        key: value
-        for key, value in {
-            "model": args.model,
-            "host": args.host,
-            "port": args.port,
-            "api_key": args.api_key,
-            "calibration": args.calibration,
-            "threads": args.threads,
-        }.items()
-        if value is not None
-    }
+    given = {field: getattr(args, field) for field in FLAGS if getattr(args, field) is not None}
+    values = dict(given)
     if "model" not in values and "ADQN_MODEL" not in os.environ:
         values["model"] = SHIPPED_MODEL
     try:
         settings = ServerSettings(**values)
     except ValidationError as err:
-        raise UserError("; ".join(e["msg"] for e in err.errors())) from err
-    run_server(settings)
-    return 0
+        raise UserError("; ".join(_describe(error, given) for error in err.errors())) from err
+    try:
+        check_model_file(settings.model)
+    except ModelFileError as err:
+        raise UserError(f"{_name('model', given)} {err}") from err
+    try:
+        sock = bind_listening_socket(settings.host, settings.port)
+    except PortUnavailableError as err:
+        value = settings.port if err.setting == "port" else settings.host
+        raise UserError(f"{_name(err.setting, given)} {value}: {err}") from err
+    return 0 if run_server(settings, sock=sock) else 3
+
+
+def _name(field: str, given: dict[str, object]) -> str:
+    """The flag, or the environment variable when that is where the value came from."""
+    variable = f"ADQN_{field.upper()}"
+    if field not in given and variable in os.environ:
+        return variable
+    return FLAGS.get(field, variable)
+
+
+def _describe(error: Any, given: dict[str, object]) -> str:
+    # A validator's own message is the useful one; pydantic prefixes it with "Value error, ".
+    cause = error.get("ctx", {}).get("error")
+    message = str(cause) if cause is not None else str(error["msg"])
+    loc = error.get("loc", ())
+    return f"{_name(str(loc[0]), given)}: {message}" if loc else message

@@ -257,6 +257,11 @@ class Predictor(BasePredictor):
         """Name and short sha of the model."""
         return self.card.model_id
 
+    @property
+    def providers(self) -> list[str]:
+        """The onnxruntime execution providers the session runs on, in priority order."""
+        return list(self._session.get_providers())
+
     def _check_session(self) -> None:
         inputs = {i.name: i.shape for i in self._session.get_inputs()}
         outputs = [o.name for o in self._session.get_outputs()]

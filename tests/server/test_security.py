@@ -94,8 +94,11 @@ def test_is_loopback(host: str, loopback: bool) -> None:
 
 
 def test_broken_configurations_fail_at_construction(model_path: Path, tmp_path: Path) -> None:
-    with pytest.raises(ValidationError, match="does not exist: export one"):
+    with pytest.raises(ValidationError, match="does not exist: give the path of an"):
         ServerSettings(model=tmp_path / "missing.onnx")
+    for port in (0, 99999):
+        with pytest.raises(ValidationError, match="not a TCP port: pick one in the range 1-65535"):
+            ServerSettings(model=model_path, port=port)
     with pytest.raises(ValidationError, match=r"calibration file .* does not exist"):
         ServerSettings(model=model_path, calibration=tmp_path / "missing.json")
     bad = tmp_path / "bad.json"
