@@ -16,6 +16,7 @@ from numpy.typing import NDArray
 
 from calibration import HandEyeMode
 from calibration.board import BoardSpec
+from calibration.detect import BoardDetector
 from calibration.poses import PoseGenerationConfig, generate_poses
 from calibration.result import HandEyeResult
 from calibration.session import CaptureReport, SolverSettings, calibrate, capture_samples, record_samples
@@ -126,6 +127,8 @@ def run_on_cell(
         is_reachable=reachable,
         table_height=cell.config.table_height,
         points_flange=np.array([[0.0, 0.0, 0.0], T_flange_tcp[:3, 3]]),
+        detector=BoardDetector(board),
+        min_corners=(settings or SolverSettings()).min_corners,
     )
     if record_dir is not None:
         record_samples(

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import logging
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -55,6 +56,8 @@ from hardware.transforms import Matrix4, matrix_to_pose, rigidity_error
 from hardware.types import CameraIntrinsics
 
 MIN_VIEWS = 3
+
+logger = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True)
@@ -476,6 +479,8 @@ def capture_samples(
     table_height: float = 0.0,
     min_clearance: float = 0.05,
     points_flange: NDArray[np.float64] | None = None,
+    detector: BoardDetector | None = None,
+    min_corners: int = SolverSettings().min_corners,
 ) -> CaptureReport:
     """Visit each pose that passes ``poses.check_pose`` and record the flange pose and an image there.
 
@@ -490,9 +495,12 @@ def capture_samples(
         table_height: table top height in the base frame.
         min_clearance: flange-mounted points must stay this far above the table.
         points_flange: flange-fixed points to keep clear (default: the flange origin).
+        detector: when given, each image's corners are counted for the progress log (one line per pose).
+        min_corners: fewer corners than this and the solve will not use the view (for that log line).
     """
     points = np.zeros((1, 3)) if points_flange is None else np.asarray(points_flange, dtype=np.float64)
     samples, skipped = [], []
+    total = len(poses)
     for index, target in enumerate(poses):
         problem = check_pose(
             target,
@@ -503,14 +511,27 @@ def capture_samples(
         )
         if problem is not None:
             skipped.append(RejectedView(index=index, stamp=now(), reason=problem))
+            logger.info("pose %d/%d: skipped before moving: %s", index + 1, total, problem)
             continue
         try:
             move_to(target)
         except NOT_EXECUTABLE as err:
             # Refused before anything moved (the safety layer checks a whole trajectory first).
             skipped.append(RejectedView(index=index, stamp=now(), reason=f"motion refused: {err}"))
+            logger.info("pose %d/%d: motion refused, skipped: %s", index + 1, total, err)
             continue
         # Read the pose the robot reports at rest, not the target: the solve needs what was really there.
         T_measured = read_flange_pose()
-        samples.append(CalibrationSample(image=capture_image(), T_base_flange=T_measured, stamp=now()))
+        image = capture_image()
+        samples.append(CalibrationSample(image=image, T_base_flange=T_measured, stamp=now()))
+        seen = "captured" if detector is None else _seen(detector.detect(image).count, min_corners)
+        logger.info("pose %d/%d: %s", index + 1, total, seen)
     return CaptureReport(samples=samples, skipped=skipped)
+
+
+def _seen(corners: int, min_corners: int) -> str:
+    if corners == 0:
+        return "board not seen, skipped (the solve cannot use this view)"
+    if corners < min_corners:
+        return f"board seen, {corners} corners: too few (need {min_corners}), skipped"
+    return f"board seen, {corners} corners"

@@ -1,4 +1,10 @@
-"""`adqn calibrate`: hand-eye calibration of a camera on the robot (sim or real), offline solve, verify."""
+"""`adqn calibrate`: hand-eye calibration of a camera on the robot (sim or real), offline solve, verify.
+
+A run logs one line per pose, then prints its verdict figure by figure (``translation error 0.10 +/- 0.20
+mm (threshold 2.0 mm): PASS``) and ``verdict: PASS`` or ``verdict: FAIL`` (exit status 1). The report
+(``--report``, by default beside ``--out``) holds the whole result either way; the calibration file itself
+is written only on PASS, because a cell uses whatever transform that file holds.
+"""
 
 from __future__ import annotations
 
@@ -17,12 +23,24 @@ def register(subparsers: Any) -> None:
         help="hand-eye calibration of a camera on the Rizon 4",
         description="Move the robot through diverse poses that keep a ChArUco board in view, capture, and "
         "solve the hand-eye transform (every OpenCV closed form, then a joint refinement of the "
-        "reprojection error). The file is written only when the result passes its checks. In simulation a "
-        "textured board lies on the table and the wrist camera is mounted with a known error, so the "
-        "recovered mount can be checked against the truth.",
+        "reprojection error), and print PASS or FAIL against the thresholds below (exit status 1 on FAIL). "
+        "In simulation a textured board lies on the table and the wrist camera is mounted with a known "
+        "error, so the translation and rotation thresholds apply to the error against the true mount; on a "
+        "real cell, with no ground truth, to the 95 %% bootstrap radius of the answer. The calibration file "
+        "is written only on PASS; the report (--report) is written either way.",
     )
     _cell_options(parser)
-    parser.add_argument("--out", type=Path, default=None, help="calibration file to write (.json or .yaml)")
+    parser.add_argument(
+        "--out", type=Path, default=None, help="calibration file to write on PASS (.json or .yaml)"
+    )
+    parser.add_argument(
+        "--report",
+        type=Path,
+        default=None,
+        help="JSON report of the run, the whole result and its verdict, written on PASS and FAIL "
+        "(default: OUT with .report.json beside --out)",
+    )
+    _threshold_options(parser)
     parser.add_argument("--mode", choices=["eye_in_hand", "eye_to_hand"], default="eye_in_hand")
     parser.add_argument("--poses", type=Path, default=None, help="poses file (default: generated)")
     parser.add_argument("--n-poses", type=int, default=20, help="poses to generate")
@@ -51,6 +69,47 @@ def register(subparsers: Any) -> None:
     verify.set_defaults(func=run_verify)
 
 
+def _threshold_options(parser: argparse.ArgumentParser) -> None:
+    from calibration.verdict import Thresholds
+
+    fields = Thresholds.model_fields
+    verdict = parser.add_argument_group("verdict thresholds (PASS needs every one)")
+    verdict.add_argument(
+        "--max-rms-px",
+        type=float,
+        default=fields["max_rms_px"].default,
+        help="reprojection RMS over the used views, px (default: %(default)s)",
+    )
+    verdict.add_argument(
+        "--max-translation-mm",
+        type=float,
+        default=fields["max_translation_mm"].default,
+        help="translation error vs the true mount (sim) or 95 %% bootstrap radius (real), mm "
+        "(default: %(default)s)",
+    )
+    verdict.add_argument(
+        "--max-rotation-deg",
+        type=float,
+        default=fields["max_rotation_deg"].default,
+        help="rotation error vs the true mount (sim) or 95 %% bootstrap radius (real), deg "
+        "(default: %(default)s)",
+    )
+
+
+def _thresholds(args: argparse.Namespace) -> Any:
+    from calibration.verdict import Thresholds
+
+    for name in ("max_rms_px", "max_translation_mm", "max_rotation_deg"):
+        value = getattr(args, name)
+        if not value > 0:
+            raise UserError(f"--{name.replace('_', '-')} must be a positive threshold, got {value}")
+    return Thresholds(
+        max_rms_px=args.max_rms_px,
+        max_translation_mm=args.max_translation_mm,
+        max_rotation_deg=args.max_rotation_deg,
+    )
+
+
 def _mount_error_option(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--mount-error",
@@ -71,15 +130,21 @@ def _cell_options(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Calibrate on the chosen cell."""
+    from calibration import CalibrationError
     from calibration.board import BoardSpec
     from calibration.cell_run import place_sim_board, run_on_cell, transform_error
     from calibration.poses import PoseGenerationConfig, load_poses
+    from calibration.result import QualityLimits
+    from calibration.session import SolverSettings
+    from calibration.verdict import judge
     from hardware.transforms import make_transform
 
     if args.backend == "sim" and args.mode != "eye_in_hand":
         raise UserError(
             "the simulated cell calibrates the wrist camera (eye_in_hand); use --mode eye_in_hand"
         )
+    thresholds = _thresholds(args)
+    report_path = _report_path(args)
     board = BoardSpec()
     config, cell, true_mount = _build(args, perturb=args.backend == "sim")
     X_guess = _nominal(args).camera(args.camera).T_mount_cam
@@ -104,12 +169,22 @@ def run(args: argparse.Namespace) -> int:
             Y_guess=Y_guess,
             poses=load_poses(args.poses) if args.poses else None,
             pose_config=PoseGenerationConfig(n_poses=args.n_poses, seed=args.seed),
+            settings=SolverSettings(limits=QualityLimits(max_rms_px=thresholds.max_rms_px)),
             record_dir=args.record,
-            output=args.out,
+            output=None,  # written below, on PASS only
         )
+    except CalibrationError as err:
+        # Nothing to judge (no board, too few views, degenerate motion): say why; --record kept the samples.
+        print(f"calibration failed: {err}")
+        print("verdict: FAIL")
+        return 1
     finally:
         cell.disconnect()
     result = calibration.result
+    verdict = judge(result, thresholds, true_mount=true_mount)
+    written = None
+    if verdict.passed and args.out is not None:
+        written = str(result.save(args.out))
     summary: dict[str, Any] = {
         "mode": result.mode,
         "method": result.method,
@@ -119,15 +194,51 @@ def run(args: argparse.Namespace) -> int:
         "sigma_translation_mm": [round(v, 3) for v in result.sigma_translation_mm],
         "sigma_rotation_deg": [round(v, 4) for v in result.sigma_rotation_deg],
         "failures": list(result.failures),
-        "written": str(args.out) if args.out and not result.failures else None,
+        "written": written,
+        "poses": len(calibration.poses),
+        "poses_skipped": [{"index": s.index, "reason": s.reason} for s in calibration.capture.skipped],
+        "thresholds": thresholds.model_dump(),
+        "verdict": verdict.to_dict(),
     }
     if true_mount is not None:
         mm, deg = transform_error(result.T, true_mount)
         nominal_mm, nominal_deg = transform_error(X_guess, true_mount)
         summary["error_vs_true_mount"] = {"mm": round(mm, 3), "deg": round(deg, 4)}
         summary["nominal_mount_error"] = {"mm": round(nominal_mm, 3), "deg": round(nominal_deg, 4)}
-    print(json.dumps(summary, indent=2))
-    return 0 if not result.failures else 1
+    if report_path is not None:
+        report_path.parent.mkdir(parents=True, exist_ok=True)
+        report_path.write_text(json.dumps({**summary, "result": result.to_dict()}, indent=2) + "\n")
+    _print_verdict(summary, verdict.lines(), out=args.out, report=report_path)
+    return 0 if verdict.passed else 1
+
+
+def _report_path(args: argparse.Namespace) -> Path | None:
+    if args.report is not None:
+        return Path(args.report)
+    if args.out is not None:
+        return Path(args.out).with_name(Path(args.out).stem + ".report.json")
+    return None
+
+
+def _print_verdict(
+    summary: dict[str, Any], lines: list[str], *, out: Path | None, report: Path | None
+) -> None:
+    print(
+        f"{summary['views_used']} views used, {summary['views_rejected']} rejected, "
+        f"{len(summary['poses_skipped'])} of {summary['poses']} poses skipped before moving; "
+        f"{summary['method']}"
+    )
+    nominal = summary.get("nominal_mount_error")
+    if nominal is not None:
+        print(f"the simulated camera sits {nominal['mm']} mm / {nominal['deg']} deg off its nominal mount")
+    for line in lines:
+        print(line)
+    if summary["written"] is not None:
+        print(f"calibration: {summary['written']}")
+    elif out is not None:
+        print(f"calibration NOT written to {out}: it did not pass (a cell would use it)")
+    if report is not None:
+        print(f"report: {report} (the whole result and its verdict)")
 
 
 def run_solve(args: argparse.Namespace) -> int:
