@@ -326,5 +326,10 @@ def _build(args: argparse.Namespace, *, perturb: bool) -> tuple[Any, Any, Any]:
         config = config.model_copy(
             update={"cameras": [moved if c.name == mount.name else c for c in config.cameras]}
         )
-    cell = build_cell(args.backend, config, require_calibration=False, seed=args.seed)
+    from hardware.errors import MissingExtraError
+
+    try:
+        cell = build_cell(args.backend, config, require_calibration=False, seed=args.seed)
+    except MissingExtraError as err:
+        raise UserError(f"--backend {args.backend}: {err}") from err
     return config, cell, true_mount

@@ -281,10 +281,14 @@ def _behind_safety(sim: Any) -> Any:
 
 
 def _real_cell(args: argparse.Namespace) -> Any:
+    from hardware.errors import MissingExtraError
     from hardware.factory import build_cell
     from hardware.real_config import load_cell_config
 
-    return build_cell("real", load_cell_config(args.cell))
+    try:
+        return build_cell("real", load_cell_config(args.cell))
+    except MissingExtraError as err:
+        raise UserError(f"--backend real: {err}") from err
 
 
 def _cameras(args: argparse.Namespace, config: Any) -> tuple[str, ...]:

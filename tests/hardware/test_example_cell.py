@@ -4,6 +4,7 @@ builds from the same file."""
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -77,3 +78,15 @@ def test_doctor_fails_clearly_without_the_devices(capsys: pytest.CaptureFixture[
     assert "[FAIL]" in out and "fix:" in out
     assert "calibration" in out and "wrist.json" in out
     assert "Traceback" not in out
+
+
+@pytest.mark.parametrize(
+    "argv", [["pick-loop", "--backend", "real", "--agent", "heuristic"], ["calibrate", "--backend", "real"]]
+)
+def test_without_the_vendor_sdk_a_real_run_says_what_to_install(
+    argv: list[str], monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    monkeypatch.setitem(sys.modules, "flexivrdk", None)  # not importable, even where it is installed
+    assert main([*argv, "--cell", str(EXAMPLE)]) == 2
+    err = capsys.readouterr().err
+    assert "--backend real" in err and "flexivrdk" in err and "pip install" in err
