@@ -200,10 +200,19 @@ def encode_frames(frames: Sequence[RGBDFrame]) -> tuple[list[FilePart], dict[str
         np.save(depth, np.ascontiguousarray(frame.depth, dtype=np.float32), allow_pickle=False)
         files.append(("color", (f"color_{i}.png", png.tobytes(), "image/png")))
         files.append(("depth", (f"depth_{i}.npy", depth.getvalue(), "application/x-npy")))
-        k = frame.intrinsics
-        intrinsics = {"width": k.width, "height": k.height, "fx": k.fx, "fy": k.fy, "cx": k.cx, "cy": k.cy}
-        views.append({"intrinsics": intrinsics, "T_base_cam": frame.T_base_cam.tolist()})
+        views.append(view_meta(frame))
     return files, {"views": views}
+
+
+def view_meta(frame: RGBDFrame) -> dict[str, Any]:
+    """One view's ``meta`` fields of a grasp request: the intrinsics and T_base_cam of ``frame``.
+
+    As the single-view form of ``meta`` (with ``depth_scale`` added for a 16-bit depth PNG), or as one
+    entry of its ``views`` list.
+    """
+    k = frame.intrinsics
+    intrinsics = {"width": k.width, "height": k.height, "fx": k.fx, "fy": k.fy, "cx": k.cx, "cy": k.cy}
+    return {"intrinsics": intrinsics, "T_base_cam": frame.T_base_cam.tolist()}
 
 
 def action_from_json(data: dict[str, Any]) -> Action:

@@ -1,4 +1,8 @@
-"""Pictures for people: depth images, heightmaps, Q maps and actions drawn on them (RGB uint8 arrays)."""
+"""Pictures for people: depth images, heightmaps, Q maps and actions drawn on them (RGB uint8 arrays).
+
+Also the one writer of depth as a 16-bit PNG (the file and wire format: uint16 units of ``depth_scale``
+metres, 0 = invalid) beside the PNG writer, since both end up on disk next to each other.
+"""
 
 from __future__ import annotations
 
@@ -13,6 +17,7 @@ from numpy.typing import NDArray
 from adqn.actions import Action, Primitive
 from adqn.perception.heightmap import Heightmaps
 
+DEPTH_SCALE = 0.001  # m per unit of a 16-bit depth PNG: millimetres, as a RealSense D435 reports them
 GRASP_COLOR = (40, 200, 60)
 SHIFT_COLOR = (240, 120, 20)
 
@@ -22,6 +27,23 @@ def write_png(path: Path, rgb: NDArray[np.uint8]) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
     image = rgb if rgb.ndim == 2 else cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR)
     if not cv2.imwrite(str(path), image):
+        raise OSError(f"could not write {path}")
+    return path
+
+
+def write_depth_png(path: Path, depth: NDArray[np.floating], *, depth_scale: float = DEPTH_SCALE) -> Path:
+    """Write depth in metres as a 16-bit single-channel PNG of ``depth_scale`` metre units.
+
+    Invalid pixels (0, NaN, negative) and depths beyond the format's range (65535 units) are written as
+    0, never clipped to a false depth.
+    """
+    if depth_scale <= 0:
+        raise ValueError(f"depth_scale must be positive, got {depth_scale}")
+    d = np.asarray(depth, dtype=np.float64)
+    units = np.round(np.where(np.isfinite(d), d, 0.0) / depth_scale)
+    units[(units < 0) | (units > np.iinfo(np.uint16).max)] = 0
+    path.parent.mkdir(parents=True, exist_ok=True)
+    if not cv2.imwrite(str(path), units.astype(np.uint16)):
         raise OSError(f"could not write {path}")
     return path
 
@@ -42,10 +64,42 @@ def colorize(
     return np.asarray(rgb, dtype=np.uint8)
 
 
-def depth_image(depth: NDArray[np.float32]) -> NDArray[np.uint8]:
-    """A camera depth image in false colour; invalid (0) pixels black."""
-    d = np.where(depth > 0, depth, np.nan)
-    return colorize(d)
+def depth_preview(
+    depth: NDArray[np.floating], *, lo: float | None = None, hi: float | None = None, ticks: int = 5
+) -> NDArray[np.uint8]:
+    """A depth image in false colour with a colour bar on its right labelled in metres.
+
+    Args:
+        depth: H x W depth in metres; 0 or NaN is invalid (black).
+        lo: depth of the bar's bottom colour (default: the nearest valid depth).
+        hi: depth of the bar's top colour (default: the farthest valid depth).
+        ticks: labelled depths along the bar, ``lo`` to ``hi``.
+    """
+    d = np.where(np.asarray(depth, dtype=np.float64) > 0, depth, np.nan)
+    finite = np.isfinite(d)
+    lo = float(d[finite].min()) if lo is None and finite.any() else (0.0 if lo is None else lo)
+    hi = float(d[finite].max()) if hi is None and finite.any() else (1.0 if hi is None else hi)
+    hi = max(hi, lo + 1e-3)  # a flat scene still gets a readable bar
+    image = colorize(d, lo=lo, hi=hi)
+    rows = image.shape[0]
+    margin = max(8, rows // 24)
+    bar_rows = rows - 2 * margin
+    # The bar's top row is the farthest depth, matching "up is far" in the label order.
+    ramp = np.linspace(hi, lo, bar_rows)[:, None].repeat(max(12, rows // 24), axis=1)
+    bar = colorize(ramp, lo=lo, hi=hi)
+    scale = max(0.35, rows / 1200)
+    font = cv2.FONT_HERSHEY_SIMPLEX
+    values = [hi - (hi - lo) * i / max(ticks - 1, 1) for i in range(ticks)]
+    labels = [f"{value:.3f} m" for value in values]
+    text_width = max(cv2.getTextSize(label, font, scale, 1)[0][0] for label in labels)
+    x = 8 + bar.shape[1]
+    panel = np.full((rows, x + 7 + text_width + 8, 3), 255, np.uint8)
+    panel[margin : margin + bar_rows, 8:x] = bar
+    for i, label in enumerate(labels):
+        row = margin + round((bar_rows - 1) * i / max(ticks - 1, 1))
+        cv2.line(panel, (x, row), (x + 4, row), (0, 0, 0), 1)
+        cv2.putText(panel, label, (x + 7, row + 4), font, scale, (0, 0, 0), 1, cv2.LINE_AA)
+    return np.concatenate([image, panel], axis=1)
 
 
 def heightmap_image(heightmaps: Heightmaps, *, scale: int = 2) -> NDArray[np.uint8]:

@@ -28,13 +28,17 @@ def register(subparsers: Any) -> None:
 
     render = actions.add_parser(
         "render",
-        help="render a scene's camera views to PNG",
-        description="Load a scene into the simulated cell and write each camera's colour and depth "
-        "images and the fused heightmaps as PNG files.",
+        help="render a scene's camera views to PNG (ready to post to `adqn serve`)",
+        description="Load a scene into the simulated cell and write, per camera, CAM_color.png (8-bit RGB), "
+        "CAM_depth.png (16-bit, millimetres, 0 = invalid), CAM_meta.json (intrinsics, depth_scale, "
+        "T_base_cam: the meta part of POST /v1/grasps) and CAM_depth_preview.png (false colour with a "
+        "colour bar in metres), plus heightmaps.png fused from the fixed cameras. Post a view with "
+        'curl -F color=@overhead_color.png -F depth=@overhead_depth.png -F "meta=<overhead_meta.json" '
+        "http://127.0.0.1:8000/v1/grasps",
     )
     render.add_argument("scene", type=Path, help="scene JSON file")
     render.add_argument(
-        "--out", type=Path, default=None, help="folder for the PNGs (default: beside the scene)"
+        "--out", type=Path, default=None, help="folder for the files (default: beside the scene)"
     )
     render.set_defaults(func=run_render)
 
@@ -52,29 +56,50 @@ def run_scene(args: argparse.Namespace) -> int:
 
 def run_render(args: argparse.Namespace) -> int:
     """Render every configured camera and the heightmaps of a scene."""
+    import json
+    import logging
+
+    from adqn.client import view_meta
     from adqn.perception.grid import HeightmapSpec
     from adqn.perception.heightmap import make_heightmaps
     from adqn.sim.env import SimEnv
     from adqn.sim.scene import Scene
-    from adqn.viz import depth_image, heightmap_image, write_png
+    from adqn.viz import DEPTH_SCALE, depth_preview, heightmap_image, write_depth_png, write_png
     from hardware.config import CellConfig
 
+    log = logging.getLogger(__name__)
     scene = Scene.load(args.scene)
     out: Path = args.out or args.scene.with_suffix("")
     out.mkdir(parents=True, exist_ok=True)
     config = CellConfig()
     names = tuple(cam.name for cam in config.cameras)
     env = SimEnv(config, HeightmapSpec.from_workspace(config.workspace), cameras=names)
+    written: list[Path] = []
     try:
         env.reset(scene=scene)
         frames = env.capture()
         for frame in frames:
-            write_png(out / f"{frame.camera}_color.png", frame.color)
-            write_png(out / f"{frame.camera}_depth.png", depth_image(frame.depth))
+            meta = {**view_meta(frame), "depth_scale": DEPTH_SCALE}
+            meta_path = out / f"{frame.camera}_meta.json"
+            meta_path.write_text(json.dumps(meta, indent=2) + "\n")
+            written += [
+                write_png(out / f"{frame.camera}_color.png", frame.color),
+                write_depth_png(out / f"{frame.camera}_depth.png", frame.depth, depth_scale=DEPTH_SCALE),
+                meta_path,
+                write_png(out / f"{frame.camera}_depth_preview.png", depth_preview(frame.depth)),
+            ]
         fixed = [f for f in frames if config.camera(f.camera).mount == "fixed"]
         heightmaps = make_heightmaps(fixed, env.spec)
-        write_png(out / "heightmaps.png", heightmap_image(heightmaps))
+        written.append(write_png(out / "heightmaps.png", heightmap_image(heightmaps)))
     finally:
         env.close()
-    print(f"wrote {len(frames) * 2 + 1} images to {out}")
+    for path in written:
+        log.info("wrote %s", path)
+    cameras = ", ".join(frame.camera for frame in frames)
+    print(f"wrote {len(written)} files to {out} (cameras: {cameras}); post a view to `adqn serve` with")
+    first = frames[0].camera
+    print(
+        f"  curl -F color=@{out / f'{first}_color.png'} -F depth=@{out / f'{first}_depth.png'} "
+        f'-F "meta=<{out / f"{first}_meta.json"}" http://127.0.0.1:8000/v1/grasps'
+    )
     return 0
