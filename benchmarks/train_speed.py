@@ -1,11 +1,15 @@
-"""Training speed: a 16-rotation forward pass and one TD update, per preset, against plain torch eager.
+"""Training speed: a 16-rotation forward pass and one TD update, per preset, in three ways of computing.
 
-The baseline is the same network in fp32, contiguous memory, torch's default thread settings; the
-configured path is the preset's precision (bf16 autocast on CPUs with AMX) and memory format. Both run
-in this process on the same inputs, so the ratio is what to read; absolute times vary with the machine.
-Actions per hour are estimated from the measured forward + update time plus a measured simulated step.
+- fp32 eager: the same network in fp32, contiguous memory, torch's default thread settings (the baseline);
+- bf16: bf16 autocast with channels_last memory (the cpu preset's setting before "auto");
+- auto: the preset as configured, its "auto" precision resolved for this CPU (bf16 where the CPU has
+  amx_bf16 or avx512_bf16, fp32 otherwise; adqn.rl.learner.resolve_compute).
 
-Usage: python benchmarks/train_speed.py [--presets cpu paper] [--repeats 3]
+All run in this process on the same inputs, so the ratios are what to read; absolute times vary with the
+machine. The CPU's model and the flags that decided "auto" are printed first. Actions per hour are
+estimated from the measured forward + update time of "auto" plus a measured simulated step.
+
+Usage: python benchmarks/train_speed.py [--presets cpu paper] [--repeats 3] [--no-bf16]
 """
 
 from __future__ import annotations
@@ -17,10 +21,11 @@ import time
 import numpy as np
 import torch
 
+from adqn.cpu import BF16_FLAGS, read_cpu_info
 from adqn.perception.grid import HeightmapSpec
 from adqn.perception.heightmap import Heightmaps
 from adqn.rl.config import make_train_config
-from adqn.rl.learner import QLearner
+from adqn.rl.learner import QLearner, resolve_compute
 from adqn.rl.replay import Batch
 
 
@@ -63,31 +68,41 @@ def _time(fn, repeats: int) -> float:  # type: ignore[no-untyped-def]
     return statistics.median(samples)
 
 
-def measure(preset: str, repeats: int, batch_size: int | None = None) -> dict[str, float]:
-    """Seconds per forward and per update for the preset's settings and for plain fp32 eager.
+VARIANTS: dict[str, dict[str, object]] = {
+    "fp32": {"precision": "fp32", "channels_last": False},
+    "bf16": {"precision": "bf16", "channels_last": True},
+    "auto": {},
+}
+
+
+def measure(
+    preset: str, repeats: int, batch_size: int | None = None, *, variants: tuple[str, ...] = tuple(VARIANTS)
+) -> dict[str, dict[str, float]]:
+    """Seconds per forward and per update of each variant (see the module docstring) of a preset.
 
     ``batch_size`` overrides the preset's mini-batch (the paper's 64 does not fit a CPU's memory with
     ResNet-50 trunks at 320 x 320; the update time then scales about linearly with the batch).
     """
     rng = np.random.default_rng(0)
     extra = {} if batch_size is None else {"batch_size": batch_size}
-    configured = make_train_config(preset, "adqn", **extra)
-    plain = make_train_config(preset, "adqn", precision="fp32", channels_last=False, **extra)
-    out: dict[str, float] = {}
-    for label, config in (("plain", plain), ("configured", configured)):
+    out: dict[str, dict[str, float]] = {}
+    for label in variants:
+        config = make_train_config(preset, "adqn", **VARIANTS[label], **extra)
         learner = QLearner(config.network, config)
         state = _state(config.heightmap, rng)
         states = [_state(config.heightmap, rng) for _ in range(config.batch_size)]
         batch = _batch(states, rng)
         inputs = [(s.color_input(), s.depth_input()) for s in states]
-        out[f"{label}_forward"] = _time(lambda: learner.q_maps(state), repeats)  # noqa: B023
-        out[f"{label}_update"] = _time(lambda: learner.update(batch, inputs), repeats)  # noqa: B023
-    out["batch_size"] = float(configured.batch_size)
+        out[label] = {
+            "forward": _time(lambda: learner.q_maps(state), repeats),  # noqa: B023
+            "update": _time(lambda: learner.update(batch, inputs), repeats),  # noqa: B023
+            "batch_size": float(config.batch_size),
+        }
     return out
 
 
 def main() -> None:
-    """Print a markdown table of the measurements and ratios."""
+    """Print the CPU, the automatic choice, and a markdown table of the measurements and ratios."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--presets", nargs="+", default=["cpu", "paper"])
     parser.add_argument("--repeats", type=int, default=3)
@@ -97,28 +112,37 @@ def main() -> None:
     parser.add_argument(
         "--sim-step", type=float, default=None, help="seconds per simulated action (measured if absent)"
     )
+    parser.add_argument(
+        "--no-bf16", action="store_true", help="skip the bf16 column (minutes per update without AMX)"
+    )
     args = parser.parse_args()
+    variants = tuple(v for v in VARIANTS if not (args.no_bf16 and v == "bf16"))
+    cpu = read_cpu_info()
+    found = sorted(set(BF16_FLAGS) & cpu.flags)
     sim_step = args.sim_step if args.sim_step is not None else _sim_step()
+    print(f"CPU {cpu.model}; bf16 flags: {', '.join(found) if found else 'none of ' + '/'.join(BF16_FLAGS)}")
     print(
         f"torch {torch.__version__}, {torch.get_num_threads()} threads; "
         f"simulated action {sim_step:.2f} s wall"
     )
     print()
-    print(
-        "| preset | batch | forward fp32 eager (s) | forward preset (s) | speed-up | update fp32 eager (s) "
-        "| update preset (s) | speed-up | actions/h (preset) |"
-    )
-    print("|---|---|---|---|---|---|---|---|---|")
+    heads = ["preset", "batch", "auto is"]
+    for step in ("forward", "update"):
+        heads += [f"{step} {v} (s)" for v in variants] + [f"{step} auto / fp32"]
+    heads.append("actions/h (auto)")
+    print("| " + " | ".join(heads) + " |")
+    print("|" + "---|" * len(heads))
     for preset in args.presets:
-        m = measure(preset, args.repeats, args.paper_batch if preset == "paper" else None)
-        per_action = m["configured_forward"] + m["configured_update"] + sim_step
-        print(
-            f"| {preset} | {int(m['batch_size'])} | {m['plain_forward']:.2f} | "
-            f"{m['configured_forward']:.2f} | "
-            f"{m['plain_forward'] / m['configured_forward']:.2f}x | {m['plain_update']:.2f} | "
-            f"{m['configured_update']:.2f} | {m['plain_update'] / m['configured_update']:.2f}x | "
-            f"{3600 / per_action:.0f} |"
-        )
+        m = measure(preset, args.repeats, args.paper_batch if preset == "paper" else None, variants=variants)
+        compute = resolve_compute(make_train_config(preset, "adqn"), cpu)
+        row = [preset, str(int(m["auto"]["batch_size"]))]
+        row.append(f"{compute.precision}{', channels_last' if compute.channels_last else ''}")
+        for step in ("forward", "update"):
+            row += [f"{m[v][step]:.2f}" for v in variants]
+            row.append(f"{m['auto'][step] / m['fp32'][step]:.2f}")
+        per_action = m["auto"]["forward"] + m["auto"]["update"] + sim_step
+        row.append(f"{3600 / per_action:.0f}")
+        print("| " + " | ".join(row) + " |")
 
 
 def _sim_step() -> float:

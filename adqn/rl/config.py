@@ -68,8 +68,10 @@ class TrainConfig(BaseModel):
     max_episodes: int = Field(4000, ge=1)
     grasp_symmetry_labels: bool = Field(True, description="also train yaw + pi with the same target")
     huber_delta: float = Field(1.0, gt=0.0)
-    precision: Literal["fp32", "bf16"] = "bf16"
-    channels_last: bool = True
+    # "auto": bf16 autocast where the CPU computes bf16 natively (AMX, AVX-512 BF16), fp32 elsewhere; resolved
+    # once when the learner is built (adqn.rl.learner.resolve_compute) and recorded in the run's checkpoints.
+    precision: Literal["auto", "fp32", "bf16"] = "auto"
+    channels_last: bool | Literal["auto"] = "auto"
     checkpoint_every: int = Field(25, ge=1, description="actions between checkpoints")
     snapshot_every: int = Field(
         250, ge=0, description="actions between kept model snapshots (checkpoints/actions-N.pt); 0: none"

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import contextlib
 import copy
+import logging
 from collections.abc import Iterator
 from dataclasses import dataclass
 
@@ -12,12 +13,15 @@ import torch
 import torch.nn.functional as F
 from numpy.typing import NDArray
 
+from adqn.cpu import CpuInfo, Precision, auto_precision, native_bf16, read_cpu_info
 from adqn.model.config import ModelConfig
 from adqn.model.network import ADQNNet, build_network
 from adqn.model.rotation import rotate_inputs, rotated_pixel, unrotate_maps
 from adqn.perception.heightmap import Heightmaps
 from adqn.rl.config import TrainConfig
 from adqn.rl.replay import Batch
+
+logger = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True)
@@ -26,6 +30,48 @@ class QMaps:
 
     shift: NDArray[np.float32]
     grasp: NDArray[np.float32]
+
+
+@dataclass(frozen=True)
+class Compute:
+    """How the networks compute on this machine: the resolved precision and memory format, and why.
+
+    Attributes:
+        precision: "bf16" (autocast) or "fp32"; the weights and the optimiser state are fp32 either way.
+        channels_last: whether activations and weights use the NHWC memory format.
+        cpu: the CPU's model name.
+        reason: why this precision, in words (logged, and kept in the run's checkpoints).
+    """
+
+    precision: Precision
+    channels_last: bool
+    cpu: str
+    reason: str
+
+
+def resolve_compute(config: TrainConfig, cpu: CpuInfo | None = None) -> Compute:
+    """Resolve ``precision`` and ``channels_last`` of a config for a CPU (this machine's by default).
+
+    "auto" precision is bf16 where the CPU computes bf16 natively and fp32 otherwise; "auto" channels_last
+    follows the precision, since NHWC pays off with bf16 kernels and slows fp32 ones on AVX2 CPUs
+    (BENCHMARKS.md, training speed). An explicit setting wins; bf16 on a CPU without native bf16 is
+    logged as a warning, because torch then emulates it at several times the cost of fp32.
+    """
+    cpu = cpu or read_cpu_info()
+    if config.precision == "auto":
+        choice = auto_precision(cpu)
+        precision, reason = choice.precision, choice.reason
+    else:
+        precision, reason = config.precision, "set in the config"
+        if precision == "bf16" and not native_bf16(cpu.flags):
+            logger.warning(
+                "precision bf16 was set, but %s lacks amx_bf16/avx512_bf16: bf16 autocast is emulated and "
+                "several times slower than fp32 here (--set precision=auto chooses fp32)",
+                cpu.model,
+            )
+    channels_last = config.channels_last if isinstance(config.channels_last, bool) else precision == "bf16"
+    logger.info("precision: %s, channels_last: %s (%s)", precision, channels_last, reason)
+    return Compute(precision=precision, channels_last=channels_last, cpu=cpu.model, reason=reason)
 
 
 @dataclass(frozen=True)
@@ -43,16 +89,20 @@ class _Executed:
 class QLearner:
     """Online and target ADQN networks with Adam and a Huber TD loss on the executed action only."""
 
-    def __init__(self, model_config: ModelConfig, train_config: TrainConfig) -> None:
+    def __init__(
+        self, model_config: ModelConfig, train_config: TrainConfig, *, cpu: CpuInfo | None = None
+    ) -> None:
         torch.manual_seed(train_config.seed)
         self.model_config = model_config
         self.config = train_config
+        # Resolved once: every forward and update of this learner computes the same way.
+        self.compute = resolve_compute(train_config, cpu)
         self.online: ADQNNet = build_network(model_config)
         self.target: ADQNNet = copy.deepcopy(self.online)
         self.target.eval()
         for p in self.target.parameters():
             p.requires_grad_(False)
-        if train_config.channels_last:
+        if self.compute.channels_last:
             self.online = self.online.to(memory_format=torch.channels_last)  # type: ignore[call-overload]
             self.target = self.target.to(memory_format=torch.channels_last)  # type: ignore[call-overload]
         self.optimizer = torch.optim.Adam(self.online.parameters(), lr=train_config.learning_rate)
@@ -141,7 +191,7 @@ class QLearner:
             padded_size=self.model_config.input_size,
             rotations=rotations,
         )
-        if self.config.channels_last:
+        if self.compute.channels_last:
             color = color.contiguous(memory_format=torch.channels_last)
             depth = depth.contiguous(memory_format=torch.channels_last)
         return color, depth
@@ -193,7 +243,7 @@ class QLearner:
 
     @contextlib.contextmanager
     def _autocast(self) -> Iterator[None]:
-        if self.config.precision == "bf16":
+        if self.compute.precision == "bf16":
             with torch.autocast("cpu", dtype=torch.bfloat16):
                 yield
         else:

@@ -15,7 +15,7 @@ from __future__ import annotations
 import json
 import time
 from collections import deque
-from dataclasses import dataclass, replace
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any, Protocol
 
@@ -32,6 +32,9 @@ from adqn.rl.learner import QLearner, QMaps
 from adqn.rl.provenance import source_commit, train_command
 from adqn.rl.replay import Batch, Observation, ReplayBuffer
 from adqn.rl.reward import RewardModel, ShiftExpectation
+
+# Config fields that say how the networks compute, not what they learn (see _prepare_run_dir).
+COMPUTE_FIELDS = ("precision", "channels_last")
 
 
 class StepOutcome(Protocol):
@@ -93,11 +96,16 @@ class Trainer:
         self._recent_loss: deque[float] = deque(maxlen=20)
         # Every commit that trained this run, oldest first (a run resumed across sessions may see several).
         self.commits: list[str] = []
+        # How each session computed (precision, memory format, CPU), oldest first, likewise.
+        self.computes: list[dict[str, Any]] = []
         if resume:
             self._restore()
         commit = source_commit()
         if commit is not None and commit not in self.commits[-1:]:
             self.commits.append(commit)
+        compute = asdict(self.learner.compute)
+        if compute not in self.computes[-1:]:
+            self.computes.append(compute)
 
     # -- the loop -------------------------------------------------------------------------------
     def run(self, max_actions: int, *, progress: bool = True) -> dict[str, Any]:
@@ -306,6 +314,8 @@ class Trainer:
             "train_command": train_command(self.config, self.run_dir.name, self.state.actions),
             "commit": self.commits[-1] if self.commits else None,
             "commits": list(self.commits),
+            "compute": self.computes[-1],
+            "computes": list(self.computes),
         }
         every = self.config.snapshot_every
         if every and self.state.actions % every == 0:
@@ -332,6 +342,7 @@ class Trainer:
         self._recent_grasps.extend(ckpt["recent_grasps"])
         restore_rng_state(ckpt["rng"], self.rng)
         self.commits = list(ckpt.get("commits", []))
+        self.computes = list(ckpt.get("computes", []))
         _truncate_log(self.log_path, self.state.actions)
 
     def _prepare_run_dir(self, resume: bool) -> None:
@@ -342,9 +353,13 @@ class Trainer:
             # A field added since the run began reads as its default, so older runs still resume.
             saved = TrainConfig.model_validate(json.loads(config_path.read_text())).model_dump(mode="json")
             current = self.config.model_dump(mode="json")
-            if saved != current:
-                changed = sorted(k for k in current if saved.get(k) != current[k])
+            # How the networks compute may change between sessions (another machine, or "auto" for a run
+            # saved with the old bf16 default): it changes rounding, not what is learned.
+            changed = sorted(k for k in current if saved.get(k) != current[k] and k not in COMPUTE_FIELDS)
+            if changed:
                 raise ValueError(f"cannot resume {self.run_dir}: its config differs in {changed}")
+            if saved != current:
+                config_path.write_text(json.dumps(current, indent=2))
             return
         if self.checkpoint_path.exists() or self.log_path.exists():
             raise FileExistsError(

@@ -2,9 +2,13 @@
 
 from __future__ import annotations
 
+import logging
+
 import pytest
 
+from adqn.cpu import CpuInfo
 from adqn.rl.config import epsilon_at, make_train_config
+from adqn.rl.learner import resolve_compute
 
 
 def test_paper_preset_is_table_1() -> None:
@@ -48,3 +52,43 @@ def test_epsilon_decays_per_episode_to_its_floor() -> None:
     assert epsilon_at(config, 2) == pytest.approx(0.01 * 0.95**2)
     cpu = make_train_config("cpu")
     assert epsilon_at(cpu, 10_000) == cpu.epsilon_min
+
+
+XEON_AMX = CpuInfo(
+    "Intel(R) Xeon(R) Platinum 8481C", frozenset({"avx2", "avx512f", "avx512_bf16", "amx_bf16"})
+)
+EPYC_AVX2 = CpuInfo("AMD EPYC", frozenset({"avx", "avx2", "fma", "f16c"}))
+
+
+def test_auto_precision_follows_the_cpu(caplog: pytest.LogCaptureFixture) -> None:
+    cpu_preset = make_train_config("cpu")
+    assert cpu_preset.precision == "auto" and cpu_preset.channels_last == "auto"
+    with caplog.at_level(logging.INFO, logger="adqn.rl.learner"):
+        xeon = resolve_compute(cpu_preset, XEON_AMX)
+        epyc = resolve_compute(cpu_preset, EPYC_AVX2)
+    assert (xeon.precision, xeon.channels_last) == ("bf16", True)
+    assert (epyc.precision, epyc.channels_last) == ("fp32", False)
+    assert epyc.cpu == "AMD EPYC" and "emulated" in epyc.reason
+    logged = [r.getMessage() for r in caplog.records]
+    assert any(m.startswith("precision: fp32, channels_last: False (AMD EPYC: no amx_bf16") for m in logged)
+    assert not [r for r in caplog.records if r.levelno >= logging.WARNING]
+    # The paper preset is fp32 everywhere (a GPU preset; autocast here is CPU autocast).
+    paper = make_train_config("paper")
+    assert resolve_compute(paper, XEON_AMX).precision == "fp32"
+
+
+def test_an_explicit_precision_wins_and_warns_without_native_bf16(caplog: pytest.LogCaptureFixture) -> None:
+    bf16 = make_train_config("cpu", precision="bf16")
+    with caplog.at_level(logging.INFO, logger="adqn.rl.learner"):
+        assert resolve_compute(bf16, XEON_AMX).precision == "bf16"
+        assert not [r for r in caplog.records if r.levelno >= logging.WARNING]
+        forced = resolve_compute(bf16, EPYC_AVX2)
+    assert forced.precision == "bf16" and forced.reason == "set in the config"
+    warnings = [r.getMessage() for r in caplog.records if r.levelno == logging.WARNING]
+    assert len(warnings) == 1 and "AMD EPYC lacks amx_bf16/avx512_bf16" in warnings[0]
+    assert resolve_compute(make_train_config("cpu", precision="fp32"), XEON_AMX).precision == "fp32"
+    # channels_last set explicitly is kept whatever the precision.
+    nhwc = resolve_compute(make_train_config("cpu", channels_last=True), EPYC_AVX2)
+    assert (nhwc.precision, nhwc.channels_last) == ("fp32", True)
+    with pytest.raises(ValueError, match="precision"):
+        make_train_config("cpu", precision="fp16")

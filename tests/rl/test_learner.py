@@ -12,7 +12,7 @@ from adqn.perception.heightmap import Heightmaps
 from adqn.rl.config import make_train_config
 from adqn.rl.learner import QLearner
 from adqn.rl.replay import Batch
-from tests.rl.conftest import tiny_overrides
+from tests.rl.conftest import q_tolerance, tiny_overrides
 
 
 def _batch(rng: np.random.Generator, n: int, spec: HeightmapSpec) -> tuple[Batch, list[Heightmaps]]:
@@ -71,7 +71,10 @@ def test_the_trained_cell_is_the_cell_the_policy_reads() -> None:
     q = learner.q_maps(maps[0])
     # Four actions on the first observation.
     executed = learner.executed_q(batch, [(maps[0].color_input(), maps[0].depth_input())] * 4)
+    # One forward of 4 rotated inputs against one of 16: they differ by the precision's rounding only.
+    scale = float(max(np.abs(q.shift).max(), np.abs(q.grasp).max()))
+    tolerance = q_tolerance(learner.compute.precision, scale)
     for i in range(4):
         head = q.grasp if batch.primitive[i] == 1 else q.shift
         expected = head[batch.rotation[i], batch.row[i], batch.col[i]]
-        assert executed[i] == pytest.approx(expected, abs=1e-4)
+        assert executed[i] == pytest.approx(expected, abs=tolerance)

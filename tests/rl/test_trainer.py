@@ -16,15 +16,16 @@ import pytest
 import torch
 
 from adqn.cli.main import main
+from adqn.cpu import auto_precision, read_cpu_info
 from adqn.inference.predictor import load_checkpoint as load_model
 from adqn.perception.heightmap import Heightmaps
 from adqn.policy import state_value
-from adqn.rl.checkpoint import load_checkpoint
+from adqn.rl.checkpoint import load_checkpoint, save_checkpoint
 from adqn.rl.config import TrainConfig, make_train_config
 from adqn.rl.learner import QLearner
 from adqn.rl.provenance import source_commit
 from adqn.rl.replay import ReplayBuffer
-from tests.rl.conftest import tiny_overrides
+from tests.rl.conftest import q_tolerance, tiny_overrides
 
 pytestmark = pytest.mark.slow
 
@@ -86,6 +87,40 @@ def test_training_survives_a_kill_and_resumes(tmp_path: Path) -> None:
     assert final["commit"] == source_commit()
 
 
+def test_a_run_saved_with_the_old_bf16_default_resumes(tmp_path: Path) -> None:
+    run = tmp_path / "run"
+    assert (
+        main(
+            ["train", "--out", str(run), "--max-actions", "2", "--no-progress", *_set_flags(tiny_overrides())]
+        )
+        == 0
+    )
+    # What the cpu preset stored before "auto": bf16 with channels_last, and no record of how it computed.
+    config_path, checkpoint_path = run / "config.json", run / "checkpoints" / "latest.pt"
+    config_path.write_text(
+        json.dumps({**json.loads(config_path.read_text()), "precision": "bf16", "channels_last": True})
+    )
+    old = load_checkpoint(checkpoint_path)
+    del old["compute"], old["computes"]
+    save_checkpoint(checkpoint_path, old)
+    resume = ["train", "--out", str(run), "--no-progress", "--resume"]
+    assert main([*resume, "--max-actions", "4"]) == 0  # as saved: bf16, warned where it is not native
+    first = load_checkpoint(checkpoint_path)
+    assert first["actions"] == 4
+    assert (first["compute"]["precision"], first["compute"]["channels_last"]) == ("bf16", True)
+    # How it computes may change on resume (it changes rounding, not what is learned); it is recorded.
+    assert (
+        main([*resume, "--max-actions", "6", "--set", "precision=auto", "--set", "channels_last=auto"]) == 0
+    )
+    second = load_checkpoint(checkpoint_path)
+    choice = auto_precision(read_cpu_info())
+    assert second["compute"]["precision"] == choice.precision and second["compute"]["reason"] == choice.reason
+    assert second["computes"] == [first["compute"], second["compute"]]
+    assert json.loads(config_path.read_text())["precision"] == "auto"
+    # What it learns may not change.
+    assert main([*resume, "--max-actions", "8", "--set", "gamma=0.7"]) == 2
+
+
 def test_a_second_run_into_the_same_folder_is_refused(tmp_path: Path) -> None:
     run = tmp_path / "run"
     (run / "checkpoints").mkdir(parents=True)
@@ -143,16 +178,22 @@ def test_the_stored_bootstrap_is_the_best_action_the_policy_may_take(tmp_path: P
     assert main([*argv, *_set_flags(overrides)]) == 0
     config = make_train_config("cpu", method, **overrides)
     learner = QLearner(config.network, config)
-    learner.online.load_state_dict(load_checkpoint(run / "checkpoints" / "latest.pt")["model_state"])
+    checkpoint = load_checkpoint(run / "checkpoints" / "latest.pt")
+    learner.online.load_state_dict(checkpoint["model_state"])
+    precision = checkpoint["compute"]["precision"]
+    assert learner.compute.precision == precision
     completed = _completed(run, config)
     assert completed
-    unrestricted = []
+    gaps = []
     for _, stored, after in completed:
-        assert stored == pytest.approx(_value(learner, after, "online", config.primitives), abs=1e-5)
         q = learner.q_maps(after)
-        unrestricted.append(float(max(q.shift.max(), q.grasp.max())))
+        scale = float(max(np.abs(q.shift).max(), np.abs(q.grasp).max()))
+        # The run computed its value from the float32 depth image, this one from the replay's copy.
+        tolerance = q_tolerance(precision, scale, stored_depth=True)
+        assert stored == pytest.approx(_value(learner, after, "online", config.primitives), abs=tolerance)
+        gaps.append(float(max(q.shift.max(), q.grasp.max())) - stored - tolerance)
     # Cells the policy never picks hold larger, untrained values: the restriction is doing something.
-    assert any(u > v + 1e-6 for u, (_, v, _) in zip(unrestricted, completed, strict=True))
+    assert max(gaps) > 0
 
 
 def test_target_bootstrap_recomputes_sampled_values_with_the_target_net(tmp_path: Path) -> None:
@@ -163,12 +204,16 @@ def test_target_bootstrap_recomputes_sampled_values_with_the_target_net(tmp_path
     assert main([*argv, *_set_flags(overrides)]) == 0
     config = make_train_config("cpu", "adqn", **overrides)
     learner = QLearner(config.network, config)  # same seed: the target net the run kept
+    precision = load_checkpoint(run / "checkpoints" / "latest.pt")["compute"]["precision"]
     completed = _completed(run, config)
     # The newest was completed after the last update, from the online net.
     refreshed = completed[:-1]
     assert refreshed
     for _, stored, after in refreshed:
-        assert stored == pytest.approx(_value(learner, after, "target", config.primitives), abs=1e-5)
+        # The run recomputed these from the replay too: only the forward's rounding separates them.
+        q = learner.q_maps(after, network="target")
+        tolerance = q_tolerance(precision, float(max(np.abs(q.shift).max(), np.abs(q.grasp).max())))
+        assert stored == pytest.approx(_value(learner, after, "target", config.primitives), abs=tolerance)
 
 
 def test_snapshots_keep_the_model_along_the_run(tmp_path: Path) -> None:
