@@ -13,6 +13,7 @@ import json
 from pathlib import Path
 from typing import Any
 
+from adqn.cli.args import existing_dir, existing_file
 from adqn.cli.main import UserError
 
 
@@ -42,7 +43,7 @@ def register(subparsers: Any) -> None:
     )
     _threshold_options(parser)
     parser.add_argument("--mode", choices=["eye_in_hand", "eye_to_hand"], default="eye_in_hand")
-    parser.add_argument("--poses", type=Path, default=None, help="poses file (default: generated)")
+    parser.add_argument("--poses", type=existing_file, default=None, help="poses file (default: generated)")
     parser.add_argument("--n-poses", type=int, default=20, help="poses to generate")
     parser.add_argument("--record", type=Path, default=None, help="also save the samples for `solve`")
     _mount_error_option(parser)
@@ -50,7 +51,7 @@ def register(subparsers: Any) -> None:
     actions = parser.add_subparsers(dest="calibrate_command", metavar="ACTION")
 
     solve = actions.add_parser("solve", help="solve recorded samples", description="Solve a --record folder.")
-    solve.add_argument("samples", type=Path, help="folder written by --record")
+    solve.add_argument("samples", type=existing_dir, help="folder written by --record")
     solve.add_argument("--out", type=Path, default=None, help="calibration file to write")
     solve.add_argument("--mode", choices=["eye_in_hand", "eye_to_hand"], default="eye_in_hand")
     solve.set_defaults(func=run_solve)
@@ -62,9 +63,11 @@ def register(subparsers: Any) -> None:
         "(Open3D RANSAC) and report its offset and tilt against the cell's table height; with --samples, "
         "also reproject the board corners into recorded captures.",
     )
-    verify.add_argument("calibration", type=Path, help="calibration file")
+    verify.add_argument("calibration", type=existing_file, help="calibration file")
     _cell_options(verify)
-    verify.add_argument("--samples", type=Path, default=None, help="recorded samples to reproject into")
+    verify.add_argument(
+        "--samples", type=existing_dir, default=None, help="recorded samples to reproject into"
+    )
     _mount_error_option(verify)
     verify.set_defaults(func=run_verify)
 
@@ -123,7 +126,9 @@ def _mount_error_option(parser: argparse.ArgumentParser) -> None:
 
 def _cell_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--backend", choices=["sim", "real"], default="sim", help="which cell")
-    parser.add_argument("--cell", type=Path, default=None, help="cell YAML (required for --backend real)")
+    parser.add_argument(
+        "--cell", type=existing_file, default=None, help="cell YAML (required for --backend real)"
+    )
     parser.add_argument("--camera", default="wrist", help="camera to calibrate (a name in the cell config)")
     parser.add_argument("--seed", type=int, default=0, help="sim only: noise seed")
 

@@ -12,6 +12,7 @@ from pathlib import Path
 from typing import Any
 
 from adqn import SHIPPED_MODEL
+from adqn.cli.args import existing_file
 
 
 def register(subparsers: Any) -> None:
@@ -27,7 +28,10 @@ def register(subparsers: Any) -> None:
     parser.add_argument("--seed", type=int, default=0, help="scene seed")
     parser.add_argument("--max-actions", type=int, default=25, help="stop after this many actions")
     parser.add_argument(
-        "--model", type=Path, default=SHIPPED_MODEL, help="ONNX model (default: the shipped one)"
+        "--model",
+        type=existing_file,
+        default=SHIPPED_MODEL,
+        help="ONNX model (default: the shipped one; without it the heuristic agent runs)",
     )
     parser.add_argument("--report", type=Path, default=None, help="JSON report to write (markdown beside it)")
     parser.add_argument("--record", type=Path, default=None, help="folder to save every cycle's data in")

@@ -3,8 +3,9 @@
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
 from typing import Any
+
+from adqn.cli.args import existing_file
 
 MARKS = {"ok": "ok  ", "warn": "WARN", "fail": "FAIL"}
 
@@ -18,7 +19,7 @@ def register(subparsers: Any) -> None:
         "agreement with the project's URDF, camera intrinsics and the calibration's validity and age. "
         "Nothing moves.",
     )
-    parser.add_argument("--cell", type=Path, required=True, help="cell YAML with a `real:` section")
+    parser.add_argument("--cell", type=existing_file, required=True, help="cell YAML with a `real:` section")
     parser.set_defaults(func=run)
 
 

@@ -11,9 +11,32 @@ import time
 from pathlib import Path
 from typing import Any
 
+from adqn.cli.args import existing_dir, model_source
 from adqn.cli.main import UserError
 
 SCRIPTED = ("random", "heuristic")
+
+
+def method_arg(value: str) -> str:
+    """A ``--method`` value: a scripted baseline, or NAME=PATH of a model (the path checked now)."""
+    if value in SCRIPTED:
+        return value
+    name, sep, path = value.partition("=")
+    if not sep or not name or not path:
+        raise argparse.ArgumentTypeError(
+            f"{value!r}: use random, heuristic, or NAME=PATH for a trained model"
+        )
+    model_source(path)
+    return value
+
+
+def model_arg(value: str) -> str:
+    """A ``--model`` value, ``PATH`` or ``NAME=PATH``; the path must be a model (checked now)."""
+    name, sep, path = value.partition("=")
+    if sep and not name:
+        raise argparse.ArgumentTypeError(f"{value!r}: expected PATH or NAME=PATH")
+    model_source(path if sep else value)
+    return value
 
 
 class VpgCases(enum.Enum):
@@ -37,6 +60,7 @@ def register(subparsers: Any) -> None:
     parser.add_argument(
         "--method",
         action="append",
+        type=method_arg,
         default=[],
         metavar="METHOD",
         help="a scripted baseline (random, heuristic) or a trained one as NAME=PATH; repeatable",
@@ -44,6 +68,7 @@ def register(subparsers: Any) -> None:
     parser.add_argument(
         "--model",
         action="append",
+        type=model_arg,
         default=[],
         metavar="[NAME=]PATH",
         help="a model: an .onnx file (with its card), a checkpoint .pt or a run folder; repeatable",
@@ -54,7 +79,9 @@ def register(subparsers: Any) -> None:
     parser.add_argument(
         "--quick", action="store_true", help="a fixed subset for fast checks: 4 cases x 1 run"
     )
-    parser.add_argument("--cases", type=Path, default=None, help="case folder (default: the committed cases)")
+    parser.add_argument(
+        "--cases", type=existing_dir, default=None, help="case folder (default: the committed cases)"
+    )
     parser.add_argument(
         "--vpg-cases",
         type=Path,

@@ -7,6 +7,8 @@ import json
 from pathlib import Path
 from typing import Any
 
+from adqn.cli.args import checkpoint_source, existing_file
+
 
 def register(subparsers: Any) -> None:
     """Add the ``export`` subcommand."""
@@ -19,13 +21,15 @@ def register(subparsers: Any) -> None:
         "or nothing is written.",
     )
     parser.add_argument(
-        "checkpoint", type=Path, help="checkpoint .pt or run directory (uses checkpoints/latest.pt)"
+        "checkpoint",
+        type=checkpoint_source,
+        help="checkpoint .pt or run directory (uses checkpoints/latest.pt)",
     )
     parser.add_argument("--out", type=Path, required=True, help="ONNX file to write, e.g. models/adqn.onnx")
     parser.add_argument("--verify-states", type=int, default=50, help="states to verify the export on")
     parser.add_argument(
         "--evaluation",
-        type=Path,
+        type=existing_file,
         default=None,
         help="results.json of an `adqn eval` of this same model file, to record in the card",
     )

@@ -6,6 +6,8 @@ import argparse
 from pathlib import Path
 from typing import Any
 
+from adqn.cli.args import existing_file
+
 
 def register(subparsers: Any) -> None:
     """Add the ``sim`` subcommand and its ``scene`` and ``render`` actions."""
@@ -36,7 +38,7 @@ def register(subparsers: Any) -> None:
         'curl -F color=@overhead_color.png -F depth=@overhead_depth.png -F "meta=<overhead_meta.json" '
         "http://127.0.0.1:8000/v1/grasps",
     )
-    render.add_argument("scene", type=Path, help="scene JSON file")
+    render.add_argument("scene", type=existing_file, help="scene JSON file")
     render.add_argument(
         "--out", type=Path, default=None, help="folder for the files (default: beside the scene)"
     )

@@ -3,11 +3,16 @@
 from __future__ import annotations
 
 import argparse
+import difflib
 import json
+import typing
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from adqn.cli.main import UserError
+
+if TYPE_CHECKING:
+    from adqn.rl.config import TrainConfig
 
 
 def register(subparsers: Any) -> None:
@@ -74,29 +79,19 @@ def deep_merge(base: dict[str, Any], extra: dict[str, Any]) -> dict[str, Any]:
 
 
 def run(args: argparse.Namespace) -> int:
-    """Build the config, the environment and the trainer; train; report."""
-    from adqn.rl.config import TrainConfig, make_train_config
+    """Check the run folder and the config, build the environment and the trainer; train; report."""
+    if args.max_actions < 0:
+        raise UserError("--max-actions must be 0 or more")
+    # The run folder is checked before anything heavy is imported: a wrong --out answers at once.
+    check_run_dir(args.out, resume=args.resume)
+    config = build_config(args)
+    if args.resume:
+        check_unfinished(args.out, config, args.max_actions)
+
     from adqn.rl.trainer import Trainer
     from adqn.sim.env import SimEnv
     from hardware.config import CellConfig
 
-    if args.max_actions < 0:
-        raise UserError("--max-actions must be 0 or more")
-    overrides = parse_overrides(args.set)
-    if args.seed is not None:
-        overrides["seed"] = args.seed
-    if args.resume:
-        saved = args.out / "config.json"
-        if not saved.exists():
-            raise UserError(f"--resume: {args.out} holds no run (no config.json)")
-        # The run's own config, with any --set applied on top (the trainer refuses real changes).
-        config = TrainConfig.model_validate(deep_merge(json.loads(saved.read_text()), overrides))
-        if (config.preset, config.method) != (args.preset, args.method):
-            raise UserError(
-                f"--resume: {args.out} was trained with --preset {config.preset} --method {config.method}"
-            )
-    else:
-        config = make_train_config(args.preset, args.method, **overrides)
     env = SimEnv(
         CellConfig(),
         config.heightmap,
@@ -112,3 +107,144 @@ def run(args: argparse.Namespace) -> int:
         env.close()
     print(json.dumps(summary, indent=2))
     return 0
+
+
+def check_run_dir(out: Path, *, resume: bool) -> None:
+    """Refuse an ``--out`` that is a file, a run without ``--resume``, or a folder of something else.
+
+    Raises:
+        UserError: saying what the folder is and what to pass instead.
+    """
+    if out.is_file():
+        raise UserError(f"--out {out} is a file: give a folder for the run, e.g. runs/adqn-cpu")
+    is_run = (out / "config.json").is_file()
+    if resume:
+        if not out.is_dir():
+            raise UserError(
+                f"--resume: there is no run at {out} (no such folder); drop --resume to start one"
+            )
+        if not is_run:
+            raise UserError(f"--resume: {out} holds no run (no config.json); give the folder of a run")
+        return
+    if is_run or (out / "log.jsonl").exists() or (out / "checkpoints").exists():
+        raise UserError(
+            f"--out {out} already holds a training run: pass --resume to continue it, or choose another --out"
+        )
+    if out.is_dir() and any(out.iterdir()):
+        raise UserError(
+            f"--out {out} is a folder that is not a training run: choose a new or empty folder "
+            "(or --resume with the folder of a run)"
+        )
+
+
+def build_config(args: argparse.Namespace) -> TrainConfig:
+    """The run's config: the preset's with ``--set`` and ``--seed`` over it, or on ``--resume`` the
+    run's own config.json with them over it (the trainer refuses real changes).
+
+    Raises:
+        UserError: for an unknown key or a bad value (naming the key, the value and what is allowed), or a
+            resumed run of another preset or method.
+    """
+    from pydantic import ValidationError
+
+    from adqn.rl.config import TrainConfig, make_train_config
+
+    overrides = parse_overrides(args.set)
+    if args.seed is not None:
+        overrides["seed"] = args.seed
+    try:
+        if not args.resume:
+            return make_train_config(args.preset, args.method, **overrides)
+        saved = json.loads((args.out / "config.json").read_text())
+        config = TrainConfig.model_validate(deep_merge(saved, overrides))
+    except ValidationError as err:
+        raise UserError(describe_config_error(err, overrides)) from err
+    if (config.preset, config.method) != (args.preset, args.method):
+        raise UserError(
+            f"--resume: {args.out} was trained with --preset {config.preset} --method {config.method}; "
+            "pass the same"
+        )
+    return config
+
+
+def describe_config_error(err: Any, overrides: dict[str, Any]) -> str:
+    """A pydantic validation error of a TrainConfig as one line about the ``--set`` keys concerned."""
+    from adqn.rl.config import TrainConfig
+
+    problems = []
+    for error in err.errors():
+        key = ".".join(str(part) for part in error["loc"])
+        if error["type"] == "extra_forbidden":
+            close = difflib.get_close_matches(key, config_keys(TrainConfig), n=1)
+            hint = f" (did you mean {close[0]}?)" if close else ""
+            problems.append(f"--set {key}: no such config key{hint}")
+        elif key:
+            problems.append(f"--set {key}={json.dumps(error.get('input'))}: {error['msg']}")
+        else:
+            problems.append(f"--set {_set_items(overrides)}: {error['msg'].removeprefix('Value error, ')}")
+    if any(e["type"] == "extra_forbidden" for e in err.errors()):
+        problems.append(f"valid keys: {grouped_keys(TrainConfig)}")
+    return "; ".join(problems)
+
+
+def config_keys(model: Any, prefix: str = "") -> list[str]:
+    """Every ``--set`` key of a pydantic model, nested models as dotted keys."""
+    keys = []
+    for name, field in model.model_fields.items():
+        nested = _nested_model(field.annotation)
+        if nested is None:
+            keys.append(prefix + name)
+        else:
+            keys += config_keys(nested, f"{prefix}{name}.")
+    return keys
+
+
+def grouped_keys(model: Any) -> str:
+    """The ``--set`` keys of a model, each nested model's as ``name.{a, b}``: one readable line."""
+    parts = []
+    for name, field in model.model_fields.items():
+        nested = _nested_model(field.annotation)
+        parts.append(name if nested is None else f"{name}.{{{', '.join(config_keys(nested))}}}")
+    return ", ".join(parts)
+
+
+def check_unfinished(out: Path, config: TrainConfig, max_actions: int) -> None:
+    """Refuse to resume a run that has already reached ``--max-actions`` or its episode limit.
+
+    Raises:
+        UserError: saying how far the run got and how to extend it.
+    """
+    from adqn.rl.checkpoint import CHECKPOINT_NAME, load_checkpoint
+
+    path = out / "checkpoints" / CHECKPOINT_NAME
+    if not path.is_file():
+        raise UserError(
+            f"--resume: {out} has no checkpoint yet (the run stopped before its first, "
+            f"every {config.checkpoint_every} actions): start it afresh in a new --out"
+        )
+    # Memory-mapped: only the counters are read, not the network and optimiser tensors.
+    state = load_checkpoint(path, mmap=True).get("state", {})
+    actions, episodes = int(state.get("actions", 0)), int(state.get("episodes", 0))
+    if actions >= max_actions:
+        raise UserError(
+            f"--resume: {out} is finished: it has {actions} actions and --max-actions is {max_actions}; "
+            f"pass a larger --max-actions to extend it, e.g. --max-actions {actions + max(max_actions, 500)}"
+        )
+    if episodes > config.max_episodes:
+        raise UserError(
+            f"--resume: {out} is finished: it has run {episodes} episodes, past its max_episodes "
+            f"({config.max_episodes}), which a resumed run cannot change; start a new run to train longer"
+        )
+
+
+def _nested_model(annotation: Any) -> Any:
+    from pydantic import BaseModel
+
+    for candidate in (annotation, *typing.get_args(annotation)):
+        if isinstance(candidate, type) and issubclass(candidate, BaseModel):
+            return candidate
+    return None
+
+
+def _set_items(overrides: dict[str, Any]) -> str:
+    return " ".join(f"{k}={json.dumps(v)}" for k, v in overrides.items()) or "(preset values)"

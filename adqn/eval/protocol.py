@@ -20,7 +20,6 @@ import cv2
 import numpy as np
 import pybullet as p
 from numpy.typing import NDArray
-from tqdm import tqdm
 
 from adqn.actions import Action
 from adqn.agents import (
@@ -36,6 +35,7 @@ from adqn.eval.cases import EvalCase, Suite, check_heightmap_spec
 from adqn.eval.metrics import ActionRecord, RunRecord
 from adqn.perception.grid import HeightmapSpec
 from adqn.perception.heightmap import Heightmaps
+from adqn.progress import Progress
 from adqn.sim.env import SimEnv, StepResult
 from adqn.viz import draw_actions, heightmap_image
 from hardware.config import CellConfig
@@ -246,13 +246,12 @@ def evaluate(
     if workers < 1:
         raise ValueError(f"workers must be at least 1, got {workers}")
     tasks = make_tasks(methods, cases, config, cell or CellConfig())
-    bar = tqdm(total=len(tasks), desc="eval runs", unit="run", disable=not progress)
+    bar = Progress(len(tasks), desc="eval", unit="run", enabled=progress)
     outcomes = []
     try:
         for outcome in _execute_all(tasks, workers):
             outcomes.append(outcome)
-            bar.set_postfix_str(f"{outcome.method} {outcome.record.case}", refresh=False)
-            bar.update()
+            bar.update(1, last=f"{outcome.method}/{outcome.record.case}")
     finally:
         bar.close()
     order = {m.name: i for i, m in enumerate(methods)}

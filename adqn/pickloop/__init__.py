@@ -5,6 +5,8 @@ agent, the in-process predictor, or the grasp server over REST) and measures pic
 timeline of every phase of every cycle.
 """
 
+# The simulated cell's modules import PyBullet; importing it here first keeps its C banner off stderr.
+import hardware.pybullet  # noqa: F401
 from adqn.pickloop.decide import (
     AgentDecider,
     Decider,

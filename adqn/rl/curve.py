@@ -9,8 +9,12 @@ import json
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
 
 def read_log(path: Path) -> list[dict[str, object]]:
@@ -43,16 +47,31 @@ def rolling_grasp_success(
 
 def plot_training_curves(runs: dict[str, Path], out: Path, *, window: int = 50) -> Path:
     """Plot rolling grasp success of one or more runs (label -> log path) into ``out`` (PNG)."""
+    fig = training_curve_figure(runs, window=window)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out)
+    import matplotlib.pyplot as plt
+
+    plt.close(fig)
+    return out
+
+
+def training_curve_figure(runs: dict[str, Path], *, window: int = 50) -> Figure:
+    """The figure of :func:`plot_training_curves`: a curve per run long enough for one, and for each run
+    with fewer grasps than ``window`` a line of text saying so instead of an empty or misleading curve."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(7, 5), dpi=120)
+    # Constrained layout makes room for the legend below the axes, so it is never cut off the picture.
+    fig, ax = plt.subplots(figsize=(7, 5), dpi=120, layout="constrained")
+    notes = []
     for label, log_path in runs.items():
         records = read_log(log_path)
         x, y = rolling_grasp_success(records, window)
-        if not len(x):
+        if len(x) < window:
+            notes.append(short_run_note(label, len(records), len(x), window))
             continue
         (line,) = ax.plot(x, 100 * y, label=f"{label}, all grasps")
         if any("explored" in rec for rec in records):
@@ -62,14 +81,26 @@ def plot_training_curves(runs: dict[str, Path], out: Path, *, window: int = 50) 
     ax.set_ylabel(f"grasp success, last {window} grasps (%)")
     ax.set_ylim(0, 100)
     ax.grid(alpha=0.3)
-    if runs:
-        # Below the axes: inside, it hides the early part of the curves.
-        ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.13), ncol=2, fontsize="small")
-    fig.tight_layout()
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out)
-    plt.close(fig)
-    return out
+    if ax.lines:
+        fig.legend(loc="outside lower center", ncol=2, fontsize="small")
+    if notes:
+        where = (0.02, 0.98, "left", "top") if ax.lines else (0.5, 0.5, "center", "center")
+        ax.text(
+            where[0],
+            where[1],
+            "\n".join(notes),
+            transform=ax.transAxes,
+            ha=where[2],
+            va=where[3],
+            fontsize="medium" if not ax.lines else "small",
+        )
+    return fig
+
+
+def short_run_note(label: str, actions: int, grasps: int, window: int) -> str:
+    """What the figure says of a run too short for a curve: ``adqn: 12 actions, 9 grasps: a curve needs
+    at least 50 grasps``."""
+    return f"{label}: {actions} actions, {grasps} grasps: a curve needs at least {window} grasps"
 
 
 @dataclass(frozen=True)

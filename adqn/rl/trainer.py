@@ -20,11 +20,11 @@ from pathlib import Path
 from typing import Any, Protocol
 
 import numpy as np
-from tqdm import tqdm
 
 from adqn.actions import Action, Primitive
 from adqn.perception.heightmap import Heightmaps
 from adqn.policy import QChoice, epsilon_greedy, state_value, to_action
+from adqn.progress import Progress
 from adqn.rl.checkpoint import CHECKPOINT_NAME, load_checkpoint, restore_rng_state, rng_state, save_checkpoint
 from adqn.rl.config import TrainConfig, epsilon_at
 from adqn.rl.curve import plot_training_curves
@@ -111,7 +111,7 @@ class Trainer:
     def run(self, max_actions: int, *, progress: bool = True) -> dict[str, Any]:
         """Train until ``max_actions`` actions in total (including earlier sessions) or max_episodes."""
         cfg = self.config
-        bar = tqdm(total=max_actions, initial=self.state.actions, disable=not progress, unit="action")
+        bar = Progress(max_actions, initial=self.state.actions, enabled=progress, desc="train", unit="action")
         started, started_actions = time.monotonic(), self.state.actions
         just_restored = True
         while True:
@@ -162,12 +162,13 @@ class Trainer:
             self._account(
                 action, outcome, reward, loss, q, explored=choice.explored, wall=time.monotonic() - wall0
             )
-            bar.update(1)
             elapsed = max(time.monotonic() - started, 1e-6)
-            bar.set_postfix(
+            bar.update(
+                1,
                 grasp=f"{self.rolling_grasp_success:.0%}",
                 eps=f"{self.epsilon:.3f}",
-                loss=f"{np.mean(self._recent_loss) if self._recent_loss else float('nan'):.4f}",
+                # No loss before the first update: shown as "-", not nan.
+                loss=f"{np.mean(self._recent_loss):.4f}" if self._recent_loss else None,
                 apm=f"{60 * (self.state.actions - started_actions) / elapsed:.1f}",
             )
         bar.close()

@@ -7,3 +7,6 @@
 - ``vpg_import``: VPG's hard test cases as scenes.
 - ``facts``: privileged simulator facts for rewards and evaluation.
 """
+
+# Imports PyBullet before any module of this package does, without the banner its C extension prints.
+import hardware.pybullet  # noqa: F401

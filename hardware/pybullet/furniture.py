@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import pybullet as p
 
+from hardware.pybullet.quiet import quiet_native_output
+
 PHYSICS_HZ = 240
 GRAVITY = 9.81
 SOLVER_ITERATIONS = 100
@@ -27,7 +29,8 @@ def connect_direct(*, gui: bool = False) -> int:
     Raises:
         RuntimeError: if PyBullet cannot open a client.
     """
-    client_id = p.connect(p.GUI if gui else p.DIRECT)
+    with quiet_native_output():
+        client_id = p.connect(p.GUI if gui else p.DIRECT)
     if client_id < 0:
         raise RuntimeError("PyBullet could not open a physics client")
     p.setGravity(0.0, 0.0, -GRAVITY, physicsClientId=client_id)

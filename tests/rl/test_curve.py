@@ -6,8 +6,15 @@ import json
 from pathlib import Path
 
 import pytest
+from matplotlib.figure import Figure
 
-from adqn.rl.curve import learning_blocks, plot_training_curves, ranking_auc, rolling_grasp_success
+from adqn.rl.curve import (
+    learning_blocks,
+    plot_training_curves,
+    ranking_auc,
+    rolling_grasp_success,
+    training_curve_figure,
+)
 
 
 def grasp(action: int, success: bool, q: float, *, explored: bool = False) -> dict[str, object]:
@@ -73,5 +80,37 @@ def test_rolling_success_and_the_curve_with_its_greedy_line(tmp_path: Path) -> N
     assert x.tolist() == [1, 2, 3, 5, 6]
     log = tmp_path / "log.jsonl"
     log.write_text("".join(json.dumps(r) + "\n" for r in records))
-    out = plot_training_curves({"adqn": log, "empty": tmp_path / "missing.jsonl"}, tmp_path / "curve.png")
+    runs = {"adqn": log, "empty": tmp_path / "missing.jsonl"}
+    out = plot_training_curves(runs, tmp_path / "curve.png", window=2)
     assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    fig = training_curve_figure(runs, window=2)
+    (ax,) = fig.axes
+    assert [line.get_label() for line in ax.lines] == ["adqn, all grasps", "adqn, greedy grasps only"]
+    # The run without a log is named in the picture, not drawn as an empty curve.
+    assert [t.get_text() for t in ax.texts] == ["empty: 0 actions, 0 grasps: a curve needs at least 2 grasps"]
+    assert fig.legends and legend_inside(fig, tmp_path / "again.png")
+
+
+def legend_inside(fig: Figure, out: Path) -> bool:
+    """Whether every legend of ``fig`` lies within the saved picture."""
+    fig.savefig(out)
+    renderer = fig.canvas.get_renderer()  # type: ignore[attr-defined]
+    width, height = fig.canvas.get_width_height()
+    for legend in fig.legends:
+        box = legend.get_window_extent(renderer)
+        if box.x0 < 0 or box.y0 < 0 or box.x1 > width or box.y1 > height:
+            return False
+    return True
+
+
+def test_a_run_too_short_for_a_curve_says_so_instead(tmp_path: Path) -> None:
+    records = [grasp(i, i % 3 == 0, 0.5) if i % 4 else shift(i) for i in range(1, 13)]
+    log = tmp_path / "log.jsonl"
+    log.write_text("".join(json.dumps(r) + "\n" for r in records))
+    fig = training_curve_figure({"adqn": log}, window=50)
+    (ax,) = fig.axes
+    assert not ax.lines and not fig.legends
+    assert [t.get_text() for t in ax.texts] == [
+        "adqn: 12 actions, 9 grasps: a curve needs at least 50 grasps"
+    ]
+    assert plot_training_curves({"adqn": log}, tmp_path / "curve.png").stat().st_size > 0
