@@ -2,6 +2,9 @@
 
 They are cheap and say what to do, so a typo in a path or a port already taken is reported in one line
 within a second instead of after the model has loaded (or as a traceback from onnxruntime or uvicorn).
+This module imports neither torch nor onnxruntime: :func:`check_model_file` and
+:func:`bind_listening_socket` answer before those load; :func:`check_model_card` needs the project's
+model card code, which brings torch in.
 """
 
 from __future__ import annotations
@@ -9,14 +12,15 @@ from __future__ import annotations
 import errno
 import socket
 from pathlib import Path
+from typing import TYPE_CHECKING, BinaryIO
 
-import onnx
-from google.protobuf.message import DecodeError
-from pydantic import ValidationError
-
-from adqn.inference.model_card import ModelCard, card_path, load_model_card, sha256_of
+if TYPE_CHECKING:
+    from adqn.inference.model_card import ModelCard
 
 EXPORT_HINT = "export one with `adqn export RUN --out MODEL.onnx`, which writes the card beside it"
+# ModelProto fields every exported model has: ir_version (1, a varint) and graph (7, length-delimited).
+_IR_VERSION, _GRAPH = 1, 7
+_VARINT, _I64, _LEN, _I32 = 0, 1, 2, 5
 
 
 class ModelFileError(ValueError):
@@ -38,14 +42,11 @@ class PortUnavailableError(OSError):
         return str(self.args[0])
 
 
-def check_model_file(path: Path) -> ModelCard:
-    """Check that ``path`` is an ONNX model with its card beside it, without building a session.
+def check_model_file(path: Path) -> None:
+    """Check that ``path`` is an ONNX model with a card beside it, reading only the protobuf's framing.
 
-    Parsing the protobuf and hashing the file cost a fraction of a second even for the paper-sized model;
-    the tensor shapes are checked against the card when the predictor loads it.
-
-    Returns:
-        The model card.
+    The top-level fields of the ONNX ``ModelProto`` are walked (skipping their payloads, so a model of
+    any size costs microseconds): a JSON or text file, a truncated file or an empty one fails this.
 
     Raises:
         ModelFileError: naming the file and what to do about it.
@@ -53,16 +54,26 @@ def check_model_file(path: Path) -> ModelCard:
     if not path.is_file():
         what = "is a folder, not a file" if path.is_dir() else "does not exist"
         raise ModelFileError(f"{path} {what}: give the path of an .onnx file, or {EXPORT_HINT}")
-    try:
-        model = onnx.load_model(str(path), load_external_data=False)
-    except (DecodeError, OSError) as err:
-        raise ModelFileError(
-            f"{path} is not an ONNX model (it does not parse as one): {EXPORT_HINT}"
-        ) from err
-    # Protobuf parses some arbitrary bytes (an empty file, some text) into an empty message: a real
-    # model has an IR version and a graph with nodes.
-    if model.ir_version <= 0 or len(model.graph.node) == 0:
-        raise ModelFileError(f"{path} is not an ONNX model (it holds no graph): {EXPORT_HINT}")
+    with path.open("rb") as stream:
+        problem = _onnx_framing_problem(stream, size=path.stat().st_size)
+    if problem is not None:
+        raise ModelFileError(f"{path} is not an ONNX model ({problem}): {EXPORT_HINT}")
+    # Where adqn.inference.model_card.card_path puts the card (that module would bring torch in).
+    card = path.with_suffix(".json")
+    if not card.is_file():
+        raise ModelFileError(f"{path} has no model card {card.name} beside it: {EXPORT_HINT}")
+
+
+def check_model_card(path: Path) -> ModelCard:
+    """The model card beside ``path``, checked to be valid and to describe exactly this file.
+
+    Raises:
+        ModelFileError: if the card does not validate or the file's sha256 is not the card's.
+    """
+    from pydantic import ValidationError
+
+    from adqn.inference.model_card import card_path, load_model_card, sha256_of
+
     try:
         card = load_model_card(path)
     except FileNotFoundError as err:
@@ -80,6 +91,43 @@ def check_model_file(path: Path) -> ModelCard:
             "after export; export it again"
         )
     return card
+
+
+def _onnx_framing_problem(stream: BinaryIO, *, size: int) -> str | None:
+    """Why the bytes are not a serialized ONNX ModelProto, or None when their framing is one."""
+    seen: set[int] = set()
+    while stream.tell() < size:
+        tag = _varint(stream)
+        if tag is None:
+            return "it does not parse as one"
+        field, wire = tag >> 3, tag & 7
+        if field == 0 or wire not in (_VARINT, _I64, _LEN, _I32):
+            return "it does not parse as one"
+        if wire == _VARINT:
+            if _varint(stream) is None:
+                return "it does not parse as one"
+        else:
+            length = {_I64: 8, _I32: 4}.get(wire) or _varint(stream)
+            if length is None or stream.tell() + length > size:
+                return "it is truncated or does not parse as one"
+            stream.seek(length, 1)
+        seen.add(field if (field, wire) in ((_IR_VERSION, _VARINT), (_GRAPH, _LEN)) else -1)
+    if not {_IR_VERSION, _GRAPH} <= seen:
+        return "it holds no graph"
+    return None
+
+
+def _varint(stream: BinaryIO) -> int | None:
+    """A protobuf base-128 varint, or None at the end of the data or past 10 bytes."""
+    value = 0
+    for shift in range(0, 70, 7):
+        byte = stream.read(1)
+        if not byte:
+            return None
+        value |= (byte[0] & 0x7F) << shift
+        if byte[0] < 0x80:
+            return value
+    return None
 
 
 def bind_listening_socket(host: str, port: int) -> socket.socket:

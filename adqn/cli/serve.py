@@ -55,7 +55,6 @@ def run(args: argparse.Namespace) -> int:
     from pydantic import ValidationError
 
     from adqn.cli.main import UserError
-    from server.app import run_server
     from server.preflight import ModelFileError, PortUnavailableError, bind_listening_socket, check_model_file
     from server.settings import ServerSettings
 
@@ -67,6 +66,7 @@ def run(args: argparse.Namespace) -> int:
         settings = ServerSettings(**values)
     except ValidationError as err:
         raise UserError("; ".join(_describe(error, given) for error in err.errors())) from err
+    # Cheap checks first, before torch and onnxruntime are even imported: a typo costs a second.
     try:
         check_model_file(settings.model)
     except ModelFileError as err:
@@ -76,6 +76,14 @@ def run(args: argparse.Namespace) -> int:
     except PortUnavailableError as err:
         value = settings.port if err.setting == "port" else settings.host
         raise UserError(f"{_name(err.setting, given)} {value}: {err}") from err
+    try:
+        from server.app import run_server
+        from server.preflight import check_model_card
+
+        check_model_card(settings.model)
+    except ModelFileError as err:
+        sock.close()
+        raise UserError(f"{_name('model', given)} {err}") from err
     return 0 if run_server(settings, sock=sock) else 3
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import logging
 import shutil
 import socket
@@ -74,3 +75,21 @@ def test_a_model_without_its_card_is_refused(tmp_path: Path, capsys: pytest.Capt
     assert code == 2
     assert "--model" in err and "no model card bare.json" in err
     assert "`adqn export RUN --out MODEL.onnx`, which writes the card" in err
+
+
+def test_a_model_changed_after_export_is_refused_before_serving(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    model = tmp_path / "changed.onnx"
+    shutil.copy(tiny_model(), model)
+    card = json.loads(tiny_model().with_suffix(".json").read_text())
+    model.with_suffix(".json").write_text(json.dumps({**card, "onnx_sha256": "0" * 64}))
+    with socket.socket() as probe:
+        probe.bind(("127.0.0.1", 0))
+        port = probe.getsockname()[1]
+    code, err = serve(["--model", str(model), "--port", str(port)], capsys)
+    # The card is checked (after the cheap checks and the port) before anything is served.
+    assert code == 2 and "--model" in err and "export it again" in err
+    # ... and the port was let go again.
+    with socket.socket() as again:
+        again.bind(("127.0.0.1", port))

@@ -13,13 +13,35 @@ from pathlib import Path
 import pytest
 
 from server.app import BackgroundServer, create_app
-from server.preflight import ModelFileError, PortUnavailableError, bind_listening_socket, check_model_file
+from server.preflight import (
+    ModelFileError,
+    PortUnavailableError,
+    bind_listening_socket,
+    check_model_card,
+    check_model_file,
+)
 from server.settings import ServerSettings
+from tests.inference import tiny_model
 
 
 def test_a_served_model_passes_the_preflight(model_path: Path) -> None:
-    card = check_model_file(model_path)
-    assert card.onnx_file == model_path.name
+    check_model_file(model_path)
+    assert check_model_card(model_path).onnx_file == model_path.name
+    for shipped in sorted(Path("models").glob("*.onnx")):
+        check_model_file(shipped)
+
+
+def test_the_cheap_checks_import_neither_torch_nor_onnxruntime() -> None:
+    # `adqn serve` answers a wrong path or port before the heavy libraries load.
+    code = (
+        "import sys; from pathlib import Path; import server.preflight as p, server.settings; "
+        "p.check_model_file(Path(sys.argv[1])); p.bind_listening_socket('127.0.0.1', 0).close(); "
+        "print(sorted(m for m in ('torch', 'onnxruntime', 'onnx', 'cv2') if m in sys.modules))"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code, str(tiny_model())], capture_output=True, text=True, check=True
+    )
+    assert out.stdout.strip() == "[]"
 
 
 def _copy(model_path: Path, folder: Path, *, card: bool = True) -> Path:
@@ -58,12 +80,13 @@ def test_a_model_without_its_card_or_with_a_wrong_card_is_refused(model_path: Pa
     with pytest.raises(ModelFileError, match=r"has no model card copy\.json beside it: export one with"):
         check_model_file(bare)
     bare.with_suffix(".json").write_text('{"name": "x"}')
+    check_model_file(bare)  # a card is there; whether it is valid is check_model_card's question
     with pytest.raises(ModelFileError, match=r"the model card .*copy\.json is not valid"):
-        check_model_file(bare)
+        check_model_card(bare)
     card = json.loads(model_path.with_suffix(".json").read_text())
     bare.with_suffix(".json").write_text(json.dumps({**card, "onnx_sha256": "0" * 64}))
     with pytest.raises(ModelFileError, match=r"does not match its card .*export it again"):
-        check_model_file(bare)
+        check_model_card(bare)
 
 
 def test_a_busy_port_is_refused_and_a_free_one_is_held() -> None:
@@ -92,7 +115,7 @@ def test_startup_logs_model_card_backend_workspace_address_then_ready(
     assert [next(p for p in prefixes if line.startswith(p)) for line in lines[:6]] == prefixes, lines
     model_line, card_line, backend_line, workspace_line, address_line, ready_line = lines[:6]
     assert str(model_path) in model_line
-    card = check_model_file(model_path)
+    card = check_model_card(model_path)
     assert f"preset {card.preset}, method {card.method}, sha256 {card.onnx_sha256[:12]}" in card_line
     assert f"trained {card.actions} actions" in card_line
     assert "onnxruntime" in backend_line and "CPUExecutionProvider" in backend_line
@@ -124,3 +147,11 @@ def test_a_bound_socket_refuses_a_second_listener() -> None:
     finally:
         other.close()
         held.close()
+
+
+def test_a_truncated_model_is_refused(model_path: Path, tmp_path: Path) -> None:
+    model = _copy(model_path, tmp_path)
+    data = model.read_bytes()
+    model.write_bytes(data[: len(data) // 2])
+    with pytest.raises(ModelFileError, match=r"is not an ONNX model .*truncated"):
+        check_model_file(model)
