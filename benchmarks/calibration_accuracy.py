@@ -15,7 +15,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from calibration.session import SolverSettings, solve_hand_eye
+from calibration.pipeline import SolverSettings, solve_hand_eye
 from calibration.solvers import HAND_EYE_METHODS, ROBOT_WORLD_METHODS
 from calibration.synthetic import (
     HandEyeScenario,

@@ -7,12 +7,14 @@ board pose seen by the camera in view i (T_cam_board) and
 - eye-to-hand (fixed camera, board on the flange): ``P_i = T_flange_base``, ``X = T_base_cam``,
   ``Y = T_flange_board``.
 
-This module holds the vocabulary every submodule shares: the modes and the exception hierarchy.
-Submodules: ``board`` (target description), ``detect`` (corners and board poses), ``poses`` (robot poses to
-visit), ``solvers`` (OpenCV closed forms and motion screening), ``refine`` (joint nonlinear refinement),
-``uncertainty`` (leave-one-out and bootstrap), ``result`` (the calibration file), ``verify`` (table plane
-and board reprojection checks), ``synthetic`` (rendered and projected test data), ``session`` (the
-end-to-end entry points).
+This module holds the vocabulary every submodule shares: the modes, and the exception hierarchy (defined
+in ``errors``, importable from here). Submodules: ``board`` (target description), ``detect`` (corners and
+board poses), ``samples`` (captures and board observations), ``poses`` (robot poses to visit), ``solvers``
+(OpenCV closed forms and motion screening), ``refine`` (joint nonlinear refinement), ``uncertainty``
+(leave-one-out and bootstrap), ``reports`` (per-view and per-method evidence), ``result`` (the
+calibration file), ``joint`` (the views a solve keeps), ``pipeline`` (the end-to-end solve),
+``recording`` (samples on disk for an offline solve), ``session`` (capturing samples on a cell), ``verify``
+(table plane and board reprojection checks), ``synthetic`` (rendered and projected test data).
 """
 
 from __future__ import annotations
@@ -22,50 +24,41 @@ from typing import Literal, NamedTuple, get_args
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from calibration.errors import (
+    BoardNotFoundError,
+    CalibrationError,
+    CalibrationFileError,
+    DegenerateMotionError,
+    InvalidSampleError,
+    PoseGenerationError,
+    QualityCheckError,
+    SolverError,
+    TooFewViewsError,
+    VerificationError,
+)
 from hardware.transforms import invert
 
 HandEyeMode = Literal["eye_in_hand", "eye_to_hand"]
 MODES: tuple[str, ...] = get_args(HandEyeMode)
 
-
-class CalibrationError(RuntimeError):
-    """A calibration could not be computed or did not pass its checks."""
-
-
-class InvalidSampleError(CalibrationError, ValueError):
-    """A sample or a recorded file is malformed (NaN pose, wrong image type, missing file)."""
-
-
-class CalibrationFileError(CalibrationError, ValueError):
-    """A calibration file is malformed, of an unknown format, or internally inconsistent."""
-
-
-class BoardNotFoundError(CalibrationError):
-    """The calibration board was not detected in any image."""
-
-
-class TooFewViewsError(CalibrationError):
-    """Fewer views survived detection and screening than the solver needs."""
-
-
-class DegenerateMotionError(CalibrationError):
-    """The robot motions do not constrain the hand-eye transform (e.g. all rotations about one axis)."""
-
-
-class SolverError(CalibrationError):
-    """No closed-form method produced a valid transform, or the refinement failed."""
-
-
-class QualityCheckError(CalibrationError):
-    """A result failed its quality checks; it is not written to disk."""
-
-
-class VerificationError(CalibrationError):
-    """A verification check could not be carried out (no table in the depth, no board in the images)."""
-
-
-class PoseGenerationError(CalibrationError):
-    """Not enough reachable, collision-free poses with the board in view could be found."""
+__all__ = [
+    "MODES",
+    "BoardNotFoundError",
+    "CalibrationError",
+    "CalibrationFileError",
+    "DegenerateMotionError",
+    "HandEyeMode",
+    "InvalidSampleError",
+    "MountFrames",
+    "PoseGenerationError",
+    "QualityCheckError",
+    "SolverError",
+    "TooFewViewsError",
+    "VerificationError",
+    "check_mode",
+    "mount_frames",
+    "robot_side",
+]
 
 
 def check_mode(mode: str) -> HandEyeMode:

@@ -17,11 +17,14 @@ from numpy.typing import NDArray
 from calibration import HandEyeMode
 from calibration.board import BoardSpec
 from calibration.detect import BoardDetector
+from calibration.pipeline import SolverSettings, calibrate
 from calibration.poses import PoseGenerationConfig, generate_poses
+from calibration.recording import record_samples
 from calibration.result import HandEyeResult
-from calibration.session import CaptureReport, SolverSettings, calibrate, capture_samples, record_samples
+from calibration.session import CaptureReport, capture_samples
 from hardware.cell import Cell
 from hardware.errors import UnreachablePoseError
+from hardware.interfaces import RGBDCamera
 from hardware.transforms import Matrix4, invert, make_transform
 
 BOARD_PIXELS_PER_SQUARE = 120
@@ -91,50 +94,18 @@ def run_on_cell(
         camera_serial: recorded in the file.
         robot_serial: recorded in the file.
     """
-    cam = cell.cameras[camera]
-    model = cell.model
-    T_flange_tcp = model.T_flange_tcp
-
-    def reachable(T_base_flange: Matrix4) -> bool:
-        return bool(model.is_reachable(T_base_flange @ T_flange_tcp, cell.arm.joint_positions()))
-
-    def move_to(T_base_flange: Matrix4) -> None:
-        q_now = cell.arm.joint_positions()
-        q_goal = model.ik(T_base_flange @ T_flange_tcp, q_now)
-        cell.arm.execute(cell.planner.move_joints(q_now, q_goal))
-        cell.clock.sleep(0.2)  # let the arm settle before the picture
-
-    def capture_image() -> NDArray[np.uint8]:
-        return cam.capture().color
-
+    rig = _CellRig(cell=cell, camera=cell.cameras[camera], T_flange_tcp=cell.model.T_flange_tcp)
     if poses is None:
-        poses = generate_poses(
-            mode=mode,
-            board=board,
-            intrinsics=cam.intrinsics,
-            X_guess=X_guess,
-            Y_guess=Y_guess,
-            config=pose_config,
-            is_reachable=reachable,
-            extra_points_flange=[T_flange_tcp[:3, 3]],
+        poses = rig.generate_poses(
+            mode=mode, board=board, X_guess=X_guess, Y_guess=Y_guess, config=pose_config
         )
-    capture = capture_samples(
-        poses,
-        move_to=move_to,
-        read_flange_pose=cell.arm.flange_pose,
-        capture_image=capture_image,
-        now=cell.clock.now,
-        is_reachable=reachable,
-        table_height=cell.config.table_height,
-        points_flange=np.array([[0.0, 0.0, 0.0], T_flange_tcp[:3, 3]]),
-        detector=BoardDetector(board),
-        min_corners=(settings or SolverSettings()).min_corners,
-    )
+    capture = rig.capture(poses, board=board, min_corners=(settings or SolverSettings()).min_corners)
+    intrinsics = rig.camera.intrinsics
     if record_dir is not None:
         record_samples(
             record_dir,
             capture.samples,
-            intrinsics=cam.intrinsics,
+            intrinsics=intrinsics,
             camera_serial=camera_serial,
             robot_serial=robot_serial,
         )
@@ -142,7 +113,7 @@ def run_on_cell(
         capture.samples,
         mode=mode,
         board=board,
-        intrinsics=cam.intrinsics,
+        intrinsics=intrinsics,
         settings=settings,
         camera_serial=camera_serial,
         robot_serial=robot_serial,
@@ -150,6 +121,67 @@ def run_on_cell(
         output=output,
     )
     return CellCalibration(result=result, capture=capture, poses=poses)
+
+
+@dataclass(frozen=True)
+class _CellRig:
+    """A cell as the capture loop sees it: reachability, moves to flange poses, the flange pose, images."""
+
+    cell: Cell
+    camera: RGBDCamera
+    T_flange_tcp: Matrix4
+
+    def reachable(self, T_base_flange: Matrix4) -> bool:
+        """Whether IK reaches the TCP pose of ``T_base_flange`` from the arm's joints."""
+        model = self.cell.model
+        return bool(model.is_reachable(T_base_flange @ self.T_flange_tcp, self.cell.arm.joint_positions()))
+
+    def move_to(self, T_base_flange: Matrix4) -> None:
+        """IK and a ruckig joint move to ``T_base_flange``, then a pause for the arm to settle."""
+        q_now = self.cell.arm.joint_positions()
+        q_goal = self.cell.model.ik(T_base_flange @ self.T_flange_tcp, q_now)
+        self.cell.arm.execute(self.cell.planner.move_joints(q_now, q_goal))
+        self.cell.clock.sleep(0.2)  # let the arm settle before the picture
+
+    def capture_image(self) -> NDArray[np.uint8]:
+        """The camera's colour image."""
+        return self.camera.capture().color
+
+    def generate_poses(
+        self,
+        *,
+        mode: HandEyeMode,
+        board: BoardSpec,
+        X_guess: Matrix4,
+        Y_guess: Matrix4,
+        config: PoseGenerationConfig | None,
+    ) -> list[Matrix4]:
+        """Calibration poses this cell reaches with the TCP kept clear (see ``poses.generate_poses``)."""
+        return generate_poses(
+            mode=mode,
+            board=board,
+            intrinsics=self.camera.intrinsics,
+            X_guess=X_guess,
+            Y_guess=Y_guess,
+            config=config,
+            is_reachable=self.reachable,
+            extra_points_flange=[self.T_flange_tcp[:3, 3]],
+        )
+
+    def capture(self, poses: list[Matrix4], *, board: BoardSpec, min_corners: int) -> CaptureReport:
+        """Visit ``poses`` and capture a sample at each (see ``session.capture_samples``)."""
+        return capture_samples(
+            poses,
+            move_to=self.move_to,
+            read_flange_pose=self.cell.arm.flange_pose,
+            capture_image=self.capture_image,
+            now=self.cell.clock.now,
+            is_reachable=self.reachable,
+            table_height=self.cell.config.table_height,
+            points_flange=np.array([[0.0, 0.0, 0.0], self.T_flange_tcp[:3, 3]]),
+            detector=BoardDetector(board),
+            min_corners=min_corners,
+        )
 
 
 def transform_error(T_estimate: Matrix4, T_true: Matrix4) -> tuple[float, float]:

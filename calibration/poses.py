@@ -9,7 +9,7 @@ rotations have well-spread axes. Each candidate is kept only if every board corn
 from __future__ import annotations
 
 import json
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -145,27 +145,10 @@ def generate_poses(
         DegenerateMotionError: if the kept poses do not rotate about non-parallel axes.
     """
     cfg = config or PoseGenerationConfig()
-    points = [np.zeros(3)] + (
-        [] if extra_points_flange is None else list(np.asarray(extra_points_flange, float))
-    )
     corners = board.object_points()
-    if mode == "eye_in_hand":
-        points.append(X_guess[:3, 3])
-    else:
-        points.extend(corners @ Y_guess[:3, :3].T + Y_guess[:3, 3])
-    points_flange = np.asarray(points, dtype=np.float64).reshape(-1, 3)
-    tilt_max, roll_max = np.radians(cfg.max_tilt_deg), np.radians(cfg.max_roll_deg)
-
+    points_flange = _flange_points(mode, corners, X_guess=X_guess, Y_guess=Y_guess, extra=extra_points_flange)
     features, poses, rejections = [], [], {"board out of view": 0}
-    start = 1 + cfg.seed * 9973
-    for k in range(start, start + cfg.n_poses * cfg.candidates_per_pose):
-        # Tilt vectors fill a disk uniformly (Halton bases 2, 3); roll and distance use bases 5, 7.
-        phi, radius = 2 * np.pi * _halton(k, 2), tilt_max * np.sqrt(_halton(k, 3))
-        roll = roll_max * (2 * _halton(k, 5) - 1)
-        distance = cfg.min_distance + (cfg.max_distance - cfg.min_distance) * _halton(k, 7)
-        B = viewpoint(
-            board, tilt_x=radius * np.cos(phi), tilt_y=radius * np.sin(phi), roll=roll, distance=distance
-        )
+    for B, feature in _candidates(board, cfg):
         if not _in_view(corners, B, intrinsics, cfg.image_margin_px):
             rejections["board out of view"] += 1
             continue
@@ -185,14 +168,7 @@ def generate_poses(
             )
             rejections[key] = rejections.get(key, 0) + 1
             continue
-        features.append(
-            [
-                np.degrees(radius * np.cos(phi)),
-                np.degrees(radius * np.sin(phi)),
-                np.degrees(roll),
-                distance * 100,
-            ]
-        )
+        features.append(feature)
         poses.append(T_base_flange)
     if len(poses) < cfg.n_poses:
         raise PoseGenerationError(
@@ -200,10 +176,64 @@ def generate_poses(
             f"safety checks (rejected: {rejections}); move the board closer to the robot, widen the distance "
             "range, check the clearance settings or lower n_poses"
         )
-    feature_array = np.asarray(features)
-    chosen = _spread_out(feature_array, cfg.n_poses)
+    return _select(mode, poses, np.asarray(features), cfg.n_poses)
+
+
+def _flange_points(
+    mode: HandEyeMode,
+    corners: NDArray[np.float64],
+    *,
+    X_guess: Matrix4,
+    Y_guess: Matrix4,
+    extra: ArrayLike | None,
+) -> NDArray[np.float64]:
+    """Flange-fixed points to keep above the table, K x 3.
+
+    The flange origin, ``extra``, and the camera (eye-in-hand) or the board corners (eye-to-hand, where the
+    board rides on the flange).
+    """
+    points = [np.zeros(3)] + ([] if extra is None else list(np.asarray(extra, float)))
+    if mode == "eye_in_hand":
+        points.append(X_guess[:3, 3])
+    else:
+        points.extend(corners @ Y_guess[:3, :3].T + Y_guess[:3, 3])
+    return np.asarray(points, dtype=np.float64).reshape(-1, 3)
+
+
+def _candidates(board: BoardSpec, cfg: PoseGenerationConfig) -> Iterator[tuple[Matrix4, list[float]]]:
+    """Candidate viewpoints T_cam_board, each with its spread features (tilt x, tilt y, roll in deg; cm)."""
+    tilt_max, roll_max = np.radians(cfg.max_tilt_deg), np.radians(cfg.max_roll_deg)
+    start = 1 + cfg.seed * 9973
+    for k in range(start, start + cfg.n_poses * cfg.candidates_per_pose):
+        # Tilt vectors fill a disk uniformly (Halton bases 2, 3); roll and distance use bases 5, 7.
+        phi, radius = 2 * np.pi * _halton(k, 2), tilt_max * np.sqrt(_halton(k, 3))
+        roll = roll_max * (2 * _halton(k, 5) - 1)
+        distance = cfg.min_distance + (cfg.max_distance - cfg.min_distance) * _halton(k, 7)
+        B = viewpoint(
+            board, tilt_x=radius * np.cos(phi), tilt_y=radius * np.sin(phi), roll=roll, distance=distance
+        )
+        yield (
+            B,
+            [
+                np.degrees(radius * np.cos(phi)),
+                np.degrees(radius * np.sin(phi)),
+                np.degrees(roll),
+                distance * 100,
+            ],
+        )
+
+
+def _select(
+    mode: HandEyeMode, poses: list[Matrix4], features: NDArray[np.float64], count: int
+) -> list[Matrix4]:
+    """``count`` well-spread poses in a short visiting order.
+
+    Raises:
+        DegenerateMotionError: if they do not rotate about non-parallel axes.
+    """
+    chosen = _spread_out(features, count)
     # Spread-out selection jumps across the view sphere; visit the poses in a short tour instead.
-    selected = [poses[chosen[i]] for i in _short_tour(feature_array[chosen])]
+    selected = [poses[chosen[i]] for i in _short_tour(features[chosen])]
     check_motion_diversity([robot_side(mode, T) for T in selected], frame=_frame(mode))
     return selected
 

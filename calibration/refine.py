@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 from pydantic import Field
-from scipy.optimize import least_squares
+from scipy.optimize import OptimizeResult, least_squares
 
 from calibration import HandEyeMode, SolverError
 from calibration.detect import BoardDetection
@@ -215,6 +215,32 @@ def refine(
     # The corrections are optimised in units of their prior sigma so every parameter is of order one;
     # raw, their prior rows would weigh 1e4 per metre and make the trust-region steps ill-conditioned.
     scale = np.concatenate([np.ones(12), np.tile(problem.prior_sigma, problem.n_views)])
+    fit = _least_squares(problem, scale, X0=X0, Y0=Y0, loss=loss)
+    X, Y, d = problem.unpack(fit.x * scale, X0, Y0)
+    errors = problem.pixel_errors(X, Y, d)
+    nominal = problem.pixel_errors(X, Y, np.zeros_like(d))
+    sigma = _X_sigma(fit) if covariance else np.full(6, np.nan)
+    return Refinement(
+        X=X,
+        Y=Y,
+        corrections=d,
+        view_rms_px=per_view_rms(errors, problem.view, problem.n_views),
+        view_rms_nominal_px=per_view_rms(nominal, problem.view, problem.n_views),
+        correction_sigmas=np.linalg.norm(d / problem.prior_sigma, axis=1),
+        rms_px=float(np.sqrt(np.mean(np.sum(errors**2, axis=1)))),
+        X_sigma=sigma,
+        iterations=int(fit.nfev),
+    )
+
+
+def _least_squares(
+    problem: _Problem, scale: NDArray[np.float64], *, X0: Matrix4, Y0: Matrix4, loss: str
+) -> OptimizeResult:
+    """Run the optimiser on the scaled parameters ``z = x / scale``, starting at zero (``X0``, ``Y0``).
+
+    Raises:
+        SolverError: if it fails or produces non-finite values.
+    """
 
     def residuals(z: NDArray[np.float64]) -> NDArray[np.float64]:
         return problem.residuals(z * scale, X0, Y0)
@@ -237,33 +263,22 @@ def refine(
     )
     if fit.status <= 0 or not np.isfinite(fit.x).all():
         raise SolverError(f"the joint refinement did not converge: {fit.message}")
-    X, Y, d = problem.unpack(fit.x * scale, X0, Y0)
-    errors = problem.pixel_errors(X, Y, d)
-    nominal = problem.pixel_errors(X, Y, np.zeros_like(d))
-    sigma = np.full(6, np.nan)
-    if covariance:
-        # Gauss-Newton covariance; X's columns are unscaled, so its block is in rad and m directly.
-        J = np.asarray(fit.jac)
-        dof = max(fit.fun.size - fit.x.size, 1)
-        chi2 = max(1.0, 2.0 * fit.cost / dof)
-        normal = J.T @ J
-        unit = np.eye(scale.size)[:, :6]
-        try:
-            cov = np.linalg.solve(normal, unit)[:6] * chi2
-        except np.linalg.LinAlgError:
-            cov = (np.linalg.pinv(normal) @ unit)[:6] * chi2
-        sigma = np.sqrt(np.clip(np.diag(cov), 0.0, None))
-    return Refinement(
-        X=X,
-        Y=Y,
-        corrections=d,
-        view_rms_px=per_view_rms(errors, problem.view, problem.n_views),
-        view_rms_nominal_px=per_view_rms(nominal, problem.view, problem.n_views),
-        correction_sigmas=np.linalg.norm(d / problem.prior_sigma, axis=1),
-        rms_px=float(np.sqrt(np.mean(np.sum(errors**2, axis=1)))),
-        X_sigma=sigma,
-        iterations=int(fit.nfev),
-    )
+    return fit
+
+
+def _X_sigma(fit: OptimizeResult) -> NDArray[np.float64]:
+    """1-sigma of X (rotation rad x3, translation m x3) from the Gauss-Newton covariance of ``fit``."""
+    # X's columns are unscaled, so its block is in rad and m directly.
+    J = np.asarray(fit.jac)
+    dof = max(fit.fun.size - fit.x.size, 1)
+    chi2 = max(1.0, 2.0 * fit.cost / dof)
+    normal = J.T @ J
+    unit = np.eye(fit.x.size)[:, :6]
+    try:
+        cov = np.linalg.solve(normal, unit)[:6] * chi2
+    except np.linalg.LinAlgError:
+        cov = (np.linalg.pinv(normal) @ unit)[:6] * chi2
+    return np.asarray(np.sqrt(np.clip(np.diag(cov), 0.0, None)))
 
 
 def reprojection_rms(

@@ -18,7 +18,7 @@ from calibration import HandEyeMode, check_mode, robot_side
 from calibration.board import BoardImage, BoardSpec
 from calibration.detect import BoardDetection, project_points
 from calibration.poses import PoseGenerationConfig, generate_poses
-from calibration.session import CalibrationSample, Observation
+from calibration.samples import BoardObservation, CalibrationSample
 from hardware.transforms import Matrix4, invert, make_transform
 from hardware.types import CameraIntrinsics
 
@@ -196,7 +196,7 @@ def make_observations(
     translation_sigma: float,
     rotation_sigma: float,
     rng: np.random.Generator,
-) -> list[Observation]:
+) -> list[BoardObservation]:
     """Projected-corner observations at true flange ``poses``; the recorded flange poses carry noise."""
     observations = []
     for index, T_true in enumerate(poses):
@@ -210,7 +210,7 @@ def make_observations(
         measured = perturb_pose(
             T_true, translation_sigma=translation_sigma, rotation_sigma=rotation_sigma, rng=rng
         )
-        observations.append(Observation(T_base_flange=measured, detection=detection, stamp=float(index)))
+        observations.append(BoardObservation(T_base_flange=measured, detection=detection, stamp=float(index)))
     return observations
 
 

@@ -17,7 +17,7 @@ from numpy.typing import ArrayLike, NDArray
 from calibration import VerificationError, robot_side
 from calibration.detect import BoardDetector, project_points
 from calibration.result import HandEyeResult
-from calibration.session import CalibrationSample, Observation
+from calibration.samples import BoardObservation, CalibrationSample
 from hardware.transforms import Matrix4, invert
 from hardware.types import RGBDFrame
 
@@ -85,18 +85,7 @@ def fit_table_plane(
     Raises:
         VerificationError: if too few points are available or no plane is found.
     """
-    if isinstance(source, RGBDFrame):
-        points = depth_to_base_points(source, T_base_cam)
-    else:
-        points = np.asarray(source, dtype=np.float64).reshape(-1, 3)
-        points = points[np.isfinite(points).all(axis=1)]
-    if band_m is not None:
-        points = points[np.abs(points[:, 2] - expected_height) <= band_m]
-    if points.shape[0] < 100:
-        raise VerificationError(
-            f"only {points.shape[0]} valid points near the expected table height {expected_height} m; "
-            "check that the camera sees the table and that the depth stream is valid"
-        )
+    points = _table_points(source, T_base_cam=T_base_cam, expected_height=expected_height, band_m=band_m)
     rng = np.random.default_rng(seed)
     if points.shape[0] > max_points:
         points = points[rng.choice(points.shape[0], max_points, replace=False)]
@@ -123,6 +112,29 @@ def fit_table_plane(
     )
 
 
+def _table_points(
+    source: RGBDFrame | ArrayLike, *, T_base_cam: Matrix4 | None, expected_height: float, band_m: float | None
+) -> NDArray[np.float64]:
+    """The finite base-frame points of ``source`` within ``band_m`` of the expected table height.
+
+    Raises:
+        VerificationError: if fewer than 100 remain.
+    """
+    if isinstance(source, RGBDFrame):
+        points = depth_to_base_points(source, T_base_cam)
+    else:
+        points = np.asarray(source, dtype=np.float64).reshape(-1, 3)
+        points = points[np.isfinite(points).all(axis=1)]
+    if band_m is not None:
+        points = points[np.abs(points[:, 2] - expected_height) <= band_m]
+    if points.shape[0] < 100:
+        raise VerificationError(
+            f"only {points.shape[0]} valid points near the expected table height {expected_height} m; "
+            "check that the camera sees the table and that the depth stream is valid"
+        )
+    return points
+
+
 @dataclass(frozen=True)
 class ReprojectionReport:
     """Board corners predicted from the calibration and robot poses, against the detected ones.
@@ -141,7 +153,7 @@ class ReprojectionReport:
 
 
 def reproject_board(
-    result: HandEyeResult, data: Sequence[CalibrationSample] | Sequence[Observation]
+    result: HandEyeResult, data: Sequence[CalibrationSample] | Sequence[BoardObservation]
 ) -> ReprojectionReport:
     """Reproject the board into new captures using only the calibration and the recorded flange poses.
 
@@ -150,7 +162,9 @@ def reproject_board(
     """
     detector = BoardDetector(result.board)
     observations = [
-        d if isinstance(d, Observation) else Observation(d.T_base_flange, detector.detect(d.image), d.stamp)
+        d
+        if isinstance(d, BoardObservation)
+        else BoardObservation(d.T_base_flange, detector.detect(d.image), d.stamp)
         for d in data
     ]
     view_rms, errors, missing = [], [], []

@@ -138,9 +138,9 @@ def run(args: argparse.Namespace) -> int:
     from calibration import CalibrationError
     from calibration.board import BoardSpec
     from calibration.cell_run import place_sim_board, run_on_cell, transform_error
+    from calibration.pipeline import SolverSettings
     from calibration.poses import PoseGenerationConfig, load_poses
     from calibration.result import QualityLimits
-    from calibration.session import SolverSettings
     from calibration.verdict import judge
     from hardware.transforms import make_transform
 
@@ -249,7 +249,7 @@ def _print_verdict(
 def run_solve(args: argparse.Namespace) -> int:
     """Solve a recorded folder offline."""
     from calibration.board import BoardSpec
-    from calibration.session import calibrate_recording
+    from calibration.recording import calibrate_recording
 
     result = calibrate_recording(args.samples, mode=args.mode, board=BoardSpec(), output=args.out)
     print(json.dumps({"method": result.method, "rms_px": result.rms_px, "failures": list(result.failures)}))
@@ -258,8 +258,8 @@ def run_solve(args: argparse.Namespace) -> int:
 
 def run_verify(args: argparse.Namespace) -> int:
     """Table plane (and optional board reprojection) with a calibration file."""
+    from calibration.recording import load_samples
     from calibration.result import HandEyeResult
-    from calibration.session import load_samples
     from calibration.verify import fit_table_plane, reproject_board
     from hardware.primitives import move_to_observation
 

@@ -9,7 +9,8 @@ from collections.abc import Callable
 import numpy as np
 import pytest
 
-from calibration.session import Observation, SolverSettings, solve_hand_eye
+from calibration.pipeline import SolverSettings, solve_hand_eye
+from calibration.samples import BoardObservation
 from calibration.synthetic import (
     HandEyeScenario,
     exp_se3,
@@ -26,7 +27,7 @@ FAST = SolverSettings(bootstrap_resamples=0, leave_one_out=False)
 SEEDS = range(12)  # fixed draws: enough that the comparison reflects the methods, not luck
 
 
-def observe(scenario: HandEyeScenario, poses: list[np.ndarray], seed: int) -> list[Observation]:
+def observe(scenario: HandEyeScenario, poses: list[np.ndarray], seed: int) -> list[BoardObservation]:
     return make_observations(
         scenario,
         poses,
@@ -114,7 +115,7 @@ def test_a_view_with_a_wrong_robot_pose_is_rejected_and_reported() -> None:
     bad = observations[6]
     # Off by a 0.5 deg turn about the base y axis plus an 8 mm shift along base x.
     shifted = exp_se3(np.array([0.0, np.radians(0.5), 0.0, 0.008, 0.0, 0.0])) @ bad.T_base_flange
-    observations[6] = Observation(T_base_flange=shifted, detection=bad.detection, stamp=bad.stamp)
+    observations[6] = BoardObservation(T_base_flange=shifted, detection=bad.detection, stamp=bad.stamp)
     result = solve_hand_eye(
         observations, mode=scenario.mode, board=scenario.board, intrinsics=scenario.intrinsics, settings=FAST
     )

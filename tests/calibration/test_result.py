@@ -11,8 +11,8 @@ import pytest
 import yaml
 
 from calibration import CalibrationFileError
+from calibration.pipeline import SolverSettings, solve_hand_eye
 from calibration.result import HandEyeResult, QualityLimits, quality_failures
-from calibration.session import SolverSettings, solve_hand_eye
 from calibration.synthetic import eye_in_hand_scenario, make_observations, scenario_poses
 from hardware.config import CellConfig
 from hardware.transforms import matrix_to_pose, pose_to_matrix

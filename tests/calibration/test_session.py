@@ -18,17 +18,12 @@ from calibration import (
     TooFewViewsError,
 )
 from calibration.board import BoardSpec
+from calibration.pipeline import SolverSettings, calibrate
 from calibration.poses import viewpoint
+from calibration.recording import calibrate_recording, load_samples, record_samples
 from calibration.result import HandEyeResult, QualityLimits
-from calibration.session import (
-    CalibrationSample,
-    SolverSettings,
-    calibrate,
-    calibrate_recording,
-    capture_samples,
-    load_samples,
-    record_samples,
-)
+from calibration.samples import CalibrationSample
+from calibration.session import capture_samples
 from calibration.synthetic import (
     HandEyeScenario,
     eye_in_hand_scenario,

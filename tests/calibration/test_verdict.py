@@ -8,8 +8,8 @@ import math
 import numpy as np
 import pytest
 
+from calibration.pipeline import SolverSettings, solve_hand_eye
 from calibration.result import HandEyeResult
-from calibration.session import SolverSettings, solve_hand_eye
 from calibration.synthetic import HandEyeScenario, eye_in_hand_scenario, make_observations, scenario_poses
 from calibration.verdict import Thresholds, judge
 from hardware.transforms import make_transform

@@ -9,7 +9,8 @@ import pytest
 
 from calibration import VerificationError
 from calibration.detect import BoardDetection
-from calibration.session import Observation, SolverSettings, solve_hand_eye
+from calibration.pipeline import SolverSettings, solve_hand_eye
+from calibration.samples import BoardObservation
 from calibration.synthetic import (
     d435_intrinsics,
     exp_se3,
@@ -116,7 +117,7 @@ def test_reprojection_with_the_calibration_matches_new_views_and_exposes_a_bad_o
     nothing = BoardDetection(
         ids=np.zeros(0, np.int64), image_points=np.zeros((0, 2)), object_points=np.zeros((0, 3))
     )
-    blank = Observation(T_base_flange=fresh[0].T_base_flange, detection=nothing)
+    blank = BoardObservation(T_base_flange=fresh[0].T_base_flange, detection=nothing)
     assert reproject_board(result, [*fresh, blank]).missing == (6,)
     with pytest.raises(VerificationError, match="not found in any"):
         reproject_board(result, [blank])
