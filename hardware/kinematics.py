@@ -179,30 +179,15 @@ class RobotModel:
             ValueError: if the pose is not a rigid transform, the seed is not 7 finite numbers or a
                 tolerance or count is out of range.
         """
-        if not (pos_tol > 0.0 and rot_tol > 0.0 and max_iters >= 1 and restarts >= 0):
-            raise ValueError(
-                f"need pos_tol > 0, rot_tol > 0, max_iters >= 1 and restarts >= 0; got {pos_tol}, {rot_tol}, "
-                f"{max_iters}, {restarts}"
-            )
+        _check_ik_options(pos_tol=pos_tol, rot_tol=rot_tol, max_iters=max_iters, restarts=restarts)
         T = np.asarray(T_base_tcp, dtype=np.float64)
         problem = rigidity_error(T)
         if problem is not None:
             raise ValueError(f"IK target is not a rigid transform: {problem}")
         seed = np.clip(self.joint_vector(q_seed), SOFT_LOWER, SOFT_UPPER)
-        flange_pos = T[:3, 3] - self.tcp_offset * T[:3, 2]
-        reach = float(np.linalg.norm(flange_pos - WORKSPACE_CENTER))
-        sphere = (
-            f"; the flange would be {reach:.3f} m from the shoulder point, outside the "
-            f"{WORKSPACE_RADIUS} m workspace sphere"
-            if reach > WORKSPACE_RADIUS
-            else ""
-        )
-        if reach > WORKSPACE_RADIUS + _SPHERE_MARGIN:
-            raise UnreachablePoseError(f"target TCP {np.round(T[:3, 3], 3).tolist()} is out of reach{sphere}")
+        sphere = self._reach_note(T)
         target = pin.SE3(T[:3, :3].copy(), T[:3, 3].copy())
-        starts = [seed, HOME_JOINTS.copy()][: restarts + 1]
-        rng = np.random.default_rng(0)  # a fixed sequence keeps results repeatable
-        starts += [rng.uniform(SOFT_LOWER, SOFT_UPPER) for _ in range(max(0, restarts - 1))]
+        starts = _ik_starts(seed, restarts)
         best_q, best_err = seed, (math.inf, math.inf)
         for start in starts:
             q, pos_err, rot_err = self._solve(target, start, seed, pos_tol, rot_tol, max_iters)
@@ -220,6 +205,24 @@ class RobotModel:
             f"IK did not converge to TCP {np.round(T[:3, 3], 4).tolist()} after {len(starts)} attempt(s): "
             f"best residual {best_err[0] * 1e3:.2f} mm, {math.degrees(best_err[1]):.2f} deg{limits}{sphere}"
         )
+
+    def _reach_note(self, T: Matrix4) -> str:
+        """What an IK failure message adds when the flange of ``T`` lies outside the workspace sphere.
+
+        Raises:
+            UnreachablePoseError: if it lies well outside, where no attempt could converge.
+        """
+        flange_pos = T[:3, 3] - self.tcp_offset * T[:3, 2]
+        reach = float(np.linalg.norm(flange_pos - WORKSPACE_CENTER))
+        sphere = (
+            f"; the flange would be {reach:.3f} m from the shoulder point, outside the "
+            f"{WORKSPACE_RADIUS} m workspace sphere"
+            if reach > WORKSPACE_RADIUS
+            else ""
+        )
+        if reach > WORKSPACE_RADIUS + _SPHERE_MARGIN:
+            raise UnreachablePoseError(f"target TCP {np.round(T[:3, 3], 3).tolist()} is out of reach{sphere}")
+        return sphere
 
     def _solve(
         self,
@@ -280,3 +283,20 @@ class RobotModel:
                 f"expected {self.model.nq} finite joint angles (rad), got {np.asarray(q).tolist()}"
             )
         return qv
+
+
+def _check_ik_options(*, pos_tol: float, rot_tol: float, max_iters: int, restarts: int) -> None:
+    """Raise ValueError unless the tolerances are positive and the counts in range."""
+    if not (pos_tol > 0.0 and rot_tol > 0.0 and max_iters >= 1 and restarts >= 0):
+        raise ValueError(
+            f"need pos_tol > 0, rot_tol > 0, max_iters >= 1 and restarts >= 0; got {pos_tol}, {rot_tol}, "
+            f"{max_iters}, {restarts}"
+        )
+
+
+def _ik_starts(seed: NDArray[np.float64], restarts: int) -> list[NDArray[np.float64]]:
+    """The seed, then home, then random postures within the soft limits: ``restarts + 1`` in all."""
+    starts = [seed, HOME_JOINTS.copy()][: restarts + 1]
+    rng = np.random.default_rng(0)  # a fixed sequence keeps results repeatable
+    starts += [rng.uniform(SOFT_LOWER, SOFT_UPPER) for _ in range(max(0, restarts - 1))]
+    return starts

@@ -20,7 +20,7 @@ from typing import Annotated
 from pydantic import Field, model_validator
 
 from hardware.config import CellConfig, StrictModel
-from hardware.flexiv.arm import FlexivArmConfig
+from hardware.flexiv.config import FlexivArmConfig
 from hardware.flexiv.gripper import FlexivGripperConfig
 from hardware.realsense.camera import RealSenseConfig
 from hardware.robotiq.gripper import RobotiqConfig

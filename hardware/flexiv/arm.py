@@ -11,13 +11,11 @@ import logging
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any, Literal
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from pydantic import Field, field_validator
 
-from hardware.config import RIZON4_MAX_VELOCITY, MotionLimits, StrictModel
 from hardware.errors import (
     ConnectionLostError,
     DeviceNotConnectedError,
@@ -35,49 +33,15 @@ from hardware.flexiv import (
     load_flexivrdk,
     resample_trajectory,
 )
+from hardware.flexiv.config import FlexivArmConfig
 from hardware.interfaces import Arm, Clock, WallClock
 from hardware.transforms import Matrix4, rotation_angle
 from hardware.types import JointTrajectory
 
-log = logging.getLogger(__name__)
+logger = logging.getLogger(__name__)
 
 FkFunction = Callable[[NDArray[np.float64]], Matrix4]
 _POLL_PERIOD = 0.05  # s between state polls while waiting for the controller
-
-
-def _seven_positive(v: tuple[float, ...]) -> tuple[float, ...]:
-    if len(v) != 7 or any(not (math.isfinite(x) and x > 0) for x in v):
-        raise ValueError(f"expected 7 positive finite per-joint limits, got {v}")
-    return v
-
-
-class FlexivArmConfig(StrictModel):
-    """How to reach and drive one Rizon 4.
-
-    ``max_velocity``/``max_acceleration`` are the limits the controller applies while following the
-    streamed positions (rad/s, rad/s^2); the acceleration default is the planner's conservative choice,
-    since Flexiv publishes none.
-    """
-
-    serial: str = Field(min_length=1, description="robot serial number, e.g. Rizon4-123456")
-    rdk_series: str = Field(default="1.9", pattern=r"^\d+\.\d+$", description="flexivrdk line to require")
-    command_mode: Literal["stream", "primitive"] = "stream"
-    stream_rate: float = Field(default=100.0, ge=1.0, le=100.0, description="joint command rate, Hz")
-    max_velocity: tuple[float, ...] = RIZON4_MAX_VELOCITY
-    max_acceleration: tuple[float, ...] = MotionLimits.model_fields["max_acceleration"].default
-    primitive_speed: float = Field(default=0.2, gt=0.0, le=1.0, description="MoveJ/MoveL speed fraction")
-    # Times in s, joint tolerances in rad, FK tolerances in m and rad.
-    connect_timeout: float = Field(default=10.0, gt=0.0, description="wait for operational after Enable")
-    start_tolerance: float = Field(default=0.02, gt=0.0, description="arm to trajectory start")
-    settle_tolerance: float = Field(default=0.002, gt=0.0, description="arm to trajectory end when done")
-    settle_timeout: float = Field(default=2.0, gt=0.0, description="after the last command")
-    fk_position_tolerance: float = Field(default=0.001, gt=0.0, description="reported pose to our FK")
-    fk_rotation_tolerance: float = Field(default=0.005, gt=0.0, description="reported pose to our FK")
-
-    @field_validator("max_velocity", "max_acceleration")
-    @classmethod
-    def _per_joint(cls, v: tuple[float, ...]) -> tuple[float, ...]:
-        return _seven_positive(v)
 
 
 @dataclass(frozen=True)
@@ -188,7 +152,7 @@ class FlexivArm(Arm):
     def _bring_up(self) -> None:
         robot = self._robot
         if self._call(robot.fault):
-            log.warning("robot %s reports a fault; clearing it", self.config.serial)
+            logger.warning("robot %s reports a fault; clearing it", self.config.serial)
             if not self._call(robot.ClearFault):
                 raise RobotFaultError(
                     f"the fault on {self.config.serial} could not be cleared; a critical fault needs the "
@@ -390,7 +354,7 @@ class FlexivArm(Arm):
             if self._robot is not None:
                 self._robot.Stop()
         except Exception as err:  # the link may be gone; the controller stops on its own watchdog
-            log.error("Stop() on %s failed: %s", self.config.serial, err)
+            logger.error("Stop() on %s failed: %s", self.config.serial, err)
         self._mode = None
 
 

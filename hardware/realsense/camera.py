@@ -21,7 +21,7 @@ from hardware.realsense import load_pyrealsense2
 from hardware.transforms import Matrix4, rigidity_error
 from hardware.types import CameraIntrinsics, RGBDFrame
 
-log = logging.getLogger(__name__)
+logger = logging.getLogger(__name__)
 
 PoseSource = Callable[[], Matrix4]
 
@@ -160,7 +160,7 @@ class RealSenseCamera(RGBDCamera):
         )
         self.distortion = [float(c) for c in intr.coeffs]
         if any(abs(c) > 1e-6 for c in self.distortion):
-            log.warning(
+            logger.warning(
                 "camera %s reports distortion %s; frames are used as undistorted", self.name, intr.coeffs
             )
         self.depth_scale = float(profile.get_device().first_depth_sensor().get_depth_scale())
@@ -176,7 +176,7 @@ class RealSenseCamera(RGBDCamera):
             try:
                 pipeline.stop()
             except Exception as err:  # an unplugged device cannot be stopped; it is gone either way
-                log.warning("stopping camera %s failed: %s", self.name, err)
+                logger.warning("stopping camera %s failed: %s", self.name, err)
 
     def capture(self) -> RGBDFrame:
         """One aligned frame with depth in metres and T_base_cam at capture time.
@@ -215,7 +215,7 @@ class RealSenseCamera(RGBDCamera):
             try:
                 return self._pipeline.wait_for_frames(timeout_ms)
             except RuntimeError as err:
-                log.warning("camera %s timed out (%s); restarting its pipeline", self.name, err)
+                logger.warning("camera %s timed out (%s); restarting its pipeline", self.name, err)
                 self._restart()
         try:
             return self._pipeline.wait_for_frames(timeout_ms)
@@ -231,7 +231,7 @@ class RealSenseCamera(RGBDCamera):
         try:
             pipeline.stop()
         except Exception as err:
-            log.warning("stopping camera %s before a restart failed: %s", self.name, err)
+            logger.warning("stopping camera %s before a restart failed: %s", self.name, err)
         self._start()
 
     def _filter_chain(self) -> list[Any]:

@@ -57,7 +57,8 @@ class Rig:
 
 def flexiv_arm(monkeypatch: pytest.MonkeyPatch, model: RobotModel, **config: object) -> Rig:
     """A FlexivArm on the fake RDK (flange pose reported as the URDF's FK)."""
-    from hardware.flexiv.arm import FlexivArm, FlexivArmConfig
+    from hardware.flexiv.arm import FlexivArm
+    from hardware.flexiv.config import FlexivArmConfig
 
     clock = FakeClock()
     rdk = fake_flexivrdk.install(monkeypatch, fk=model.fk, q0=HOME, clock=clock, serial=SERIAL)

@@ -149,7 +149,8 @@ def test_an_rdk_exception_is_explained_by_the_controller_flags(
 
 
 def test_the_default_fk_is_the_projects_urdf(monkeypatch: pytest.MonkeyPatch, model: RobotModel) -> None:
-    from hardware.flexiv.arm import FlexivArm, FlexivArmConfig
+    from hardware.flexiv.arm import FlexivArm
+    from hardware.flexiv.config import FlexivArmConfig
 
     clock = FakeClock()
     fake_flexivrdk.install(monkeypatch, fk=model.fk, q0=HOME, clock=clock, serial=SERIAL)
@@ -162,7 +163,8 @@ def test_the_default_fk_is_the_projects_urdf(monkeypatch: pytest.MonkeyPatch, mo
 def test_an_rdk_that_cannot_drive_a_rizon_is_refused(
     monkeypatch: pytest.MonkeyPatch, model: RobotModel, version: str, words: str
 ) -> None:
-    from hardware.flexiv.arm import FlexivArm, FlexivArmConfig
+    from hardware.flexiv.arm import FlexivArm
+    from hardware.flexiv.config import FlexivArmConfig
 
     fake_flexivrdk.install(monkeypatch, fk=model.fk, q0=HOME, clock=FakeClock(), version=version)
     with pytest.raises(ImportError, match=words):
@@ -221,7 +223,7 @@ def test_resampling_keeps_the_exact_end_and_refuses_bad_rates() -> None:
     np.testing.assert_allclose(samples.positions[:, 0], samples.times)
     with pytest.raises(ValueError, match="positive"):
         resample_trajectory(trajectory, 0.0)
-    from hardware.flexiv.arm import FlexivArmConfig
+    from hardware.flexiv.config import FlexivArmConfig
 
     for rate in (0.5, 250.0):
         with pytest.raises(pydantic.ValidationError, match="stream_rate"):
@@ -241,7 +243,8 @@ def test_importing_the_backends_loads_no_vendor_sdk() -> None:
 
 
 def test_constructing_a_backend_without_its_sdk_names_the_extra(monkeypatch: pytest.MonkeyPatch) -> None:
-    from hardware.flexiv.arm import FlexivArm, FlexivArmConfig
+    from hardware.flexiv.arm import FlexivArm
+    from hardware.flexiv.config import FlexivArmConfig
 
     for module in ("flexivrdk", "pyrealsense2", "pymodbus", "pymodbus.client"):
         monkeypatch.setitem(sys.modules, module, None)  # makes `import module` raise ImportError
