@@ -15,16 +15,20 @@ from __future__ import annotations
 
 import argparse
 import json
+import logging
 from dataclasses import dataclass
 from pathlib import Path
 
 from adqn.agents import HeuristicAgent
+from adqn.cli.main import configure_logging
 from adqn.eval.cases import CASES_DIR, INDEX_FILE, CaseEntry, CaseIndex, check_test_scene
 from adqn.perception.grid import HeightmapSpec
 from adqn.sim.arrangements import SceneKind, make_scene
 from adqn.sim.env import SimEnv
 from adqn.sim.scene import Scene
 from hardware.config import CellConfig
+
+logger = logging.getLogger(__name__)
 
 SEED_BASE = 20_000
 MAX_ATTEMPTS = 200
@@ -113,7 +117,9 @@ def build_all(out: Path = CASES_DIR, *, verbose: bool = True) -> CaseIndex:
             built.append(case.entry)
             if verbose:
                 entry = case.entry
-                print(f"{entry.name}: {objects} objects, seed {entry.seed} (attempt {entry.attempts})")
+                logger.info(
+                    "%s: %d objects, seed %d (attempt %d)", entry.name, objects, entry.seed, entry.attempts
+                )
     finally:
         env.close()
     case_index = CaseIndex(
@@ -130,6 +136,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0] if __doc__ else None)
     parser.add_argument("--out", type=Path, default=CASES_DIR, help="folder for the scene files and index")
     args = parser.parse_args(argv)
+    configure_logging("info")
     args.out.mkdir(parents=True, exist_ok=True)
     index = build_all(args.out)
     print(f"wrote {len(index.cases)} cases, {index.total_objects} objects, to {args.out}")
