@@ -1,21 +1,24 @@
 """Build a Cell from a type string ("sim" | "real"), and check a real cell before it runs (``doctor``).
 
-Every cell's arm is wrapped in :class:`~hardware.safety.SafeArm`, so the same limits hold for the
-simulated and the physical cell. Vendor SDKs are imported only when a real cell is built.
+Every cell's arm is wrapped in :class:`~hardware.safety.SafeArm` by one call, :func:`safe_cell`, so the
+same limits hold for the simulated and the physical cell. Vendor SDKs are imported only when a real cell
+is built.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import importlib
 import math
 import os
 from dataclasses import dataclass
 from datetime import datetime, timezone
 from pathlib import Path
-from typing import Literal
+from typing import Literal, TypeVar
 
 import numpy as np
 
+from hardware.calibration_file import CalibrationRecord, read_calibration
 from hardware.cell import Cell
 from hardware.config import CellConfig
 from hardware.errors import HardwareError, KinematicsMismatchError
@@ -24,10 +27,12 @@ from hardware.kinematics import DEFAULT_URDF, RobotModel
 from hardware.motion import MotionPlanner
 from hardware.real_config import RealCellConfig
 from hardware.realsense.camera import RealSenseConfig
-from hardware.safety import CalibrationRecord, SafeArm, SafetyConfig, read_calibration
+from hardware.safety import SafeArm, SafetyConfig
 from hardware.types import CameraIntrinsics
 
 CELL_TYPES = ("sim", "real")
+
+AnyCell = TypeVar("AnyCell", bound=Cell)
 
 
 def build_cell(
@@ -56,10 +61,7 @@ def build_cell(
     if kind == "sim":
         from hardware.pybullet.cell import build_sim_cell
 
-        cell = build_sim_cell(config, seed=seed)
-        safety = config.real.safety if isinstance(config, RealCellConfig) else SafetyConfig()
-        cell.arm = SafeArm(cell.arm, safety, model=cell.model, table_height=config.table_height)
-        return cell
+        return safe_cell(build_sim_cell(config, seed=seed))
     if kind == "real":
         if not isinstance(config, RealCellConfig):
             raise ValueError(
@@ -83,15 +85,6 @@ def build_real_cell(
     clock = clock or WallClock()
     model = RobotModel(DEFAULT_URDF, tcp_offset=config.tcp_offset)
     flexiv = FlexivArm(real.robot, clock=clock, fk=model.fk)
-    required = real.require_calibration if require_calibration is None else require_calibration
-    arm = SafeArm(
-        flexiv,
-        real.safety,
-        model=model,
-        table_height=config.table_height,
-        calibration_file=real.calibration_file,
-        require_calibration=required,
-    )
     gripper: Gripper
     if isinstance(real.gripper, FlexivGripperConfig):
         gripper = FlexivGripper(flexiv, real.gripper, clock=clock)
@@ -106,15 +99,46 @@ def build_real_cell(
             T_mount_cam = calibration.T
         pose = fixed_mount(T_mount_cam) if mount.mount == "fixed" else flange_mount(flexiv, T_mount_cam)
         cameras[cam.name] = RealSenseCamera(cam, T_base_cam=pose, clock=clock)
-    return Cell(
+    cell = Cell(
         config=config,
-        arm=arm,
+        arm=flexiv,
         gripper=gripper,
         clock=clock,
         model=model,
         planner=MotionPlanner(model, config.motion),
         cameras=cameras,
     )
+    required = real.require_calibration if require_calibration is None else require_calibration
+    return safe_cell(cell, calibration_file=real.calibration_file, require_calibration=required)
+
+
+def safe_cell(
+    cell: AnyCell,
+    limits: SafetyConfig | None = None,
+    *,
+    calibration_file: Path | None = None,
+    require_calibration: bool = False,
+) -> AnyCell:
+    """A copy of ``cell`` (of the same type) whose arm is behind the safety layer; devices are shared.
+
+    Args:
+        cell: any cell, simulated or real, not yet behind the safety layer.
+        limits: the limits to hold the arm to; default: the config's ``real.safety`` section where it has
+            one, else :class:`~hardware.safety.SafetyConfig` defaults.
+        calibration_file: the hand-eye calibration the cell's perception depends on.
+        require_calibration: refuse to move unless ``calibration_file`` holds a valid transform.
+    """
+    if limits is None:
+        limits = cell.config.real.safety if isinstance(cell.config, RealCellConfig) else SafetyConfig()
+    arm = SafeArm(
+        cell.arm,
+        limits,
+        model=cell.model,
+        table_height=cell.config.table_height,
+        calibration_file=calibration_file,
+        require_calibration=require_calibration,
+    )
+    return dataclasses.replace(cell, arm=arm)
 
 
 def _try_read_calibration(path: Path | None) -> CalibrationRecord | None:

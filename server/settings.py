@@ -12,7 +12,7 @@ from pathlib import Path
 from pydantic import Field, SecretStr, field_validator, model_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
-from hardware.safety import read_calibration
+from hardware.calibration_file import read_calibration
 from hardware.transforms import Matrix4
 
 

@@ -263,21 +263,9 @@ def _sim_env(args: argparse.Namespace, spec: Any) -> Any:
 
 def _behind_safety(sim: Any) -> Any:
     """The simulated cell with its arm behind the same safety layer a real cell's has."""
-    from hardware.cell import Cell
-    from hardware.safety import SafeArm, SafetyConfig
+    from hardware.factory import safe_cell
 
-    real = getattr(sim.config, "real", None)
-    safety = real.safety if real is not None else SafetyConfig()
-    arm = SafeArm(sim.arm, safety, model=sim.model, table_height=sim.config.table_height)
-    return Cell(
-        config=sim.config,
-        arm=arm,
-        gripper=sim.gripper,
-        clock=sim.clock,
-        model=sim.model,
-        planner=sim.planner,
-        cameras=sim.cameras,
-    )
+    return safe_cell(sim)
 
 
 def _real_cell(args: argparse.Namespace) -> Any:

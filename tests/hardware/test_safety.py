@@ -16,7 +16,7 @@ from hardware.config import CellConfig
 from hardware.errors import SafetyViolation
 from hardware.kinematics import RobotModel
 from hardware.motion import MotionPlanner
-from hardware.safety import SafeArm, SafetyBox, SafetyConfig, read_calibration
+from hardware.safety import SafeArm, SafetyBox, SafetyConfig
 from hardware.transforms import make_transform, top_down_rotation
 from hardware.types import JointTrajectory
 from tests.hardware.test_contract import ARM_BACKENDS, HOME, Rig, flexiv_arm, sim_arm
@@ -195,30 +195,34 @@ def test_a_path_between_sparse_samples_is_checked_too(model: RobotModel) -> None
         cell.close()
 
 
+def test_safe_cell_puts_the_arm_of_a_copy_of_the_cell_behind_the_limits(tmp_path: Path) -> None:
+    from hardware.factory import safe_cell
+    from hardware.pybullet.cell import SimCell, build_sim_cell
+
+    sim = build_sim_cell(CellConfig())
+    try:
+        cell = safe_cell(sim, SafetyConfig(velocity_scale=0.5), calibration_file=tmp_path / "absent.yaml")
+        assert isinstance(cell, SimCell) and cell.world is sim.world and cell.gripper is sim.gripper
+        assert (
+            isinstance(cell.arm, SafeArm) and cell.arm.inner is sim.arm and not isinstance(sim.arm, SafeArm)
+        )
+        assert cell.arm.config.velocity_scale == 0.5 and cell.arm.model is sim.model
+        assert cell.arm.table_height == sim.config.table_height and not cell.arm.require_calibration
+        default = safe_cell(sim)
+        assert isinstance(default.arm, SafeArm) and default.arm.config == SafetyConfig()
+        strict = safe_cell(sim, calibration_file=tmp_path / "absent.yaml", require_calibration=True)
+        with pytest.raises(SafetyViolation, match="valid calibration"):
+            strict.arm.execute(strict.planner.move_joints(HOME, HOME + 0.05))
+    finally:
+        sim.close()
+
+
 def test_stop_and_state_reads_pass_through_unchecked(rig: Rig, model: RobotModel) -> None:
     arm = SafeArm(rig.device, SafetyConfig(), model=model, require_calibration=True)
     assert arm.is_connected and arm.dof == 7
     np.testing.assert_allclose(arm.flange_pose(), rig.device.flange_pose())
     arm.stop()  # never refused, even without a calibration
     assert rig.motion_commands() == 0
-
-
-def test_read_calibration_reports_the_transform_mode_and_date(tmp_path: Path) -> None:
-    path = write(
-        tmp_path / "c.yaml", {"mode": "eye_in_hand", "date": "2025-01-02T03:04:05", "T": GOOD_T.tolist()}
-    )
-    record = read_calibration(path)
-    np.testing.assert_allclose(record.T, GOOD_T)
-    assert record.mode == "eye_in_hand"
-    assert record.date is not None and record.date.year == 2025 and record.date.tzinfo is not None
-    write(tmp_path / "nan.json", {"T": [[float("nan")] * 4] * 4})
-    with pytest.raises(ValueError, match="NaN"):
-        read_calibration(tmp_path / "nan.json")
-    write(tmp_path / "text.json", {"T": "identity"})
-    with pytest.raises(ValueError):
-        read_calibration(tmp_path / "text.json")
-    with pytest.raises(FileNotFoundError, match="adqn calibrate"):
-        read_calibration(tmp_path / "absent.yaml")
 
 
 def test_safety_config_refuses_impossible_limits() -> None:
