@@ -21,7 +21,8 @@ from pathlib import Path
 from serve_latency import prepare_model, sim_frames
 
 from adqn.client import measure_load
-from server.app import BackgroundServer, create_app
+from server.app import create_app
+from server.runner import BackgroundServer
 from server.settings import ServerSettings
 
 

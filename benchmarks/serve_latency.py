@@ -33,7 +33,8 @@ from adqn.perception.grid import HeightmapSpec
 from hardware.config import CellConfig
 from hardware.pybullet.cell import build_sim_cell
 from hardware.types import RGBDFrame
-from server.app import BackgroundServer, create_app
+from server.app import create_app
+from server.runner import BackgroundServer
 from server.settings import ServerSettings
 
 

@@ -1,22 +1,21 @@
-"""Dependencies of the routes, as ``Annotated`` aliases so tests can swap them with dependency_overrides."""
+"""Dependencies of the routes, as ``Annotated`` aliases so tests can swap them with dependency_overrides.
+
+Routes name what they need (``PredictorDep``, ``HandEyeDep``, ``SettingsDep``...), never ``app.state``:
+overriding :func:`get_predictor`, say, serves another predictor without touching a route.
+"""
 
 from __future__ import annotations
 
-import hmac
 from dataclasses import dataclass
 from typing import Annotated
 
 import anyio
-from fastapi import Depends, HTTPException, Request, Security
-from fastapi.security import APIKeyHeader
+from fastapi import Depends, Request
 
-from adqn.inference.model_card import ModelCard
 from adqn.inference.predictor import Predictor
 from hardware.transforms import Matrix4
 from server.metrics import ServerMetrics
 from server.settings import ServerSettings
-
-API_KEY_HEADER = "X-API-Key"
 
 
 @dataclass
@@ -25,13 +24,11 @@ class ServingState:
 
     Attributes:
         predictor: the one ONNX predictor; safe to call from several threads at once.
-        card: its model card.
         T_flange_cam: the hand-eye calibration, or None when the server has none.
         limiter: bounds the inference threads (``settings.workers``).
     """
 
     predictor: Predictor
-    card: ModelCard
     T_flange_cam: Matrix4 | None
     limiter: anyio.CapacityLimiter
 
@@ -65,36 +62,22 @@ def get_serving(request: Request) -> ServingState:
 
 
 def get_predictor(serving: Annotated[ServingState, Depends(get_serving)]) -> Predictor:
-    """The shared predictor."""
+    """The shared predictor (its ``card`` is the served model's card)."""
     return serving.predictor
+
+
+def get_hand_eye(serving: Annotated[ServingState, Depends(get_serving)]) -> Matrix4 | None:
+    """The hand-eye calibration ``T_flange_cam``, or None when the server has none."""
+    return serving.T_flange_cam
+
+
+def get_inference_limiter(serving: Annotated[ServingState, Depends(get_serving)]) -> anyio.CapacityLimiter:
+    """The limiter every CPU-bound job of a request (decoding, inference, drawing) runs under."""
+    return serving.limiter
 
 
 SettingsDep = Annotated[ServerSettings, Depends(get_settings)]
 MetricsDep = Annotated[ServerMetrics, Depends(get_metrics)]
-ServingDep = Annotated[ServingState, Depends(get_serving)]
 PredictorDep = Annotated[Predictor, Depends(get_predictor)]
-
-_api_key_scheme = APIKeyHeader(
-    name=API_KEY_HEADER, auto_error=False, description="required when the server has an API key configured"
-)
-
-
-def require_api_key(
-    settings: SettingsDep, api_key: Annotated[str | None, Security(_api_key_scheme)] = None
-) -> None:
-    """Refuse the request unless it carries the configured API key (no key configured: allow all).
-
-    Raises:
-        HTTPException: 401 when the key is missing or wrong.
-    """
-    expected = settings.api_key_value
-    if expected is None:
-        return
-    if api_key is None:
-        raise HTTPException(401, f"missing API key: send it in the {API_KEY_HEADER} header")
-    # Constant-time comparison so response timing reveals nothing about the key.
-    if not hmac.compare_digest(api_key.encode(), expected.encode()):
-        raise HTTPException(401, f"wrong API key in the {API_KEY_HEADER} header")
-
-
-ApiKeyDep = Depends(require_api_key)
+HandEyeDep = Annotated[Matrix4 | None, Depends(get_hand_eye)]
+InferenceLimiterDep = Annotated[anyio.CapacityLimiter, Depends(get_inference_limiter)]

@@ -77,8 +77,8 @@ def run(args: argparse.Namespace) -> int:
         value = settings.port if err.setting == "port" else settings.host
         raise UserError(f"{_name(err.setting, given)} {value}: {err}") from err
     try:
-        from server.app import run_server
         from server.preflight import check_model_card
+        from server.runner import run_server
 
         check_model_card(settings.model)
     except ModelFileError as err:

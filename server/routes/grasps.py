@@ -3,18 +3,21 @@
 from __future__ import annotations
 
 import time
+from dataclasses import dataclass
 from functools import partial
 from typing import Annotated, Any
 
 import anyio
-from fastapi import APIRouter, File, Form, UploadFile
+from fastapi import APIRouter, Depends, File, Form, UploadFile
 from fastapi.responses import Response
 from pydantic import Json
 
 from adqn.actions import Action, Primitive
-from adqn.inference.predictor import Prediction
+from adqn.inference.predictor import Prediction, Predictor
+from hardware.transforms import Matrix4
+from server.admission import ApiKeyDep
 from server.decode import InputError, UploadedPart, build_frames
-from server.deps import ApiKeyDep, MetricsDep, ServingDep, ServingState, SettingsDep
+from server.deps import HandEyeDep, InferenceLimiterDep, MetricsDep, PredictorDep, SettingsDep
 from server.schemas import (
     ActionOut,
     ErrorResponse,
@@ -57,20 +60,74 @@ DepthParts = Annotated[list[UploadFile], File(description=DEPTH_DOC)]
 MetaPart = Annotated[Json[GraspRequestMeta], Form(description=META_DOC)]
 
 
+@dataclass(frozen=True)
+class GraspInference:
+    """What answering a grasp request takes, gathered from the app's dependencies.
+
+    Attributes:
+        predictor: the served predictor (:data:`server.deps.PredictorDep`).
+        T_flange_cam: the hand-eye calibration for views that give only the flange pose, or None.
+        limiter: the worker threads every CPU-bound step runs on (:func:`server.admission.inference_limiter`).
+        max_top_k: the most actions one answer may hold.
+    """
+
+    predictor: Predictor
+    T_flange_cam: Matrix4 | None
+    limiter: anyio.CapacityLimiter
+    max_top_k: int
+
+    async def predict(
+        self, meta: GraspRequestMeta, colors: list[UploadFile], depths: list[UploadFile]
+    ) -> Prediction:
+        """Decode the request's views and rank actions on them, on the worker threads.
+
+        Raises:
+            InputError: if ``meta.top_k`` is over the server's limit or a part cannot be decoded.
+        """
+        if meta.top_k > self.max_top_k:
+            raise InputError(
+                f"top_k is {meta.top_k} but this server returns at most {self.max_top_k} actions"
+            )
+        color_parts = [await _read(f"color {i}", part) for i, part in enumerate(colors)]
+        depth_parts = [await _read(f"depth {i}", part) for i, part in enumerate(depths)]
+        job = partial(self._decode_and_predict, meta, color_parts, depth_parts)
+        # Decoding and inference are CPU-bound: run them on the bounded worker threads, not the event loop.
+        return await anyio.to_thread.run_sync(job, limiter=self.limiter)
+
+    def _decode_and_predict(
+        self, meta: GraspRequestMeta, colors: list[UploadedPart], depths: list[UploadedPart]
+    ) -> Prediction:
+        start = time.perf_counter()
+        frames = build_frames(meta, colors, depths, T_flange_cam=self.T_flange_cam)
+        decode_s = time.perf_counter() - start
+        prediction = self.predictor.predict(
+            frames, top_k=meta.top_k, primitives=tuple(meta.primitives), min_score=meta.min_score
+        )
+        prediction.timings["decode"] = decode_s
+        return prediction
+
+
+def get_grasp_inference(
+    predictor: PredictorDep, hand_eye: HandEyeDep, limiter: InferenceLimiterDep, settings: SettingsDep
+) -> GraspInference:
+    """The request's :class:`GraspInference`, from the predictor, calibration, limiter and settings."""
+    return GraspInference(
+        predictor=predictor, T_flange_cam=hand_eye, limiter=limiter, max_top_k=settings.max_top_k
+    )
+
+
+GraspInferenceDep = Annotated[GraspInference, Depends(get_grasp_inference)]
+
+
 @router.post("", response_model=GraspResponse, responses=ERROR_RESPONSES, summary="Rank grasps and shifts")
 async def post_grasps(
-    serving: ServingDep,
-    settings: SettingsDep,
-    metrics: MetricsDep,
-    color: ColorParts,
-    depth: DepthParts,
-    meta: MetaPart,
+    inference: GraspInferenceDep, metrics: MetricsDep, color: ColorParts, depth: DepthParts, meta: MetaPart
 ) -> GraspResponse:
     """Ranked shift and grasp actions with TCP poses in the base frame for one scene."""
     start = time.perf_counter()
-    prediction = await _predict(serving, settings.max_top_k, meta, color, depth)
+    prediction = await inference.predict(meta, color, depth)
     metrics.observe_stages(prediction.timings)
-    card = serving.card
+    card = inference.predictor.card
     spec = card.heightmap_spec
     timings = dict(prediction.timings, total=time.perf_counter() - start)
     return GraspResponse(
@@ -91,49 +148,15 @@ async def post_grasps(
     summary="Draw the heightmap, Q maps and top actions",
 )
 async def post_visualize(
-    serving: ServingDep,
-    settings: SettingsDep,
-    metrics: MetricsDep,
-    color: ColorParts,
-    depth: DepthParts,
-    meta: MetaPart,
+    inference: GraspInferenceDep, metrics: MetricsDep, color: ColorParts, depth: DepthParts, meta: MetaPart
 ) -> Response:
     """A PNG of the colour and depth heightmaps with the best Q map of each primitive and the top actions."""
-    prediction = await _predict(serving, settings.max_top_k, meta, color, depth)
+    prediction = await inference.predict(meta, color, depth)
     metrics.observe_stages(prediction.timings)
     png = await anyio.to_thread.run_sync(
-        lambda: encode_png(render_prediction(prediction)), limiter=serving.limiter
+        lambda: encode_png(render_prediction(prediction)), limiter=inference.limiter
     )
     return Response(content=png, media_type="image/png")
-
-
-async def _predict(
-    serving: ServingState,
-    max_top_k: int,
-    meta: GraspRequestMeta,
-    colors: list[UploadFile],
-    depths: list[UploadFile],
-) -> Prediction:
-    if meta.top_k > max_top_k:
-        raise InputError(f"top_k is {meta.top_k} but this server returns at most {max_top_k} actions")
-    color_parts = [await _read(f"color {i}", part) for i, part in enumerate(colors)]
-    depth_parts = [await _read(f"depth {i}", part) for i, part in enumerate(depths)]
-    job = partial(_decode_and_predict, serving, meta, color_parts, depth_parts)
-    # Decoding and inference are CPU-bound: run them on the bounded worker threads, not the event loop.
-    return await anyio.to_thread.run_sync(job, limiter=serving.limiter)
-
-
-def _decode_and_predict(
-    serving: ServingState, meta: GraspRequestMeta, colors: list[UploadedPart], depths: list[UploadedPart]
-) -> Prediction:
-    start = time.perf_counter()
-    frames = build_frames(meta, colors, depths, T_flange_cam=serving.T_flange_cam)
-    decode_s = time.perf_counter() - start
-    prediction = serving.predictor.predict(
-        frames, top_k=meta.top_k, primitives=tuple(meta.primitives), min_score=meta.min_score
-    )
-    prediction.timings["decode"] = decode_s
-    return prediction
 
 
 async def _read(name: str, upload: UploadFile) -> UploadedPart:

@@ -6,7 +6,8 @@ from fastapi import APIRouter, Request
 from fastapi.responses import JSONResponse, Response
 from prometheus_client import CONTENT_TYPE_LATEST
 
-from server.deps import ApiKeyDep, MetricsDep
+from server.admission import ApiKeyDep
+from server.deps import MetricsDep
 from server.schemas import ErrorResponse, StatusResponse
 
 router = APIRouter(tags=["operations"])

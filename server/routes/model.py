@@ -5,7 +5,8 @@ from __future__ import annotations
 from fastapi import APIRouter
 
 from adqn.inference.model_card import ModelCard
-from server.deps import ApiKeyDep, ServingDep
+from server.admission import ApiKeyDep
+from server.deps import PredictorDep
 from server.schemas import ErrorResponse
 
 router = APIRouter(prefix="/v1/model", tags=["model"], dependencies=[ApiKeyDep])
@@ -20,6 +21,6 @@ router = APIRouter(prefix="/v1/model", tags=["model"], dependencies=[ApiKeyDep])
     },
     summary="Model card",
 )
-async def get_model(serving: ServingDep) -> ModelCard:
+async def get_model(predictor: PredictorDep) -> ModelCard:
     """The card of the served model: architecture, heightmap spec, tensors, sha256, training run."""
-    return serving.card
+    return predictor.card

@@ -13,7 +13,8 @@ from adqn.inference.export import export_checkpoint
 from adqn.pickloop import LoopConfig, Outcome, PickLoop, ServerDecider, StopReason
 from adqn.pickloop.record import SimJudge
 from adqn.pickloop.report import build_report, write_report
-from server.app import BackgroundServer, create_app
+from server.app import create_app
+from server.runner import BackgroundServer
 from server.settings import ServerSettings
 from tests.inference import TINY_SPEC, write_checkpoint
 from tests.pickloop import centre_scene, sim_env

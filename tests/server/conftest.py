@@ -15,7 +15,8 @@ from adqn.client import encode_frames
 from adqn.inference.predictor import Predictor
 from hardware.transforms import make_transform
 from hardware.types import RGBDFrame
-from server.app import BackgroundServer, create_app
+from server.app import create_app
+from server.runner import BackgroundServer
 from server.settings import ServerSettings
 from tests.inference import box_scene, tiny_model
 

@@ -13,7 +13,7 @@ import pytest
 
 from hardware.transforms import make_transform
 from hardware.types import RGBDFrame
-from server.app import BackgroundServer
+from server.runner import BackgroundServer
 from tests.server.conftest import API_KEY, MAX_REQUEST_BYTES, grasp_request, single_view_meta
 
 

@@ -8,7 +8,7 @@ from urllib.parse import urljoin, urlsplit
 import httpx
 import pytest
 
-from server.app import BackgroundServer
+from server.runner import BackgroundServer
 
 # Every URL a page loads: src= and href= attributes, and the spec url given to Swagger UI / ReDoc.
 URL = re.compile(r"""(?:src|href|spec-url)\s*=\s*["']([^"']+)["']|\burl\s*:\s*["']([^"']+)["']""")

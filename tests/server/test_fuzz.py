@@ -16,7 +16,7 @@ from hypothesis import strategies as st
 from adqn.client import encode_frames
 from hardware.transforms import make_transform
 from hardware.types import RGBDFrame
-from server.app import BackgroundServer
+from server.runner import BackgroundServer
 from server.schemas import ErrorResponse, GraspResponse
 from tests.inference import box_scene
 

@@ -12,7 +12,7 @@ from adqn.client import GraspClient
 from adqn.inference.predictor import Predictor
 from hardware.transforms import invert
 from hardware.types import RGBDFrame
-from server.app import BackgroundServer
+from server.runner import BackgroundServer
 from tests.inference import box_scene
 from tests.server.conftest import T_FLANGE_CAM, depth_png, grasp_request, single_view_meta
 

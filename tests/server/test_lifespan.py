@@ -10,7 +10,8 @@ from pathlib import Path
 import httpx
 import pytest
 
-from server.app import BackgroundServer, create_app
+from server.app import create_app
+from server.runner import BackgroundServer
 from server.settings import ServerSettings
 
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from adqn.client import measure_load
 from hardware.types import RGBDFrame
-from server.app import BackgroundServer
+from server.runner import BackgroundServer
 
 
 def test_eight_clients_get_no_errors_but_503(server: BackgroundServer, scene: list[RGBDFrame]) -> None:

@@ -11,7 +11,8 @@ import pytest
 
 from adqn.client import GraspClient, ServerUnavailableError
 from hardware.types import RGBDFrame
-from server.app import BackgroundServer, create_app
+from server.app import create_app
+from server.runner import BackgroundServer
 from server.settings import ServerSettings
 from tests.inference import tiny_model
 from tests.server.conftest import grasp_request, serve

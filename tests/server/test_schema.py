@@ -19,7 +19,7 @@ from schemathesis.specs.openapi.checks import (
     status_code_conformance,
 )
 
-from server.app import BackgroundServer
+from server.runner import BackgroundServer
 
 CHECKS = [
     not_a_server_error,

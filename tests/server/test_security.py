@@ -12,7 +12,7 @@ from pydantic import ValidationError
 
 from adqn.client import GraspClient, GraspRequestError
 from hardware.types import RGBDFrame
-from server.app import BackgroundServer
+from server.runner import BackgroundServer
 from server.settings import ServerSettings, is_loopback
 from tests.server.conftest import API_KEY, grasp_request
 

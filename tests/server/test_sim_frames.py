@@ -14,7 +14,7 @@ from adqn.sim.objects import ObjectSpec
 from adqn.sim.scene import Scene, SceneObject
 from hardware.config import CellConfig
 from hardware.types import RGBDFrame
-from server.app import BackgroundServer
+from server.runner import BackgroundServer
 from tests.inference import TINY_SPEC
 from tests.server.conftest import serve
 

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-from server.app import BackgroundServer, create_app
+from server.app import create_app
 from server.preflight import (
     ModelFileError,
     PortUnavailableError,
@@ -20,6 +20,7 @@ from server.preflight import (
     check_model_card,
     check_model_file,
 )
+from server.runner import BackgroundServer
 from server.settings import ServerSettings
 from tests.inference import tiny_model
 
@@ -129,7 +130,7 @@ def test_startup_logs_model_card_backend_workspace_address_then_ready(
 def test_the_server_package_does_not_import_the_cli() -> None:
     # The CLI builds on the server, never the reverse: importing the app must not pull in adqn.cli.
     code = (
-        "import sys, server.app, server.preflight, server.docs; "
+        "import sys, server.app, server.runner, server.preflight, server.docs; "
         "print(sorted(m for m in sys.modules if m.startswith('adqn.cli')))"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
