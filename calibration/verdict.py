@@ -13,20 +13,10 @@ import math
 from dataclasses import asdict, dataclass
 from typing import Any
 
-from pydantic import Field
-
 from calibration.result import HandEyeResult
+from calibration.thresholds import Thresholds
 from calibration.uncertainty import deviation
-from hardware.config import StrictModel
 from hardware.transforms import Matrix4
-
-
-class Thresholds(StrictModel):
-    """What a calibration must reach to PASS."""
-
-    max_rms_px: float = Field(default=1.0, gt=0.0, description="reprojection RMS, px")
-    max_translation_mm: float = Field(default=2.0, gt=0.0, description="mount translation error, mm")
-    max_rotation_deg: float = Field(default=0.5, gt=0.0, description="mount rotation error, deg")
 
 
 @dataclass(frozen=True)

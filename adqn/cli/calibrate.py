@@ -73,34 +73,34 @@ def register(subparsers: Any) -> None:
 
 
 def _threshold_options(parser: argparse.ArgumentParser) -> None:
-    from calibration.verdict import Thresholds
+    from calibration.thresholds import Thresholds
 
-    fields = Thresholds.model_fields
+    defaults = Thresholds()
     verdict = parser.add_argument_group("verdict thresholds (PASS needs every one)")
     verdict.add_argument(
         "--max-rms-px",
         type=float,
-        default=fields["max_rms_px"].default,
+        default=defaults.max_rms_px,
         help="reprojection RMS over the used views, px (default: %(default)s)",
     )
     verdict.add_argument(
         "--max-translation-mm",
         type=float,
-        default=fields["max_translation_mm"].default,
+        default=defaults.max_translation_mm,
         help="translation error vs the true mount (sim) or 95 %% bootstrap radius (real), mm "
         "(default: %(default)s)",
     )
     verdict.add_argument(
         "--max-rotation-deg",
         type=float,
-        default=fields["max_rotation_deg"].default,
+        default=defaults.max_rotation_deg,
         help="rotation error vs the true mount (sim) or 95 %% bootstrap radius (real), deg "
         "(default: %(default)s)",
     )
 
 
 def _thresholds(args: argparse.Namespace) -> Any:
-    from calibration.verdict import Thresholds
+    from calibration.thresholds import Thresholds
 
     for name in ("max_rms_px", "max_translation_mm", "max_rotation_deg"):
         value = getattr(args, name)
