@@ -1,14 +1,16 @@
 """Motion primitives on any :class:`~hardware.cell.Cell`: grasp, place in the bin, shift, go home.
 
-Training, evaluation and the pick loop all run these same functions. Each plans every segment it can
-before anything moves, so an unreachable target raises :class:`UnreachablePoseError` with the cell
-untouched. Phase durations are trajectory durations and the gripper's reported move times.
+Training, evaluation and the pick loop all run these same functions. A grasp or a shift is planned
+first (:func:`plan_grasp`, :func:`plan_shift`: every segment it can, before anything moves, so an
+unreachable target raises :class:`UnreachablePoseError` with the cell untouched), then its steps run one
+by one (:func:`run_step`). Phase durations are trajectory durations and the gripper's reported move times.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from enum import Enum
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -30,6 +32,102 @@ class Phase:
 
     name: str
     duration: float
+
+
+class GripperCommand(str, Enum):
+    """What a gripper step asks of the jaws."""
+
+    MOVE = "move"  # to a width
+    GRASP = "grasp"  # close until they stall on an object or are shut
+    OPEN = "open"  # fully open
+
+
+@dataclass(frozen=True)
+class GripperStep:
+    """One planned gripper move (``width``: the target of :attr:`GripperCommand.MOVE`, m)."""
+
+    name: str
+    command: GripperCommand
+    width: float = 0.0
+
+
+@dataclass(frozen=True)
+class ArmStep:
+    """One planned arm motion.
+
+    A straight-line segment keeps its goal pose (``line_goal``) so that it can be re-planned from the
+    measured joints when contact has moved the arm off the planned start; a joint move has none.
+    """
+
+    name: str
+    trajectory: JointTrajectory
+    line_goal: Matrix4 | None = None
+
+
+Step = GripperStep | ArmStep
+
+
+@dataclass(frozen=True)
+class PrimitivePlan:
+    """A primitive planned before anything moves: its steps in order and the wrist yaw they use."""
+
+    steps: tuple[Step, ...]
+    yaw: float
+
+    @property
+    def joint_waypoints(self) -> tuple[NDArray[np.float64], ...]:
+        """Joint angles at the start of the first arm motion and at the end of each one, rad."""
+        motions = [step.trajectory for step in self.steps if isinstance(step, ArmStep)]
+        if not motions:
+            return ()
+        return (motions[0].start, *(trajectory.end for trajectory in motions))
+
+
+@dataclass(frozen=True)
+class TopDownIK:
+    """IK of a top-down TCP at one position for a yaw and its opposite (the jaws are symmetric).
+
+    Attributes:
+        position: the TCP position, base frame, m.
+        yaw: the yaw asked for, rad.
+        q_seed: the joints both solves started from.
+        candidates: per wrapped yaw (the given one first), its joint angles or why it is unreachable.
+    """
+
+    position: NDArray[np.float64]
+    yaw: float
+    q_seed: NDArray[np.float64]
+    candidates: tuple[tuple[float, NDArray[np.float64] | str], ...]
+
+    def nearest(self) -> tuple[float, NDArray[np.float64]]:
+        """The reachable yaw whose joints lie nearest the seed, and those joints.
+
+        Raises:
+            UnreachablePoseError: if neither orientation is reachable.
+        """
+        solutions = [(yaw, q) for yaw, q in self.candidates if not isinstance(q, str)]
+        if not solutions:
+            errors = [q for _, q in self.candidates if isinstance(q, str)]
+            raise UnreachablePoseError(
+                f"top-down TCP at {np.round(self.position, 4).tolist()} is unreachable at yaw "
+                f"{math.degrees(self.yaw):.1f} deg and its opposite: {errors[0]}"
+            )
+        return min(solutions, key=lambda s: float(np.abs(s[1] - self.q_seed).max()))
+
+
+def solve_top_down(
+    cell: Cell, position: NDArray[np.float64], yaw: float, q_seed: NDArray[np.float64]
+) -> TopDownIK:
+    """Solve the IK of a top-down TCP at ``position`` for ``yaw`` and ``yaw + pi``, both from ``q_seed``."""
+    candidates: list[tuple[float, NDArray[np.float64] | str]] = []
+    for candidate in (yaw, yaw + math.pi):
+        wrapped = math.atan2(math.sin(candidate), math.cos(candidate))
+        T: Matrix4 = make_transform(top_down_rotation(wrapped), position)
+        try:
+            candidates.append((wrapped, cell.model.ik(T, q_seed)))
+        except UnreachablePoseError as err:
+            candidates.append((wrapped, str(err)))
+    return TopDownIK(position=position, yaw=yaw, q_seed=q_seed, candidates=tuple(candidates))
 
 
 @dataclass(frozen=True)
@@ -75,6 +173,55 @@ class MoveResult(PrimitiveResult):
     """A plain joint move (home, observation posture)."""
 
 
+def plan_grasp(
+    cell: Cell,
+    *,
+    position: ArrayLike,
+    yaw: float,
+    width: float,
+    q_start: ArrayLike | None = None,
+    above: TopDownIK | None = None,
+) -> PrimitivePlan:
+    """Plan a grasp: open, approach from above, descend, close, lift. Nothing moves.
+
+    Args:
+        cell: the cell to plan for.
+        position: TCP target (between the fingertips) in the base frame, m.
+        yaw: direction of the jaws' closing axis, rad (yaw and yaw + pi are the same grasp; the one
+            nearer the current wrist angle is used).
+        width: opening before closing, m.
+        q_start: joint angles the plan starts from (default: the arm's measured posture).
+        above: the pre-grasp pose's IK already solved from ``q_start`` (it is not solved again).
+
+    Raises:
+        UnreachablePoseError: if the pre-grasp, grasp or lift pose cannot be reached.
+        SafetyViolation: if the TCP target is below the table top.
+        ValueError: if width is outside the gripper's stroke or an input is not finite.
+    """
+    config = cell.config
+    target = _target(cell, position)
+    if not (math.isfinite(width) and 0.0 <= width <= cell.gripper.max_width):
+        raise ValueError(f"grasp width must be in [0, {cell.gripper.max_width}] m, got {width}")
+    q0 = _start(cell, q_start)
+    if above is None:
+        above = solve_top_down(cell, target + _up(config.approach_height), yaw, q0)
+    yaw_used, q_pre = above.nearest()
+    rotation = top_down_rotation(yaw_used)
+    approach = cell.planner.move_joints(q0, q_pre)
+    grasp_pose = make_transform(rotation, target)
+    descend = cell.planner.move_linear(q_pre, grasp_pose)
+    lift_pose = make_transform(rotation, target + _up(config.lift_height))
+    lift = cell.planner.move_linear(descend.end, lift_pose)
+    steps: tuple[Step, ...] = (
+        GripperStep("open", GripperCommand.MOVE, width),
+        ArmStep("approach", approach),
+        ArmStep("descend", descend, grasp_pose),
+        GripperStep("close", GripperCommand.GRASP),
+        ArmStep("lift", lift, lift_pose),
+    )
+    return PrimitivePlan(steps=steps, yaw=yaw_used)
+
+
 def execute_grasp(
     cell: Cell,
     *,
@@ -85,37 +232,13 @@ def execute_grasp(
 ) -> GraspResult:
     """Open, approach from above, descend, close, lift; report whether the jaws hold something.
 
-    Args:
-        cell: the cell to act on.
-        position: TCP target (between the fingertips) in the base frame, m.
-        yaw: direction of the jaws' closing axis, rad (yaw and yaw + pi are the same grasp; the one
-            nearer the current wrist angle is used).
-        width: opening before closing, m.
-        q_start: joint angles the plan starts from (default: the arm's measured posture).
-
-    Raises:
-        UnreachablePoseError: if the pre-grasp, grasp or lift pose cannot be reached (nothing moved).
-        SafetyViolation: if the TCP target is below the table top.
-        ValueError: if width is outside the gripper's stroke or an input is not finite.
+    The arguments and errors are those of :func:`plan_grasp`; nothing moves unless the whole grasp plans.
     """
-    config = cell.config
-    target = _target(cell, position)
-    if not (math.isfinite(width) and 0.0 <= width <= cell.gripper.max_width):
-        raise ValueError(f"grasp width must be in [0, {cell.gripper.max_width}] m, got {width}")
-    q0 = _start(cell, q_start)
-    yaw_used, q_pre = _top_down_ik(cell, target + _up(config.approach_height), yaw, q0)
-    rotation = top_down_rotation(yaw_used)
-    approach = cell.planner.move_joints(q0, q_pre)
-    descend = cell.planner.move_linear(q_pre, make_transform(rotation, target))
-    lift = cell.planner.move_linear(descend.end, make_transform(rotation, target + _up(config.lift_height)))
-
-    phases = [Phase("open", cell.gripper.move(width))]
-    phases += [_run(cell, "approach", approach), _run_linear(cell, "descend", descend, rotation, target)]
-    phases.append(Phase("close", cell.gripper.grasp()))
-    phases.append(_run_linear(cell, "lift", lift, rotation, target + _up(config.lift_height)))
+    plan = plan_grasp(cell, position=position, yaw=yaw, width=width, q_start=q_start)
+    phases = tuple(run_step(cell, step) for step in plan.steps)
     state = cell.gripper.state()
     return GraspResult(
-        phases=tuple(phases),
+        phases=phases,
         end_joints=cell.arm.joint_positions(),
         holding=state.object_detected,
         width=state.width,
@@ -136,31 +259,33 @@ def place_in_bin(cell: Cell, *, q_start: ArrayLike | None = None) -> PlaceResult
     T_now = cell.model.fk_tcp(q0)
     yaw_now = math.atan2(T_now[1, 0], T_now[0, 0])
     swing = math.atan2(by, bx) - math.atan2(T_now[1, 3], T_now[0, 3])
-    _, q_drop = _top_down_ik(cell, drop, yaw_now + swing, q0)
+    _, q_drop = solve_top_down(cell, drop, yaw_now + swing, q0).nearest()
     carry = cell.planner.move_joints(q0, q_drop)
     phases = (_run(cell, "carry", carry), Phase("release", cell.gripper.open()))
     return PlaceResult(phases=phases, end_joints=cell.arm.joint_positions())
 
 
-def execute_shift(
+def plan_shift(
     cell: Cell,
     *,
     position: ArrayLike,
     yaw: float,
     push_length: float | None = None,
     q_start: ArrayLike | None = None,
-) -> ShiftResult:
-    """Close the jaws, descend beside the start point, push straight along ``yaw``, retract upward.
+    above: TopDownIK | None = None,
+) -> PrimitivePlan:
+    """Plan a shift: close the jaws, descend beside the start point, push along ``yaw``, retract upward.
 
     Args:
-        cell: the cell to act on.
+        cell: the cell to plan for.
         position: where the closed fingertips touch down, base frame, m.
         yaw: push direction in the table plane, rad.
         push_length: push distance, m (default: the configured push length).
         q_start: joint angles the plan starts from (default: the arm's measured posture).
+        above: the IK of the pose above ``position`` already solved from ``q_start`` (not solved again).
 
     Raises:
-        UnreachablePoseError: if any pose along the push cannot be reached (nothing moved).
+        UnreachablePoseError: if any pose along the push cannot be reached.
         SafetyViolation: if the touch-down point is below the table top.
         ValueError: if ``push_length`` is not positive or an input is not finite.
     """
@@ -173,21 +298,62 @@ def execute_shift(
     up = _up(config.approach_height)
     q0 = _start(cell, q_start)
     # The closed jaws push the same either way round; keep the wrist near where it is.
-    yaw_used, q_above = _top_down_ik(cell, start + up, yaw, q0)
+    if above is None:
+        above = solve_top_down(cell, start + up, yaw, q0)
+    yaw_used, q_above = above.nearest()
     rotation = top_down_rotation(yaw_used)
-    approach = cell.planner.move_joints(q0, q_above)
-    descend = cell.planner.move_linear(q_above, make_transform(rotation, start))
-    push = cell.planner.move_linear(descend.end, make_transform(rotation, end))
-    retract = cell.planner.move_linear(push.end, make_transform(rotation, end + up))
+    steps: list[Step] = [
+        GripperStep("close", GripperCommand.GRASP),
+        ArmStep("approach", cell.planner.move_joints(q0, q_above)),
+    ]
+    q = q_above
+    for name, goal in (("descend", start), ("push", end), ("retract", end + up)):
+        pose = make_transform(rotation, goal)
+        trajectory = cell.planner.move_linear(q, pose)
+        steps.append(ArmStep(name, trajectory, pose))
+        q = trajectory.end
+    return PrimitivePlan(steps=tuple(steps), yaw=yaw_used)
 
-    phases = [Phase("close", cell.gripper.grasp()), _run(cell, "approach", approach)]
-    for name, trajectory, goal in (
-        ("descend", descend, start),
-        ("push", push, end),
-        ("retract", retract, end + up),
-    ):
-        phases.append(_run_linear(cell, name, trajectory, rotation, goal))
-    return ShiftResult(phases=tuple(phases), end_joints=cell.arm.joint_positions())
+
+def execute_shift(
+    cell: Cell,
+    *,
+    position: ArrayLike,
+    yaw: float,
+    push_length: float | None = None,
+    q_start: ArrayLike | None = None,
+) -> ShiftResult:
+    """Close the jaws, descend beside the start point, push straight along ``yaw``, retract upward.
+
+    The arguments and errors are those of :func:`plan_shift`; nothing moves unless the whole shift plans.
+    """
+    plan = plan_shift(cell, position=position, yaw=yaw, push_length=push_length, q_start=q_start)
+    phases = tuple(run_step(cell, step) for step in plan.steps)
+    return ShiftResult(phases=phases, end_joints=cell.arm.joint_positions())
+
+
+def run_step(cell: Cell, step: Step) -> Phase:
+    """Run one planned step on the cell and time it.
+
+    A straight-line segment is re-planned from the measured joints if contact (an object under the
+    fingers, a stalled grasp) has moved the arm off its planned start.
+
+    Raises:
+        UnreachablePoseError: if such a re-plan cannot reach the goal.
+        SafetyViolation, JointLimitError: if the arm's safety layer refuses the motion.
+    """
+    if isinstance(step, GripperStep):
+        if step.command is GripperCommand.MOVE:
+            return Phase(step.name, cell.gripper.move(step.width))
+        if step.command is GripperCommand.GRASP:
+            return Phase(step.name, cell.gripper.grasp())
+        return Phase(step.name, cell.gripper.open())
+    trajectory = step.trajectory
+    if step.line_goal is not None:
+        q_now = cell.arm.joint_positions()
+        if float(np.max(np.abs(q_now - trajectory.start))) > REPLAN_TOLERANCE:
+            trajectory = cell.planner.move_linear(q_now, step.line_goal)
+    return _run(cell, step.name, trajectory)
 
 
 def move_home(cell: Cell, *, q_start: ArrayLike | None = None) -> MoveResult:
@@ -208,17 +374,6 @@ def _move_to(cell: Cell, name: str, q_goal: NDArray[np.float64], q_start: ArrayL
 def _run(cell: Cell, name: str, trajectory: JointTrajectory) -> Phase:
     cell.arm.execute(trajectory)
     return Phase(name, trajectory.duration)
-
-
-def _run_linear(
-    cell: Cell, name: str, planned: JointTrajectory, rotation: NDArray[np.float64], goal: NDArray[np.float64]
-) -> Phase:
-    """Run a straight-line segment planned ahead; re-plan it from the measured joints if contact (an
-    object under the fingers, a stalled grasp) has moved the arm off the planned start."""
-    q_now = cell.arm.joint_positions()
-    if float(np.max(np.abs(q_now - planned.start))) > REPLAN_TOLERANCE:
-        planned = cell.planner.move_linear(q_now, make_transform(rotation, goal))
-    return _run(cell, name, planned)
 
 
 def _up(height: float) -> NDArray[np.float64]:
@@ -243,34 +398,3 @@ def _target(cell: Cell, position: ArrayLike) -> NDArray[np.float64]:
             f"TCP target z = {target[2]:.4f} m is below the table top at {cell.config.table_height:.4f} m"
         )
     return target
-
-
-def _top_down_ik(
-    cell: Cell, position: NDArray[np.float64], yaw: float, q_seed: NDArray[np.float64]
-) -> tuple[float, NDArray[np.float64]]:
-    """IK of a top-down TCP at ``yaw`` or ``yaw + pi`` (the jaws are symmetric): the one nearer the seed.
-
-    Returns:
-        The yaw used and its joint angles.
-
-    Raises:
-        UnreachablePoseError: if neither orientation is reachable.
-    """
-    solutions: list[tuple[float, float, NDArray[np.float64]]] = []
-    errors: list[str] = []
-    for candidate in (yaw, yaw + math.pi):
-        wrapped = math.atan2(math.sin(candidate), math.cos(candidate))
-        T: Matrix4 = make_transform(top_down_rotation(wrapped), position)
-        try:
-            q = cell.model.ik(T, q_seed)
-        except UnreachablePoseError as err:
-            errors.append(str(err))
-            continue
-        solutions.append((float(np.abs(q - q_seed).max()), wrapped, q))
-    if not solutions:
-        raise UnreachablePoseError(
-            f"top-down TCP at {np.round(position, 4).tolist()} is unreachable at yaw "
-            f"{math.degrees(yaw):.1f} deg and its opposite: {errors[0]}"
-        )
-    _, yaw_used, q = min(solutions, key=lambda s: s[0])
-    return yaw_used, q

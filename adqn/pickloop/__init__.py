@@ -14,7 +14,6 @@ from adqn.pickloop.decide import (
     PredictorDecider,
     Proposal,
     ServerDecider,
-    check_action,
 )
 from adqn.pickloop.loop import D435_FRAME_TIME, Judge, LoopConfig, LoopResult, PickLoop, StopReason
 from adqn.pickloop.timeline import CycleRecord, Outcome, PhaseKind, PhaseRecord, Timeline
@@ -37,5 +36,4 @@ __all__ = [
     "ServerDecider",
     "StopReason",
     "Timeline",
-    "check_action",
 ]

@@ -1,31 +1,22 @@
-"""Deciding and checking: who proposes the ranked actions, and whether the cell can execute one.
+"""Deciding: who proposes the ranked actions for an observation.
 
 A decider turns an observation (the frames and the heightmaps fused from them) into ranked actions:
 a scripted agent or the in-process predictor on the heightmaps, or the grasp server over REST on the
-raw frames, exactly as a cell controller would call it. The check then refuses what the arm must not
-try: targets outside the workspace, fingertips at or below the table, poses the IK cannot reach.
+raw frames, exactly as a cell controller would call it. Whether the cell may and can execute one is
+:func:`adqn.execution.plan_action`'s to say.
 """
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Protocol
 
-import numpy as np
-from numpy.typing import NDArray
-
-from adqn.actions import Action, Primitive
+from adqn.actions import Action
 from adqn.agents import Agent
 from adqn.perception.grid import HeightmapSpec
 from adqn.perception.heightmap import Heightmaps
-from hardware.cell import Cell
-from hardware.transforms import make_transform, top_down_rotation
 from hardware.types import RGBDFrame
-
-# The fingertips must stay this far above the table top (the safety layer's default margin).
-TABLE_CLEARANCE = 0.005  # m
 
 
 @dataclass(frozen=True)
@@ -169,39 +160,3 @@ class ServerDecider:
         response = self.client.grasps(observation.frames, top_k=top_k, primitives=self.primitives)
         timings = {f"server_{key}": float(value) for key, value in response.timings.items()}
         return Proposal(list(response.actions), timings)
-
-
-def check_action(cell: Cell, action: Action, *, q_seed: NDArray[np.float64]) -> str | None:
-    """Why the cell must not try ``action`` from joints ``q_seed``, or None if it may.
-
-    Checks that the target (and a shift's end) lies inside the workspace footprint, that the fingertips
-    stay above the table, that a grasp's opening fits the jaws, and that the pre-grasp/above poses and
-    the target are reachable top-down (at yaw or yaw + pi, as the primitives choose).
-    """
-    config = cell.config
-    position = np.asarray(action.position, dtype=np.float64)
-    if position.shape != (3,) or not np.isfinite(position).all() or not math.isfinite(action.yaw):
-        return f"the action's pose is not finite: position {position.tolist()}, yaw {action.yaw}"
-    if not config.workspace.contains(position):
-        return f"target {np.round(position, 3).tolist()} m lies outside the workspace footprint"
-    floor = config.table_height + TABLE_CLEARANCE
-    if position[2] < floor:
-        return f"target z {position[2]:.4f} m is below the table clearance at {floor:.4f} m"
-    up = np.array([0.0, 0.0, config.approach_height])
-    if action.primitive is Primitive.GRASP:
-        width = cell.gripper.max_width if action.width is None else action.width
-        if not 0.0 < width <= cell.gripper.max_width:
-            return f"grasp width {width:.4f} m is outside the jaws' stroke (0, {cell.gripper.max_width}] m"
-        poses = [position + up, position]
-    else:
-        end = np.asarray(action.end_position, dtype=np.float64)
-        if not config.workspace.contains(end):
-            return f"the push would end at {np.round(end, 3).tolist()} m, outside the workspace footprint"
-        poses = [position + up, position, end, end + up]
-    for yaw in (action.yaw, action.yaw + math.pi):
-        rotation = top_down_rotation(math.atan2(math.sin(yaw), math.cos(yaw)))
-        if all(cell.model.is_reachable(make_transform(rotation, pose), q_seed) for pose in poses):
-            return None
-    return (
-        f"no top-down pose at yaw {math.degrees(action.yaw):.1f} deg (or its opposite) reaches every waypoint"
-    )

@@ -17,7 +17,7 @@ import json
 from pathlib import Path
 from typing import Any
 
-from adqn.pickloop.loop import LoopResult
+from adqn.pickloop.outcome import LoopResult
 from adqn.pickloop.timeline import Outcome, PhaseKind, Timeline, Totals
 
 REPORT_VERSION = 1

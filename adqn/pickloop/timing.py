@@ -28,6 +28,9 @@ LINEAR_PHASES = frozenset({"descend", "lift", "push", "retract"})
 VIEW_SAMPLE_PERIOD = 1.0 / 60.0  # s between the trajectory samples tested against the cameras' view
 HELD_OBJECT_DROP = 0.06  # m below the TCP that a held object may reach
 GRIPPER_MAX_SPEED = 0.15  # m/s: the 2F-85's fastest stroke
+# Cell-clock time of a refused primitive beyond its motions that counts as gripper time (less is the
+# rounding of trajectories to physics steps).
+ABORT_GRIPPER_MIN = 0.02  # s
 
 
 class RecordingArm(ArmWrapper):
@@ -154,6 +157,19 @@ class MotionTimer:
             out.append(record)
         return out, clear
 
+    def aborted(self, moved: Sequence[JointTrajectory], elapsed: float) -> list[PhaseRecord]:
+        """Records of what a refused primitive ran before its refusal (primitives plan first: often nothing).
+
+        A segment refused mid-way (the safety layer checks each one against the measured joints) leaves
+        the segments before it executed: their trajectories are motion; the rest of the ``elapsed``
+        cell-clock time since the primitive started is the gripper's.
+        """
+        records = [self.motion("aborted_motion", trajectory) for trajectory in moved]
+        rest = elapsed - sum(t.duration for t in moved)
+        if rest > ABORT_GRIPPER_MIN:
+            records.append(PhaseRecord("aborted_gripper", PhaseKind.GRIPPER, rest, bound=rest))
+        return records
+
     def motion(self, name: str, trajectory: JointTrajectory) -> PhaseRecord:
         """The record of one executed motion."""
         return PhaseRecord(
@@ -193,6 +209,14 @@ class MotionTimer:
         if last_in_view == len(indices) - 1:
             return None
         return float(times[indices[last_in_view + 1]])
+
+
+def capture_record(frames: int, wall: float, per_frame: float | None) -> PhaseRecord:
+    """The capture phase of ``frames`` frames that took ``wall`` s: a modelled camera's frame time each
+    (``per_frame``, s), or the measured wall time when ``per_frame`` is None (a real cell)."""
+    if per_frame is None:
+        return PhaseRecord("capture", PhaseKind.CAPTURE, wall)
+    return PhaseRecord("capture", PhaseKind.CAPTURE, per_frame * frames, wall=wall)
 
 
 def _arm_polyline(model: RobotModel, q: NDArray[np.float64]) -> NDArray[np.float64]:

@@ -8,6 +8,7 @@ the same scene.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal
@@ -296,15 +297,7 @@ def make_scene(
         add_table(client_id, height=table_height)
         builder = _Builder(client_id, rng, workspace, table_height)
         left = n if kind == "clutter" else n - builder.add_groups(kind, n)
-        drops = 0
-        while True:
-            for _ in range(min(left, 2 * n - drops)):
-                builder.drop(random_object(rng, split=split, library=library))
-                drops += 1
-            settle(client_id)
-            left = n - len(builder.kept())
-            if left == 0 or drops >= 2 * n:
-                break
+        _top_up(builder, left, n, lambda: random_object(rng, split=split, library=library))
         settle(client_id, FINAL_SETTLE)
         data = {
             "name": f"{kind}-{n}-seed{seed}",
@@ -318,6 +311,19 @@ def make_scene(
         return validated(data, origin=str(data["name"]))
     finally:
         p.disconnect(physicsClientId=client_id)
+
+
+def _top_up(builder: _Builder, left: int, n: int, draw: Callable[[], ObjectSpec]) -> None:
+    """Drop ``left`` drawn objects, then more until ``n`` rest in the workspace (2 n drops in all)."""
+    drops = 0
+    while True:
+        for _ in range(min(left, 2 * n - drops)):
+            builder.drop(draw())
+            drops += 1
+        settle(builder.client_id)
+        left = n - len(builder.kept())
+        if left == 0 or drops >= 2 * n:
+            return
 
 
 def generate_scene_file(*, seed: int, objects: int, kind: SceneKind, split: Split, out: str | Path) -> Path:

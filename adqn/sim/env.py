@@ -8,7 +8,6 @@ held, where objects went). Training, evaluation and the simulated pick loop all 
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -16,6 +15,7 @@ import pybullet as p
 from numpy.typing import NDArray
 
 from adqn.actions import Action, Primitive
+from adqn.execution import Refusal, execute_plan, plan_action
 from adqn.perception.grid import HeightmapSpec
 from adqn.perception.heightmap import Heightmaps, make_heightmaps
 from adqn.sim.arrangements import make_scene
@@ -23,7 +23,7 @@ from adqn.sim.facts import held_object
 from adqn.sim.scene import Scene, load_scene
 from hardware.config import CellConfig
 from hardware.errors import NOT_EXECUTABLE
-from hardware.primitives import Phase, execute_grasp, execute_shift, place_in_bin
+from hardware.primitives import Phase, place_in_bin
 from hardware.pybullet.cell import SimCell, build_sim_cell
 from hardware.types import RGBDFrame
 
@@ -132,25 +132,10 @@ class SimEnv:
 
     # -- acting ---------------------------------------------------------------------------------
     def step(self, action: Action) -> StepResult:
-        """Execute a shift or grasp, judge it, park the arm out of the cameras' view."""
+        """Plan and execute a shift or grasp (:mod:`adqn.execution`), judge it, park the arm out of view."""
         before = self._positions()
         t0 = self.cell.clock.now()
-        phases: list[Phase] = []
-        picked: int | None = None
-        dx: float | None = None
-        error: str | None = None
-        try:
-            if action.primitive is Primitive.GRASP:
-                picked, grasp_phases = self._grasp(action)
-                phases += grasp_phases
-            else:
-                result = execute_shift(
-                    self.cell, position=action.position, yaw=action.yaw, push_length=_length(action.push)
-                )
-                phases += result.phases
-                dx = self._nearest_object_distance(action.end_position)
-        except NOT_EXECUTABLE as err:
-            error = str(err)
+        phases, picked, dx, error = self._act(action)
         try:
             phases += self._rest()
         except NOT_EXECUTABLE as err:
@@ -161,12 +146,10 @@ class SimEnv:
             error += f"the arm could not return to rest and was reset there: {err}"
         self.cell.world.step(SETTLE_STEPS // 4)
         lost = self._drop_lost()
-        after = self._positions()
-        changed = _scene_changed(before, after)
-        success = picked is not None if action.primitive is Primitive.GRASP else changed
+        changed = _scene_changed(before, self._positions())
         return StepResult(
             primitive=action.primitive,
-            success=success,
+            success=picked is not None if action.primitive is Primitive.GRASP else changed,
             scene_changed=changed,
             dx=dx,
             picked=picked,
@@ -177,18 +160,31 @@ class SimEnv:
             error=error,
         )
 
-    def _grasp(self, action: Action) -> tuple[int | None, list[Phase]]:
+    def _act(self, action: Action) -> tuple[list[Phase], int | None, float | None, str | None]:
+        """Run the action's plan: its phases, the picked object, a shift's dx, or why it was refused.
+
+        Training explores: no controller checks, the arm tries whatever the motion planner can plan.
+        """
         heights = {body: self._position(body)[2] for body in self.objects}
-        width = action.width if action.width is not None else self.cell.gripper.max_width
-        result = execute_grasp(self.cell, position=action.position, yaw=action.yaw, width=width)
-        phases = list(result.phases)
+        plan = plan_action(self.cell, action, check=False)
+        if isinstance(plan, Refusal):
+            return [], None, None, plan.reason
+        run = execute_plan(self.cell, plan)
+        if run.refusal is not None:
+            return [], None, None, run.refusal.reason
+        if action.primitive is Primitive.SHIFT:
+            return list(run.phases), None, self._nearest_object_distance(action.end_position), None
+        picked, phases = self._after_grasp(heights)
+        return [*run.phases, *phases], picked, None, None
+
+    def _after_grasp(self, heights: dict[int, float]) -> tuple[int | None, list[Phase]]:
+        """Judge a finished grasp with simulator facts; carry a held object to the bin or remove it."""
         held = self._held_object(heights)
         if held is None:
-            phases.append(Phase("release", self.cell.gripper.open()))
-            return None, phases
+            return None, [Phase("release", self.cell.gripper.open())]
+        phases: list[Phase] = []
         if self.carry_to_bin:
-            place = place_in_bin(self.cell)
-            phases += place.phases
+            phases += place_in_bin(self.cell).phases
             self.cell.world.step(SETTLE_STEPS // 2)
             if not self.cell.world.bin.contains_xy(self._position(held)):
                 return None, phases  # dropped on the way: counted as lost by the caller
@@ -244,10 +240,6 @@ class SimEnv:
         trajectory = self.cell.planner.move_joints(self.cell.arm.joint_positions(), q_rest)
         self.cell.arm.execute(trajectory)
         return (Phase("rest", trajectory.duration),)
-
-
-def _length(push: NDArray[np.float64] | None) -> float | None:
-    return None if push is None else float(math.hypot(push[0], push[1]))
 
 
 def _scene_changed(before: dict[int, NDArray[np.float64]], after: dict[int, NDArray[np.float64]]) -> bool:

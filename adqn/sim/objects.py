@@ -20,6 +20,7 @@ from numpy.typing import NDArray
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from adqn.sim.collision_meshes import CONVEX_SUFFIX, build_convex_cache
+from adqn.sim.shapes import arch_boxes, prism_mesh
 
 DATA_DIR = Path(__file__).parent / "data"
 VPG_BLOCKS = ("0", "1", "2", "3", "4", "6", "7", "8")
@@ -43,10 +44,6 @@ URDF_LARGEST_MIN = 0.030
 # stop round objects rolling for ever, too little to stop a push.
 SPINNING_FRICTION = 0.001
 ROLLING_FRICTION = 0.001
-
-# Arch proportions: each leg is a quarter of the span, the beam 35 % of the height.
-ARCH_LEG = 0.25
-ARCH_BEAM = 0.35
 
 
 class SceneError(ValueError):
@@ -262,7 +259,7 @@ def bottom_offset(spec: ObjectSpec) -> float:
     elif spec.kind == "prism":
         low = -spec.dimensions[2] / 3
     elif spec.kind == "arch":
-        halves, centres = _arch_boxes(*spec.dimensions)
+        halves, centres = arch_boxes(*spec.dimensions)
         low = min(c[2] - h[2] for h, c in zip(halves, centres, strict=True))
     else:
         low = -spec_extents(spec)[2] / 2 / spec.scale
@@ -340,7 +337,7 @@ def _shapes(client_id: int, spec: ObjectSpec) -> tuple[int, int]:
             p.GEOM_CYLINDER, radius=radius, length=height, rgbaColor=rgba, physicsClientId=client_id
         )
     elif spec.kind == "prism":
-        vertices, indices, normals = _prism_mesh(*(d * s for d in spec.dimensions))
+        vertices, indices, normals = prism_mesh(*(d * s for d in spec.dimensions))
         collision = p.createCollisionShape(p.GEOM_MESH, vertices=vertices, physicsClientId=client_id)
         visual = p.createVisualShape(
             p.GEOM_MESH,
@@ -351,7 +348,7 @@ def _shapes(client_id: int, spec: ObjectSpec) -> tuple[int, int]:
             physicsClientId=client_id,
         )
     else:
-        halves, centres = _arch_boxes(*(d * s for d in spec.dimensions))
+        halves, centres = arch_boxes(*(d * s for d in spec.dimensions))
         kinds = [p.GEOM_BOX] * len(halves)
         collision = p.createCollisionShapeArray(
             kinds, halfExtents=halves, collisionFramePositions=centres, physicsClientId=client_id
@@ -364,54 +361,6 @@ def _shapes(client_id: int, spec: ObjectSpec) -> tuple[int, int]:
             physicsClientId=client_id,
         )
     return int(collision), int(visual)
-
-
-Mesh = tuple[list[list[float]], list[int], list[list[float]]]
-
-
-def _prism_mesh(base: float, length: float, height: float) -> Mesh:
-    """Vertices, triangle indices and normals of a flat-shaded prism centred on its centre of mass."""
-    low, apex, half_y = -height / 3, 2 * height / 3, length / 2
-    corners = [(-base / 2, low), (base / 2, low), (0.0, apex)]
-    front = [[x, -half_y, z] for x, z in corners]
-    back = [[x, half_y, z] for x, z in corners]
-    faces = [
-        [front[0], front[2], front[1]],
-        [back[0], back[1], back[2]],
-        [front[0], front[1], back[1], back[0]],
-        [front[1], front[2], back[2], back[1]],
-        [front[2], front[0], back[0], back[2]],
-    ]
-    vertices: list[list[float]] = []
-    indices: list[int] = []
-    normals: list[list[float]] = []
-    for face in faces:
-        a, b, c = (np.array(v) for v in face[:3])
-        normal = np.cross(b - a, c - a)
-        normal /= np.linalg.norm(normal)
-        start = len(vertices)
-        vertices.extend(face)
-        normals.extend([normal.tolist()] * len(face))
-        for k in range(1, len(face) - 1):
-            indices.extend([start, start + k, start + k + 1])
-    return vertices, indices, normals
-
-
-def _arch_boxes(span: float, depth: float, height: float) -> tuple[list[list[float]], list[list[float]]]:
-    """Half extents and centres of an arch's two legs and beam, relative to its centre of mass."""
-    leg, beam = ARCH_LEG * span, ARCH_BEAM * height
-    leg_height = height - beam
-    halves = [[leg / 2, depth / 2, leg_height / 2]] * 2 + [[span / 2, depth / 2, beam / 2]]
-    centres = np.array(
-        [
-            [-(span - leg) / 2, 0.0, leg_height / 2],
-            [(span - leg) / 2, 0.0, leg_height / 2],
-            [0.0, 0.0, leg_height + beam / 2],
-        ]
-    )
-    volumes = np.array([np.prod(h) for h in halves])
-    centre_of_mass = (centres * volumes[:, None]).sum(axis=0) / volumes.sum()
-    return halves, (centres - centre_of_mass).tolist()
 
 
 def build_collision_cache() -> list[Path]:

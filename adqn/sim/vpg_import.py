@@ -96,38 +96,10 @@ def import_vpg_case(
     dx, dy = vpg_shift(workspace)
     objects: list[SceneObject] = []
     for number, line in enumerate(source.read_text().splitlines(), start=1):
-        if not line.strip():
-            continue
-        where = f"{source}:{number}"
-        fields = line.split()
-        if len(fields) != 10:
-            raise SceneError(
-                f"{where}: expected 'MESH r g b x y z alpha beta gamma', got {len(fields)} fields"
-            )
-        try:
-            r, g, b, x, y, z, alpha, beta, gamma = (float(v) for v in fields[1:])
-        except ValueError as err:
-            raise SceneError(f"{where}: {err}") from err
-        if not all(math.isfinite(v) for v in (x, y, z, alpha, beta, gamma)):
-            raise SceneError(f"{where}: position and angles must be finite numbers")
-        shape_position = np.array([x + dx, y + dy, z + table_height])
-        if not workspace.contains(shape_position) or z < -PARKED_BELOW:
-            continue
-        try:
-            spec = ObjectSpec(
-                kind="mesh", source=vpg_block(fields[0]), rgba=(r, g, b, 1.0), lateral_friction=VPG_FRICTION
-            )
-        except ValidationError as err:
-            raise SceneError(f"{where}: {describe_errors(err)}") from err
-        except ValueError as err:
-            raise SceneError(f"{where}: {err}") from err
-        spec = spec.model_copy(update={"mass": mass_for_size(spec_extents(spec))})
-        mesh = Path(spec.source).stem
-        position, rotation = obj_pose_from_vrep(
-            mesh, shape_position, Rotation.from_euler("XYZ", [alpha, beta, gamma])
-        )
-        quat = tuple(rotation.as_quat().tolist())  # scipy's quaternions are (x, y, z, w) too
-        objects.append(SceneObject(spec=spec, position=tuple(position.tolist()), quat_xyzw=quat))
+        if line.strip():
+            placed = _case_object(line, f"{source}:{number}", workspace, (dx, dy, table_height))
+            if placed is not None:
+                objects.append(placed)
     data = {
         "name": f"vpg-{source.stem}",
         "split": "test",
@@ -137,6 +109,48 @@ def import_vpg_case(
         "metadata": {"source": "VPG hard test case", "file": source.name, "x_shift": dx, "y_shift": dy},
     }
     return validated(data, origin=str(source))
+
+
+def _case_object(
+    line: str, where: str, workspace: Workspace, shift: tuple[float, float, float]
+) -> SceneObject | None:
+    """One line of a case file as a block in our frame, or None if it lies outside the workspace.
+
+    Args:
+        line: ``MESH r g b x y z alpha beta gamma`` (a V-REP shape pose, XYZ Euler angles).
+        where: ``file:line`` for the error messages.
+        workspace: our workspace.
+        shift: what VPG's (x, y, z) gain in our frame (x, y: onto the workspace centre; z: table height).
+
+    Raises:
+        SceneError: if the line is malformed or the mesh is not one of VPG's blocks.
+    """
+    fields = line.split()
+    if len(fields) != 10:
+        raise SceneError(f"{where}: expected 'MESH r g b x y z alpha beta gamma', got {len(fields)} fields")
+    try:
+        r, g, b, x, y, z, alpha, beta, gamma = (float(v) for v in fields[1:])
+    except ValueError as err:
+        raise SceneError(f"{where}: {err}") from err
+    if not all(math.isfinite(v) for v in (x, y, z, alpha, beta, gamma)):
+        raise SceneError(f"{where}: position and angles must be finite numbers")
+    shape_position = np.array([x, y, z]) + np.array(shift)
+    if not workspace.contains(shape_position) or z < -PARKED_BELOW:
+        return None
+    try:
+        spec = ObjectSpec(
+            kind="mesh", source=vpg_block(fields[0]), rgba=(r, g, b, 1.0), lateral_friction=VPG_FRICTION
+        )
+    except ValidationError as err:
+        raise SceneError(f"{where}: {describe_errors(err)}") from err
+    except ValueError as err:
+        raise SceneError(f"{where}: {err}") from err
+    spec = spec.model_copy(update={"mass": mass_for_size(spec_extents(spec))})
+    position, rotation = obj_pose_from_vrep(
+        Path(spec.source).stem, shape_position, Rotation.from_euler("XYZ", [alpha, beta, gamma])
+    )
+    quat = tuple(rotation.as_quat().tolist())  # scipy's quaternions are (x, y, z, w) too
+    return SceneObject(spec=spec, position=tuple(position.tolist()), quat_xyzw=quat)
 
 
 def import_vpg_cases(

@@ -1,20 +1,17 @@
-"""The timeline's serial, pipelined and bound totals; the view test; the motion timer; the action check."""
+"""The timeline's serial, pipelined and bound totals; the view test; the motion timer."""
 
 from __future__ import annotations
 
 import math
 from collections.abc import Iterator
-from dataclasses import replace
 
 import numpy as np
 import pytest
 
-from adqn.actions import Primitive, make_action
-from adqn.perception.grid import HeightmapSpec
-from adqn.pickloop import LoopConfig, check_action
+from adqn.pickloop import LoopConfig
 from adqn.pickloop.timeline import CycleRecord, Outcome, PhaseKind, PhaseRecord, Timeline
 from adqn.pickloop.timing import MotionTimer, ViewGuard
-from hardware.config import CellConfig, MotionLimits, Workspace
+from hardware.config import CellConfig, MotionLimits
 from hardware.pybullet.cell import SimCell, build_sim_cell
 
 C, K, M, G = PhaseKind.CAPTURE, PhaseKind.COMPUTE, PhaseKind.MOTION, PhaseKind.GRIPPER
@@ -118,28 +115,6 @@ def test_the_timer_finds_where_a_move_leaves_the_view_and_retimes_it_at_full_spe
     assert record.clear_from is not None and 0.0 < record.clear_from < record.duration
     back = timer.motion("approach", slow_cell.planner.move_joints(slow.rest_joints, slow.home_joints))
     assert back.clear_from is None  # it ends over the workspace
-
-
-def test_the_check_passes_a_reachable_grasp_and_names_what_is_wrong_with_others(cell: SimCell) -> None:
-    spec = HeightmapSpec.from_workspace(cell.config.workspace)
-    q = np.asarray(cell.config.rest_joints)
-    good = make_action(Primitive.GRASP, row=112, col=112, rotation=3, surface_height=0.03, spec=spec)
-    assert check_action(cell, good, q_seed=q) is None
-    outside = replace(good, position=np.array([0.2, 0.0, 0.03]))
-    assert "outside the workspace" in str(check_action(cell, outside, q_seed=q))
-    low = replace(good, position=good.position - np.array([0.0, 0.0, 0.05]))
-    assert "below the table" in str(check_action(cell, low, q_seed=q))
-    push_out = make_action(Primitive.SHIFT, row=112, col=220, rotation=0, surface_height=0.0, spec=spec)
-    assert "push would end" in str(check_action(cell, push_out, q_seed=q))
-
-
-def test_the_check_refuses_a_target_the_arm_cannot_reach() -> None:
-    far = CellConfig(workspace=Workspace(x_min=0.36, x_max=1.30, y_min=-0.2, y_max=0.2))
-    with build_sim_cell(far) as sim:
-        spec = HeightmapSpec.from_workspace(far.workspace)
-        action = make_action(Primitive.GRASP, row=100, col=450, rotation=0, surface_height=0.03, spec=spec)
-        assert action.position[0] > 1.2
-        assert "no top-down pose" in str(check_action(sim, action, q_seed=np.asarray(far.home_joints)))
 
 
 @pytest.mark.parametrize(

@@ -8,7 +8,9 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
+from adqn import execution
 from adqn.actions import Primitive, make_action
+from adqn.execution import Execution
 from adqn.perception.grid import HeightmapSpec
 from adqn.sim import env as env_module
 from adqn.sim.env import SimEnv
@@ -34,7 +36,7 @@ def test_a_refused_motion_fails_the_action_and_the_env_carries_on(
     def refuse(*args: object, **kwargs: object) -> None:
         raise error("joint4 = 157.5 deg is outside its soft range [-107.0, 154.0] deg")
 
-    monkeypatch.setattr(env_module, "execute_shift", refuse)
+    monkeypatch.setattr(execution, "plan_shift", refuse)
     heightmaps = sim_env.observe()
     action = make_action(
         Primitive.SHIFT, row=30, col=30, rotation=3, surface_height=0.0, spec=sim_env.spec, num_rotations=16
@@ -50,11 +52,12 @@ def test_an_arm_that_cannot_return_to_rest_is_reset_there(
 ) -> None:
     rest = np.asarray(sim_env.cell_config.rest_joints)
 
-    def shift_leaving_the_arm_elsewhere(*args: object, **kwargs: object) -> SimpleNamespace:
+    def shift_leaving_the_arm_elsewhere(*args: object, **kwargs: object) -> Execution:
         sim_env.cell.sim_arm.reset(rest + 0.1)
-        return SimpleNamespace(phases=())
+        return Execution(phases=())
 
-    monkeypatch.setattr(env_module, "execute_shift", shift_leaving_the_arm_elsewhere)
+    monkeypatch.setattr(env_module, "plan_action", lambda *args, **kwargs: SimpleNamespace())
+    monkeypatch.setattr(env_module, "execute_plan", shift_leaving_the_arm_elsewhere)
     planner = sim_env.cell.planner
     plan = planner.move_joints
     calls: list[int] = []

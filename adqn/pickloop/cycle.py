@@ -1,0 +1,229 @@
+"""The steps of one pick-loop cycle: view, look, screen, decide, act (plan, execute, verify, place).
+
+Each step records its phases on the :class:`~adqn.pickloop.timeline.CycleRecord` and returns a
+:class:`~adqn.pickloop.outcome.Stop` when the run must end, never raises one. The cell is seen through
+a :class:`Station`: its devices behind recorders, so every motion is analysed and every release verified.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from adqn.actions import Primitive
+from adqn.client import GraspRequestError, ServerUnavailableError
+from adqn.execution import ActionPlan, Refusal, execute_plan, plan_action
+from adqn.perception.grid import HeightmapSpec
+from adqn.perception.heightmap import make_heightmaps
+from adqn.pickloop.config import LoopConfig
+from adqn.pickloop.decide import Decider, Observation, Proposal
+from adqn.pickloop.outcome import Stop, StopReason
+from adqn.pickloop.timeline import CycleRecord, Outcome, PhaseKind, PhaseRecord, Rejection
+from adqn.pickloop.timing import MotionTimer, RecordingArm, ViewGuard, WatchedGripper, capture_record
+from hardware.cell import Cell
+from hardware.errors import NOT_EXECUTABLE
+from hardware.primitives import Phase, move_to_observation, place_in_bin
+
+logger = logging.getLogger(__name__)
+
+# Parking above the bin reuses the carry to the bin; its phases are named for what they are here.
+RETREAT_PHASES = {"carry": "retreat", "release": "open"}
+
+
+def park(cell: Cell) -> list[Phase]:
+    """Move the arm above the bin, opening the jaws there: the loop's place out of the cameras' view.
+
+    It is out of the fixed cameras' view, inside the safety envelope, and where every pick ends, so the
+    next approach is the same as after a pick.
+
+    Returns:
+        The phases: ``retreat`` (the joint move) and ``open``.
+
+    Raises:
+        UnreachablePoseError: if the pose above the bin cannot be reached (nothing moved).
+    """
+    parked = place_in_bin(cell)
+    return [Phase(RETREAT_PHASES.get(phase.name, phase.name), phase.duration) for phase in parked.phases]
+
+
+@dataclass(frozen=True)
+class Station:
+    """The cell as the loop drives it: the same devices behind recorders, the view test, the timer."""
+
+    cell: Cell
+    arm: RecordingArm
+    gripper: WatchedGripper
+    guard: ViewGuard
+    timer: MotionTimer
+
+    @classmethod
+    def wrap(cls, cell: Cell, cameras: tuple[str, ...]) -> Station:
+        """The station of ``cell`` observed by ``cameras``."""
+        arm, gripper = RecordingArm(cell.arm), WatchedGripper(cell.gripper)
+        seen = Cell(
+            config=cell.config,
+            arm=arm,
+            gripper=gripper,
+            clock=cell.clock,
+            model=cell.model,
+            planner=cell.planner,
+            cameras=cell.cameras,
+        )
+        guard = ViewGuard(cell, cameras)
+        return cls(cell=seen, arm=arm, gripper=gripper, guard=guard, timer=MotionTimer(cell, guard))
+
+    def timed(self, phases: list[Phase], cycle: CycleRecord, *, clear: bool) -> bool:
+        """Record ``phases`` (with what the arm executed meanwhile); whether the arm ends out of view."""
+        records, clear = self.timer.records(phases, self.arm.drain(), clear=clear)
+        cycle.phases += records
+        return clear
+
+
+@dataclass
+class Streaks:
+    """Consecutive clear, bad and idle (no executable action) observations."""
+
+    clear: int = 0
+    bad: int = 0
+    idle: int = 0
+
+
+def prepare_view(station: Station, cycle: CycleRecord) -> Stop | None:
+    """Put the arm where the cameras can see: the observation pose (flange camera) or out of view."""
+    q = station.arm.joint_positions()
+    try:
+        if station.guard.on_arm:
+            target = np.asarray(station.cell.config.observation_joints)
+            if float(np.abs(q - target).max()) > 1e-3:
+                station.timed(list(move_to_observation(station.cell).phases), cycle, clear=False)
+        elif station.guard.in_view(q):
+            station.timed(park(station.cell), cycle, clear=False)
+    except NOT_EXECUTABLE as err:
+        return Stop(StopReason.MOTION_REFUSED, f"cannot move to the viewing posture: {err}")
+    return None
+
+
+def look(station: Station, cycle: CycleRecord, config: LoopConfig, spec: HeightmapSpec) -> Observation:
+    """Capture a frame from each camera and fuse the heightmaps (capture and perception phases)."""
+    start = time.perf_counter()
+    frames = [station.cell.camera(name).capture() for name in config.cameras]
+    cycle.phases.append(
+        capture_record(len(frames), time.perf_counter() - start, config.capture_time_per_frame)
+    )
+    start = time.perf_counter()
+    heightmaps = make_heightmaps(frames, spec)
+    cycle.phases.append(PhaseRecord("perception", PhaseKind.COMPUTE, time.perf_counter() - start))
+    return Observation(frames=frames, heightmaps=heightmaps)
+
+
+def screen(
+    observation: Observation, cycle: CycleRecord, config: LoopConfig, streaks: Streaks
+) -> Observation | Stop | None:
+    """The observation if it is worth deciding on; None if not (too little seen, nothing there) or a
+    stop once that has gone on for too long."""
+    heightmaps, frames = observation.heightmaps, observation.frames
+    if heightmaps.coverage < config.min_coverage:
+        cycle.outcome = Outcome.BAD_OBSERVATION
+        valid = sum(bool(np.any(frame.depth > 0)) for frame in frames)
+        cycle.detail = (
+            f"the cameras saw {heightmaps.coverage:.0%} of the workspace "
+            f"(need {config.min_coverage:.0%}); "
+            f"{valid} of {len(frames)} frames had valid depth"
+        )
+        streaks.bad += 1
+        if streaks.bad > config.max_bad_observations:
+            return Stop(StopReason.NO_OBSERVATION, f"{streaks.bad} bad observations in a row: {cycle.detail}")
+        return None
+    streaks.bad = 0
+    cycle.object_pixels = int((heightmaps.depth > config.object_height).sum())
+    if cycle.object_pixels < config.clear_pixels:
+        cycle.outcome = Outcome.CLEAR
+        streaks.clear += 1
+        if streaks.clear >= config.clear_observations:
+            return Stop(StopReason.CLEAR, f"no object in {streaks.clear} observations in a row")
+        return None
+    streaks.clear = 0
+    return observation
+
+
+def decide(decider: Decider, observation: Observation, cycle: CycleRecord, *, top_k: int) -> Proposal | Stop:
+    """Ask the decider for ranked actions (the inference phase); a server that fails stops the run."""
+    start = time.perf_counter()
+    stop: Stop | None = None
+    try:
+        proposal = decider.decide(observation, top_k=top_k)
+    except ServerUnavailableError as err:
+        stop = Stop(StopReason.SERVER_UNAVAILABLE, str(err))
+    except GraspRequestError as err:
+        stop = Stop(StopReason.SERVER_REFUSED, str(err))
+    cycle.phases.append(PhaseRecord("inference", PhaseKind.COMPUTE, time.perf_counter() - start))
+    if stop is not None:
+        return stop
+    cycle.proposed = len(proposal.actions)
+    return proposal
+
+
+def act(station: Station, cycle: CycleRecord, proposal: Proposal) -> Stop | None:
+    """Execute the best proposed action the planner accepts; the next ranked one if it refuses."""
+    for rank, action in enumerate(proposal.actions):
+        start = time.perf_counter()
+        plan = plan_action(station.cell, action, q_start=station.arm.joint_positions())
+        cycle.phases.append(PhaseRecord("check", PhaseKind.COMPUTE, time.perf_counter() - start))
+        if isinstance(plan, Refusal):
+            logger.debug("cycle %d: action %d refused: %s", cycle.index, rank, plan.describe())
+            cycle.rejections.append(Rejection(rank, plan.describe()))
+            continue
+        started = station.cell.clock.now()
+        done = _execute(station, cycle, plan)
+        if isinstance(done, Refusal):
+            cycle.phases += station.timer.aborted(station.arm.drain(), station.cell.clock.now() - started)
+            cycle.rejections.append(Rejection(rank, done.describe()))
+            continue
+        cycle.action, cycle.rank = action, rank
+        return done
+    cycle.outcome = Outcome.NO_ACTION
+    cycle.detail = f"none of the {len(proposal.actions)} proposed actions could be executed"
+    return None
+
+
+def _execute(station: Station, cycle: CycleRecord, plan: ActionPlan) -> Refusal | Stop | None:
+    """Run a planned shift, or a grasp and what follows it; a refusal on the way is returned."""
+    clear = not station.guard.in_view(station.arm.joint_positions())
+    grasp = plan.action.primitive is Primitive.GRASP
+    station.gripper.before_open = None
+    run = execute_plan(station.cell, plan)
+    if run.refusal is not None:
+        return run.refusal
+    clear = station.timed(list(run.phases), cycle, clear=clear)
+    if not grasp:
+        cycle.outcome = Outcome.SHIFTED
+        return None
+    return _verify_and_place(station, cycle, clear=clear)
+
+
+def _verify_and_place(station: Station, cycle: CycleRecord, *, clear: bool) -> Stop | None:
+    """After a grasp: read the jaws; release a miss, carry a hold to the bin and check it went in."""
+    start = time.perf_counter()
+    state = station.gripper.state()
+    cycle.phases.append(PhaseRecord("verify", PhaseKind.VERIFY, time.perf_counter() - start))
+    cycle.gripper_width = state.width
+    if not state.object_detected:
+        station.timed([Phase("release", station.gripper.open())], cycle, clear=clear)
+        cycle.outcome = Outcome.MISSED
+        return None
+    try:
+        place = place_in_bin(station.cell)
+    except NOT_EXECUTABLE as err:
+        return Stop(StopReason.MOTION_REFUSED, f"holding an object but cannot reach the bin: {err}")
+    station.timed(list(place.phases), cycle, clear=clear)
+    # The jaws were read over the bin just before they opened: still holding means it went in.
+    at_bin = station.gripper.before_open
+    if at_bin is not None and not at_bin.object_detected:
+        cycle.outcome = Outcome.DROPPED
+        cycle.detail = f"the jaws closed to {at_bin.width * 1000:.1f} mm on the way to the bin"
+        return None
+    cycle.outcome = Outcome.PICKED
+    return None
