@@ -22,13 +22,11 @@ import numpy as np
 from numpy.typing import NDArray
 from tqdm import tqdm
 
+from adqn.perception.heightmap import Heightmaps
 from adqn.rl.config import TrainConfig
 from adqn.rl.curve import ranking_auc
 from adqn.rl.learner import QLearner
 from adqn.rl.replay import Batch, ReplayBuffer
-from adqn.rl.trainer import network_inputs
-
-NetworkInputs = list[tuple[np.ndarray, np.ndarray]]
 
 
 @dataclass(frozen=True)
@@ -47,7 +45,7 @@ class FitPoint:
 
 
 class GraspSet:
-    """A run's executed grasps, oldest first, with their network inputs built once."""
+    """A run's executed grasps, oldest first."""
 
     def __init__(self, run: Path, config: TrainConfig) -> None:
         self.config = config
@@ -58,19 +56,11 @@ class GraspSet:
         self.slots = ordered[(records["primitive"] == 1) & ready]
         if len(self.slots) < 20:
             raise SystemExit(f"{run} holds {len(self.slots)} grasps; a fit needs at least 20")
-        self._inputs: dict[int, tuple[np.ndarray, np.ndarray]] = {}
 
-    def batch(self, slots: NDArray[np.int64]) -> tuple[Batch, NetworkInputs]:
-        """The grasps in ``slots`` as stored, and their network inputs."""
+    def batch(self, slots: NDArray[np.int64]) -> tuple[Batch, list[Heightmaps]]:
+        """The grasps in ``slots`` as stored, and their observations as heightmaps."""
         batch = self.replay.batch(slots)
-        inputs = []
-        for i, slot in enumerate(int(s) for s in slots):
-            if slot not in self._inputs:
-                self._inputs[slot] = network_inputs(
-                    batch.color[i], batch.valid[i], batch.depth[i], self.config
-                )
-            inputs.append(self._inputs[slot])
-        return batch, inputs
+        return batch, batch.states(self.config.heightmap)
 
     def split(self, holdout: float) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
         """(older grasps to fit, newest ``holdout`` fraction held out)."""

@@ -92,10 +92,9 @@ def measure(
         state = _state(config.heightmap, rng)
         states = [_state(config.heightmap, rng) for _ in range(config.batch_size)]
         batch = _batch(states, rng)
-        inputs = [(s.color_input(), s.depth_input()) for s in states]
         out[label] = {
             "forward": _time(lambda: learner.q_maps(state), repeats),  # noqa: B023
-            "update": _time(lambda: learner.update(batch, inputs), repeats),  # noqa: B023
+            "update": _time(lambda: learner.update(batch, states), repeats),  # noqa: B023
             "batch_size": float(config.batch_size),
         }
     return out

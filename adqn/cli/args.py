@@ -10,7 +10,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from adqn.rl.checkpoint import CHECKPOINT_NAME, checkpoint_problem
+from adqn.model.checkpoint import CHECKPOINT_NAME, checkpoint_problem
 
 MODEL_KINDS = "an .onnx file (with its card), a checkpoint .pt or a run folder"
 

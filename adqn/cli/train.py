@@ -214,7 +214,7 @@ def check_unfinished(out: Path, config: TrainConfig, max_actions: int) -> None:
     Raises:
         UserError: saying how far the run got and how to extend it.
     """
-    from adqn.rl.checkpoint import CHECKPOINT_NAME, load_checkpoint
+    from adqn.model.checkpoint import CHECKPOINT_NAME, load_checkpoint
 
     path = out / "checkpoints" / CHECKPOINT_NAME
     if not path.is_file():

@@ -21,13 +21,13 @@ from numpy.typing import NDArray
 
 from adqn.actions import Action, Primitive
 from adqn.inference.model_card import ModelCard, load_model_card, sha256_of
+from adqn.model.checkpoint import load_checkpoint as read_checkpoint
 from adqn.model.config import ModelConfig
 from adqn.model.network import INPUT_NAMES, OUTPUT_NAMES, build_network
-from adqn.model.rotation import rotate_inputs, unrotate_maps
+from adqn.model.qmaps import QMaps, compute_q_maps
 from adqn.perception.grid import HeightmapSpec
 from adqn.perception.heightmap import Heightmaps, make_heightmaps
 from adqn.policy import rank_actions
-from adqn.rl.checkpoint import load_checkpoint as read_checkpoint
 from hardware.types import RGBDFrame
 
 PrimitiveLike = Primitive | str
@@ -39,14 +39,6 @@ class EmptyWorkspaceError(ValueError):
 
 class ModelMismatchError(ValueError):
     """A model, its card or its inputs do not fit together."""
-
-
-@dataclass(frozen=True)
-class QMaps:
-    """Unrotated Q maps of every rotation, [R, H, W] float32 on the heightmap grid."""
-
-    shift_q: NDArray[np.float32]
-    grasp_q: NDArray[np.float32]
 
 
 @dataclass
@@ -164,13 +156,9 @@ class BasePredictor(ABC):
                 f"the heightmaps use the grid {heightmaps.spec.model_dump()} but the model was trained on "
                 f"{self._spec.model_dump()}: build heightmaps with Predictor.spec"
             )
-        color = torch.from_numpy(heightmaps.color_input())
-        depth = torch.from_numpy(heightmaps.depth_input())
-        color_batch, depth_batch = rotate_inputs(
-            color, depth, num_rotations=self.num_rotations, padded_size=self.padded_size
+        return compute_q_maps(
+            self._forward, heightmaps, num_rotations=self.num_rotations, padded_size=self.padded_size
         )
-        shift, grasp = self._forward(color_batch.contiguous(), depth_batch.contiguous())
-        return QMaps(shift_q=self._unrotate(shift), grasp_q=self._unrotate(grasp))
 
     def rank(
         self,
@@ -191,11 +179,6 @@ class BasePredictor(ABC):
             primitives=_primitives(primitives),
             min_score=min_score,
         )
-
-    def _unrotate(self, q: torch.Tensor) -> NDArray[np.float32]:
-        rows, cols = self._spec.shape
-        maps = unrotate_maps(q, height=rows, width=cols, num_rotations=self.num_rotations)
-        return np.ascontiguousarray(maps.numpy(), dtype=np.float32)
 
     def warm_up(self, runs: int = 1) -> None:
         """Run the whole pipeline on a bare table so first requests do not pay for lazy initialisation."""

@@ -1,4 +1,4 @@
-"""The ADQN network: CBAM, ResNet trunks, ShiftNet/GraspNet heads, input rotations and presets.
+"""The ADQN network: CBAM, ResNet trunks, ShiftNet/GraspNet heads, inputs, rotations, Q maps and presets.
 
 Names are imported on first use (PEP 562), so that ``adqn.model.config``, which the command line reads to
 check a training config, does not pull in torch through this package.
@@ -19,7 +19,9 @@ if TYPE_CHECKING:
         model_preset,
     )
     from adqn.model.heads import QHead
+    from adqn.model.inputs import network_inputs
     from adqn.model.network import INPUT_NAMES, OUTPUT_NAMES, ADQNNet, build_network, count_parameters
+    from adqn.model.qmaps import QMaps, compute_q_maps, to_q_maps
     from adqn.model.rotation import (
         RotatedInputs,
         RotatedPixel,
@@ -41,18 +43,22 @@ __all__ = [
     "ChannelAttention",
     "ModelConfig",
     "QHead",
+    "QMaps",
     "ResNetTrunk",
     "ResidualBlock",
     "RotatedInputs",
     "RotatedPixel",
     "SpatialAttention",
     "build_network",
+    "compute_q_maps",
     "count_parameters",
     "default_padded_size",
     "model_preset",
+    "network_inputs",
     "pad_offsets",
     "rotate_inputs",
     "rotated_pixel",
+    "to_q_maps",
     "unrotate_maps",
 ]
 
@@ -66,6 +72,8 @@ _MODULES = {
         "model_preset",
     ),
     "adqn.model.heads": ("QHead",),
+    "adqn.model.inputs": ("network_inputs",),
+    "adqn.model.qmaps": ("QMaps", "compute_q_maps", "to_q_maps"),
     "adqn.model.network": ("INPUT_NAMES", "OUTPUT_NAMES", "ADQNNet", "build_network", "count_parameters"),
     "adqn.model.rotation": (
         "RotatedInputs",

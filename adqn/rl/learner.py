@@ -5,7 +5,7 @@ from __future__ import annotations
 import contextlib
 import copy
 import logging
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -15,21 +15,15 @@ from numpy.typing import NDArray
 
 from adqn.cpu import CpuInfo, Precision, auto_precision, native_bf16, read_cpu_info
 from adqn.model.config import ModelConfig
+from adqn.model.inputs import network_inputs
 from adqn.model.network import ADQNNet, build_network
-from adqn.model.rotation import rotate_inputs, rotated_pixel, unrotate_maps
+from adqn.model.qmaps import QMaps, compute_q_maps
+from adqn.model.rotation import rotated_pixel
 from adqn.perception.heightmap import Heightmaps
 from adqn.rl.config import TrainConfig
 from adqn.rl.replay import Batch
 
 logger = logging.getLogger(__name__)
-
-
-@dataclass(frozen=True)
-class QMaps:
-    """Unrotated Q maps of one observation: [rotations, H, W] each."""
-
-    shift: NDArray[np.float32]
-    grasp: NDArray[np.float32]
 
 
 @dataclass(frozen=True)
@@ -112,24 +106,32 @@ class QLearner:
     def q_maps(self, heightmaps: Heightmaps, *, network: str = "online") -> QMaps:
         """16-rotation forward pass of one observation, maps rotated back to the heightmap grid."""
         net = self.online if network == "online" else self.target
-        color, depth = self._rotated(heightmaps.color_input(), heightmaps.depth_input(), rotations=None)
         was_training = net.training
         net.eval()
-        with torch.no_grad(), self._autocast():
-            shift_q, grasp_q = net(color, depth)
-        net.train(was_training)
-        h, w = heightmaps.depth.shape
-        shift = unrotate_maps(shift_q.float(), height=h, width=w)
-        grasp = unrotate_maps(grasp_q.float(), height=h, width=w)
-        return QMaps(shift=shift.numpy().astype(np.float32), grasp=grasp.numpy().astype(np.float32))
+
+        def forward(color: torch.Tensor, depth: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+            with torch.no_grad(), self._autocast():
+                shift_q, grasp_q = net(color, depth)
+            return shift_q, grasp_q
+
+        try:
+            return compute_q_maps(
+                forward,
+                heightmaps,
+                num_rotations=self.model_config.num_rotations,
+                padded_size=self.model_config.input_size,
+                channels_last=self.compute.channels_last,
+            )
+        finally:
+            net.train(was_training)
 
     # -- learning -------------------------------------------------------------------------------
-    def update(self, batch: Batch, inputs: list[tuple[np.ndarray, np.ndarray]]) -> float:
+    def update(self, batch: Batch, states: Sequence[Heightmaps]) -> float:
         """One TD step on a mini-batch.
 
         Args:
             batch: sampled transitions.
-            inputs: per sample, the (colour 4xHxW, depth 1xHxW) network inputs of s.
+            states: per sample, the observation s (``Batch.states`` gives them from the replay).
 
         Returns:
             The Huber loss before the step.
@@ -139,7 +141,7 @@ class QLearner:
         bootstrap = np.where(batch.done, 0.0, batch.next_max_q)
         targets = torch.as_tensor(batch.reward + cfg.gamma * bootstrap, dtype=torch.float32)
 
-        executed = self._executed(batch, inputs, symmetry=cfg.grasp_symmetry_labels)
+        executed = self._executed(batch, states, symmetry=cfg.grasp_symmetry_labels)
         self.online.train()
         q_pred = self._q_at(executed)
         loss = F.smooth_l1_loss(q_pred, targets[executed.sample], beta=cfg.huber_delta)
@@ -152,9 +154,9 @@ class QLearner:
             self.sync_target()
         return float(loss.detach())
 
-    def executed_q(self, batch: Batch, inputs: list[tuple[np.ndarray, np.ndarray]]) -> NDArray[np.float32]:
+    def executed_q(self, batch: Batch, states: Sequence[Heightmaps]) -> NDArray[np.float32]:
         """The online Q of each transition's executed action (the value its loss trains), without a step."""
-        executed = self._executed(batch, inputs, symmetry=False)
+        executed = self._executed(batch, states, symmetry=False)
         self.online.eval()
         with torch.no_grad():
             return self._q_at(executed).numpy().astype(np.float32)
@@ -181,39 +183,28 @@ class QLearner:
         self.updates = int(state["updates"])  # type: ignore[call-overload]
 
     # -- helpers --------------------------------------------------------------------------------
-    def _rotated(
-        self, color_in: np.ndarray, depth_in: np.ndarray, *, rotations: list[int] | None
-    ) -> tuple[torch.Tensor, torch.Tensor]:
-        color, depth = rotate_inputs(
-            torch.as_tensor(color_in),
-            torch.as_tensor(depth_in),
-            num_rotations=self.model_config.num_rotations,
-            padded_size=self.model_config.input_size,
-            rotations=rotations,
-        )
-        if self.compute.channels_last:
-            color = color.contiguous(memory_format=torch.channels_last)
-            depth = depth.contiguous(memory_format=torch.channels_last)
-        return color, depth
-
-    def _executed(
-        self, batch: Batch, inputs: list[tuple[np.ndarray, np.ndarray]], *, symmetry: bool
-    ) -> _Executed:
+    def _executed(self, batch: Batch, states: Sequence[Heightmaps], *, symmetry: bool) -> _Executed:
         rotations_of = self.model_config.num_rotations
         colors, depths, rows, cols, heads, samples = [], [], [], [], [], []
-        for i, (color_in, depth_in) in enumerate(inputs):
+        for i, state in enumerate(states):
             rotations = [int(batch.rotation[i])]
             if symmetry and batch.primitive[i] == 1:
                 # A grasp at yaw + pi closes the same jaws on the same object: a second, free label.
                 rotations.append((rotations[0] + rotations_of // 2) % rotations_of)
-            color_rot, depth_rot = self._rotated(color_in, depth_in, rotations=rotations)
+            color_rot, depth_rot = network_inputs(
+                state,
+                num_rotations=rotations_of,
+                padded_size=self.model_config.input_size,
+                rotations=rotations,
+                channels_last=self.compute.channels_last,
+            )
             for j, rotation in enumerate(rotations):
                 pixel = rotated_pixel(
                     int(batch.row[i]),
                     int(batch.col[i]),
                     rotation,
-                    height=color_in.shape[1],
-                    width=color_in.shape[2],
+                    height=state.depth.shape[0],
+                    width=state.depth.shape[1],
                     num_rotations=rotations_of,
                     padded_size=self.model_config.input_size,
                 )

@@ -17,6 +17,9 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
+from adqn.perception.grid import HeightmapSpec
+from adqn.perception.heightmap import Heightmaps
+
 TRANSITION_DTYPE = np.dtype(
     [
         ("obs_id", np.int64),
@@ -41,6 +44,15 @@ class Observation:
     valid: NDArray[np.bool_]  # H x W
     depth: NDArray[np.float32]  # H x W, metres above the table
 
+    @classmethod
+    def of(cls, heightmaps: Heightmaps) -> Observation:
+        """What the replay stores of ``heightmaps``."""
+        return cls(color=heightmaps.color, valid=heightmaps.valid, depth=heightmaps.depth)
+
+    def heightmaps(self, spec: HeightmapSpec) -> Heightmaps:
+        """The stored observation as heightmaps on the run's grid (what the network inputs are built from)."""
+        return Heightmaps(color=self.color, valid=self.valid, depth=self.depth, spec=spec)
+
 
 @dataclass(frozen=True)
 class Batch:
@@ -58,6 +70,13 @@ class Batch:
     next_max_q: NDArray[np.float32]
     done: NDArray[np.bool_]
     next_obs_id: NDArray[np.int64]  # -1 where s' is unseen or the transition is terminal
+
+    def states(self, spec: HeightmapSpec) -> list[Heightmaps]:
+        """Each sample's observation s as heightmaps on the run's grid."""
+        return [
+            Heightmaps(color=self.color[i], valid=self.valid[i], depth=self.depth[i], spec=spec)
+            for i in range(len(self.indices))
+        ]
 
 
 class ReplayBuffer:

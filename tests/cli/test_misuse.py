@@ -19,7 +19,7 @@ from pathlib import Path
 import pytest
 
 from adqn import SHIPPED_MODEL
-from adqn.rl.checkpoint import save_checkpoint
+from adqn.model.checkpoint import save_checkpoint
 from adqn.rl.config import make_train_config
 
 # CPU seconds a usage error may cost: loose (it takes about 0.2 s), but importing torch alone costs seconds.

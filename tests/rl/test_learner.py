@@ -47,8 +47,7 @@ def test_fixed_minibatch_is_overfit() -> None:
     )
     learner = QLearner(config.network, config)
     batch, maps = _batch(np.random.default_rng(0), 4, config.heightmap)
-    inputs = [(m.color_input(), m.depth_input()) for m in maps]
-    losses = [learner.update(batch, inputs) for _ in range(200)]
+    losses = [learner.update(batch, maps) for _ in range(200)]
     assert losses[-1] < losses[0] / 10, f"loss went from {losses[0]:.4f} to {losses[-1]:.4f}"
 
 
@@ -57,8 +56,8 @@ def test_q_maps_cover_every_rotation_and_pixel() -> None:
     learner = QLearner(config.network, config)
     _, maps = _batch(np.random.default_rng(1), 1, config.heightmap)
     q = learner.q_maps(maps[0])
-    assert q.shift.shape == (16, 64, 64) and q.grasp.shape == (16, 64, 64)
-    assert np.isfinite(q.shift).all() and np.isfinite(q.grasp).all()
+    assert q.shift_q.shape == (16, 64, 64) and q.grasp_q.shape == (16, 64, 64)
+    assert np.isfinite(q.shift_q).all() and np.isfinite(q.grasp_q).all()
 
 
 def test_the_trained_cell_is_the_cell_the_policy_reads() -> None:
@@ -70,11 +69,11 @@ def test_the_trained_cell_is_the_cell_the_policy_reads() -> None:
     batch = replace(batch, rotation=np.array([0, 4, 4, 0], np.int16))
     q = learner.q_maps(maps[0])
     # Four actions on the first observation.
-    executed = learner.executed_q(batch, [(maps[0].color_input(), maps[0].depth_input())] * 4)
+    executed = learner.executed_q(batch, [maps[0]] * 4)
     # One forward of 4 rotated inputs against one of 16: they differ by the precision's rounding only.
-    scale = float(max(np.abs(q.shift).max(), np.abs(q.grasp).max()))
+    scale = float(max(np.abs(q.shift_q).max(), np.abs(q.grasp_q).max()))
     tolerance = q_tolerance(learner.compute.precision, scale)
     for i in range(4):
-        head = q.grasp if batch.primitive[i] == 1 else q.shift
+        head = q.grasp_q if batch.primitive[i] == 1 else q.shift_q
         expected = head[batch.rotation[i], batch.row[i], batch.col[i]]
         assert executed[i] == pytest.approx(expected, abs=tolerance)

@@ -18,9 +18,9 @@ import torch
 from adqn.cli.main import main
 from adqn.cpu import auto_precision, read_cpu_info
 from adqn.inference.predictor import load_checkpoint as load_model
+from adqn.model.checkpoint import load_checkpoint, save_checkpoint
 from adqn.perception.heightmap import Heightmaps
 from adqn.policy import state_value
-from adqn.rl.checkpoint import load_checkpoint, save_checkpoint
 from adqn.rl.config import TrainConfig, make_train_config
 from adqn.rl.learner import QLearner
 from adqn.rl.provenance import source_commit
@@ -166,7 +166,7 @@ def _completed(run: Path, config: TrainConfig) -> list[tuple[int, float, Heightm
 
 def _value(learner: QLearner, after: Heightmaps, network: str, primitives: tuple[str, ...]) -> float:
     q = learner.q_maps(after, network=network)
-    return state_value(q.shift, q.grasp, after.depth, primitives=primitives)
+    return state_value(q.shift_q, q.grasp_q, after.depth, primitives=primitives)
 
 
 @pytest.mark.parametrize("method", ["adqn", "grasp-only"])
@@ -187,11 +187,11 @@ def test_the_stored_bootstrap_is_the_best_action_the_policy_may_take(tmp_path: P
     gaps = []
     for _, stored, after in completed:
         q = learner.q_maps(after)
-        scale = float(max(np.abs(q.shift).max(), np.abs(q.grasp).max()))
+        scale = float(max(np.abs(q.shift_q).max(), np.abs(q.grasp_q).max()))
         # The run computed its value from the float32 depth image, this one from the replay's copy.
         tolerance = q_tolerance(precision, scale, stored_depth=True)
         assert stored == pytest.approx(_value(learner, after, "online", config.primitives), abs=tolerance)
-        gaps.append(float(max(q.shift.max(), q.grasp.max())) - stored - tolerance)
+        gaps.append(float(max(q.shift_q.max(), q.grasp_q.max())) - stored - tolerance)
     # Cells the policy never picks hold larger, untrained values: the restriction is doing something.
     assert max(gaps) > 0
 
@@ -212,7 +212,7 @@ def test_target_bootstrap_recomputes_sampled_values_with_the_target_net(tmp_path
     for _, stored, after in refreshed:
         # The run recomputed these from the replay too: only the forward's rounding separates them.
         q = learner.q_maps(after, network="target")
-        tolerance = q_tolerance(precision, float(max(np.abs(q.shift).max(), np.abs(q.grasp).max())))
+        tolerance = q_tolerance(precision, float(max(np.abs(q.shift_q).max(), np.abs(q.grasp_q).max())))
         assert stored == pytest.approx(_value(learner, after, "target", config.primitives), abs=tolerance)
 
 

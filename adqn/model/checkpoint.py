@@ -1,4 +1,4 @@
-"""Atomic checkpoints of a training run: everything needed to resume where it stopped.
+"""Checkpoint files: written atomically by training, read by training (resume) and inference alike.
 
 Checkpoints are read with ``torch.load(weights_only=True)``: a file can hold tensors, containers and
 primitive values (and, in files written before numpy values were converted, numpy scalars and arrays),
@@ -9,13 +9,9 @@ inside the functions so that :func:`checkpoint_problem` answers a command line i
 from __future__ import annotations
 
 import os
-import random
 import zipfile
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
-
-if TYPE_CHECKING:
-    import numpy as np
+from typing import Any
 
 CHECKPOINT_NAME = "latest.pt"
 # torch.save's legacy format starts with a pickle protocol opcode; the current one is a zip archive.
@@ -99,26 +95,6 @@ def describe_file(path: Path) -> str | None:
     except UnicodeDecodeError:
         return "a binary file of unknown kind"
     return "a text file"
-
-
-def rng_state(np_rng: np.random.Generator) -> dict[str, Any]:
-    """The states of every random generator training uses."""
-    import torch
-
-    return {
-        "numpy": np_rng.bit_generator.state,
-        "python": random.getstate(),
-        "torch": torch.get_rng_state(),
-    }
-
-
-def restore_rng_state(state: dict[str, Any], np_rng: np.random.Generator) -> None:
-    """Restore what :func:`rng_state` captured."""
-    import torch
-
-    np_rng.bit_generator.state = state["numpy"]
-    random.setstate(state["python"])
-    torch.set_rng_state(state["torch"])
 
 
 def _plain(value: Any) -> Any:

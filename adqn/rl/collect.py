@@ -1,0 +1,184 @@
+"""Collection: acting in the simulated cell and storing what happened as replay transitions.
+
+The collector owns the episode counters and the transition still waiting for its s'. It never learns:
+it reads Q maps from the learner's online network and writes observations and transitions to the replay.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+
+from adqn.actions import Action, Primitive
+from adqn.model.qmaps import QMaps
+from adqn.perception.heightmap import Heightmaps
+from adqn.policy import QChoice, epsilon_greedy, state_value, to_action
+from adqn.rl.config import TrainConfig
+from adqn.rl.learner import QLearner
+from adqn.rl.replay import Observation, ReplayBuffer
+from adqn.rl.reward import RewardModel
+
+
+class StepOutcome(Protocol):
+    """What the environment reports after one primitive (read-only)."""
+
+    @property
+    def success(self) -> bool: ...
+    @property
+    def scene_changed(self) -> bool: ...
+    @property
+    def dx(self) -> float | None: ...
+    @property
+    def objects_left(self) -> int: ...
+    @property
+    def objects_lost(self) -> int: ...
+    @property
+    def sim_time(self) -> float: ...
+
+
+class TrainingEnv(Protocol):
+    """The environment the trainer drives (the simulated cell plus a task)."""
+
+    def reset(self, *, kind: str, objects: int, seed: int) -> None: ...
+    def observe(self) -> Heightmaps: ...
+    def step(self, action: Action) -> StepOutcome: ...
+    @property
+    def objects_left(self) -> int: ...
+
+
+@dataclass
+class TrainState:
+    """Counters that a checkpoint carries."""
+
+    actions: int = 0
+    episodes: int = 0
+    episode_actions: int = 0
+    consecutive_failures: int = 0
+    needs_reset: bool = True
+
+
+@dataclass(frozen=True)
+class Seen:
+    """One observation s_t, stored, with the online network's Q maps of it."""
+
+    heightmaps: Heightmaps
+    q: QMaps
+    obs_id: int
+
+
+@dataclass(frozen=True)
+class Step:
+    """One executed action a_t, what came of it and its reward (already stored as a transition)."""
+
+    action: Action
+    outcome: StepOutcome
+    reward: float
+    started: float  # time.monotonic() when the environment began the action
+
+
+class Collector:
+    """Acts in ``env`` and stores transitions in ``replay``; ``rng`` is the run's one generator."""
+
+    def __init__(
+        self,
+        config: TrainConfig,
+        env: TrainingEnv,
+        replay: ReplayBuffer,
+        rewards: RewardModel,
+        rng: np.random.Generator,
+    ) -> None:
+        self.config = config
+        self.env = env
+        self.replay = replay
+        self.rewards = rewards
+        self.rng = rng
+        self.state = TrainState()
+        self._pending_slot: int | None = None
+
+    def observe(self, learner: QLearner) -> Seen:
+        """Observe s_t, store it, and complete the previous transition with max_a Q(s_t, a)."""
+        if self.state.needs_reset:
+            self._new_episode()
+        heightmaps = self.env.observe()
+        q = learner.q_maps(heightmaps)
+        obs_id = self.replay.add_observation(Observation.of(heightmaps))
+        if self._pending_slot is not None:
+            value = state_value(q.shift_q, q.grasp_q, heightmaps.depth, primitives=self.config.primitives)
+            self.replay.complete(self._pending_slot, next_obs_id=obs_id, next_max_q=value)
+            self._pending_slot = None
+        return Seen(heightmaps=heightmaps, q=q, obs_id=obs_id)
+
+    def episode_over(self) -> bool:
+        """Whether the scene is cleared or the episode's action or failure budget is spent."""
+        ep = self.config.episode
+        return (
+            self.env.objects_left == 0
+            or self.state.episode_actions >= ep.max_actions
+            or self.state.consecutive_failures >= ep.max_consecutive_failures
+        )
+
+    def choose(self, seen: Seen, epsilon: float) -> QChoice:
+        """a_t: epsilon-greedy over the Q maps (the method's primitives)."""
+        primitives = self.config.primitives
+        if self.config.method == "dqn":
+            # Baseline 3: the primitive is drawn at random; only the pixel and yaw are learned.
+            primitives = (str(self.rng.choice(["shift", "grasp"])),)
+        q = seen.q
+        return epsilon_greedy(
+            q.shift_q, q.grasp_q, seen.heightmaps.depth, epsilon=epsilon, rng=self.rng, primitives=primitives
+        )
+
+    def act(self, choice: QChoice, seen: Seen) -> Step:
+        """Execute ``choice`` in the environment, reward it and store the transition."""
+        cfg = self.config
+        action = to_action(
+            choice, seen.heightmaps.depth, cfg.heightmap, num_rotations=cfg.network.num_rotations
+        )
+        wall0 = time.monotonic()
+        outcome = self.env.step(action)
+        reward = (
+            self.rewards.grasp(outcome.success)
+            if action.primitive is Primitive.GRASP
+            else self.rewards.shift(dx=outcome.dx, scene_changed=outcome.scene_changed)
+        )
+        slot = self.replay.add(
+            obs_id=seen.obs_id,
+            primitive=1 if action.primitive is Primitive.GRASP else 0,
+            rotation=action.rotation,
+            row=action.row,
+            col=action.col,
+            reward=reward,
+            step=self.state.actions,
+        )
+        if outcome.objects_left == 0:
+            self.replay.terminate(slot)
+        else:
+            self._pending_slot = slot
+        return Step(action=action, outcome=outcome, reward=reward, started=wall0)
+
+    def count(self, step: Step) -> None:
+        """Advance the counters past ``step`` (a lost object ends the episode)."""
+        self.state.actions += 1
+        self.state.episode_actions += 1
+        failed = not step.outcome.success
+        self.state.consecutive_failures = self.state.consecutive_failures + 1 if failed else 0
+        if step.outcome.objects_lost > 0:
+            self.state.needs_reset = True
+
+    def _new_episode(self) -> None:
+        ep = self.config.episode
+        weights = np.array([ep.clutter_weight, ep.adhesive_weight, ep.stack_weight])
+        kind = str(self.rng.choice(["clutter", "adhesive", "stack"], p=weights / weights.sum()))
+        seed = int(self.rng.integers(0, 2**31 - 1))
+        self.env.reset(kind=kind, objects=ep.objects, seed=seed)
+        # The last transition of the previous scene has no s' in this one.
+        if self._pending_slot is not None:
+            self.replay.terminate(self._pending_slot)
+            self._pending_slot = None
+        self.state.episodes += 1
+        self.state.episode_actions = 0
+        self.state.consecutive_failures = 0
+        self.state.needs_reset = False
