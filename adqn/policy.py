@@ -201,11 +201,7 @@ def rank_actions(
     Raises:
         ValueError: on bad maps or NMS parameters.
     """
-    if top_k < 1 or nms_radius_px < 0 or nms_yaw_steps < 1:
-        raise ValueError(
-            f"need top_k >= 1, nms_radius_px >= 0 and nms_yaw_steps >= 1; got {top_k}, {nms_radius_px}, "
-            f"{nms_yaw_steps}"
-        )
+    _check_nms(top_k, nms_radius_px, nms_yaw_steps)
     num_rotations, height, width = np.shape(shift_q)
     _depth(depth, (height, width))
     _maps(shift_q, grasp_q, primitives)  # validates before masking turns cells to -inf
@@ -221,17 +217,34 @@ def rank_actions(
         actions.append(
             to_action(best, depth, spec, num_rotations=num_rotations, grasp_window_px=grasp_window_px)
         )
-        half_turn = best.primitive is Primitive.GRASP and num_rotations % 2 == 0
-        period = num_rotations // 2 if half_turn else num_rotations
-        steps = np.abs(np.arange(num_rotations) - best.rotation) % period
-        near_yaw = np.flatnonzero(np.minimum(steps, period - steps) < nms_yaw_steps)
-        top, left = best.row - nms_radius_px, best.col - nms_radius_px
-        rows = slice(max(top, 0), min(best.row + nms_radius_px + 1, height))
-        cols = slice(max(left, 0), min(best.col + nms_radius_px + 1, width))
-        near = disk[rows.start - top : rows.stop - top, cols.start - left : cols.stop - left]
-        for rotation in near_yaw:
-            maps[best.primitive][rotation, rows, cols][near] = -np.inf
+        _suppress(maps[best.primitive], best, disk, nms_yaw_steps=nms_yaw_steps)
     return actions
+
+
+def _check_nms(top_k: int, nms_radius_px: int, nms_yaw_steps: int) -> None:
+    if top_k < 1 or nms_radius_px < 0 or nms_yaw_steps < 1:
+        raise ValueError(
+            f"need top_k >= 1, nms_radius_px >= 0 and nms_yaw_steps >= 1; got {top_k}, {nms_radius_px}, "
+            f"{nms_yaw_steps}"
+        )
+
+
+def _suppress(q: NDArray[np.floating], best: QChoice, disk: NDArray[np.bool_], *, nms_yaw_steps: int) -> None:
+    """Set to -inf, in place, every cell of ``q`` (one primitive's [R, H, W] maps) that ``best`` suppresses:
+    within the ``disk`` around its pixel and fewer than ``nms_yaw_steps`` rotation steps from its yaw
+    (a grasp's yaw wrapping around half a turn)."""
+    num_rotations, height, width = q.shape
+    radius = disk.shape[0] // 2
+    half_turn = best.primitive is Primitive.GRASP and num_rotations % 2 == 0
+    period = num_rotations // 2 if half_turn else num_rotations
+    steps = np.abs(np.arange(num_rotations) - best.rotation) % period
+    near_yaw = np.flatnonzero(np.minimum(steps, period - steps) < nms_yaw_steps)
+    top, left = best.row - radius, best.col - radius
+    rows = slice(max(top, 0), min(best.row + radius + 1, height))
+    cols = slice(max(left, 0), min(best.col + radius + 1, width))
+    near = disk[rows.start - top : rows.stop - top, cols.start - left : cols.stop - left]
+    for rotation in near_yaw:
+        q[rotation, rows, cols][near] = -np.inf
 
 
 def _best(maps: Mapping[Primitive, NDArray[np.floating]]) -> QChoice:

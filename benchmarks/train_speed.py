@@ -146,7 +146,8 @@ def main() -> None:
 
 def _sim_step() -> float:
     """Wall time of one simulated grasp with observation (2 cameras), from a short run of the heuristic."""
-    from adqn.agents import HeuristicAgent
+    from adqn.agents import HeuristicAgent, Observation
+    from adqn.perception.heightmap import make_heightmaps
     from adqn.sim.env import SimEnv
     from hardware.config import CellConfig
 
@@ -157,7 +158,8 @@ def _sim_step() -> float:
         times = []
         for _ in range(3):
             t0 = time.perf_counter()
-            decision = agent.act(env.observe())
+            frames = env.capture()
+            decision = agent.act(Observation(frames, make_heightmaps(frames, env.spec)))
             if not decision.actions:
                 break
             env.step(decision.actions[0])

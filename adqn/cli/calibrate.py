@@ -136,13 +136,7 @@ def _cell_options(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     """Calibrate on the chosen cell."""
     from calibration import CalibrationError
-    from calibration.board import BoardSpec
-    from calibration.cell_run import place_sim_board, run_on_cell, transform_error
-    from calibration.pipeline import SolverSettings
-    from calibration.poses import PoseGenerationConfig, load_poses
-    from calibration.result import QualityLimits
     from calibration.verdict import judge
-    from hardware.transforms import make_transform
 
     if args.backend == "sim" and args.mode != "eye_in_hand":
         raise UserError(
@@ -150,9 +144,42 @@ def run(args: argparse.Namespace) -> int:
         )
     thresholds = _thresholds(args)
     report_path = _report_path(args)
-    board = BoardSpec()
     config, cell, true_mount = _build(args, perturb=args.backend == "sim")
     X_guess = _nominal(args).camera(args.camera).T_mount_cam
+    try:
+        calibration = _calibrate_on_cell(args, config, cell, X_guess, thresholds)
+    except CalibrationError as err:
+        # Nothing to judge (no board, too few views, degenerate motion): say why; --record kept the samples.
+        print(f"calibration failed: {err}")
+        print("verdict: FAIL")
+        return 1
+    result = calibration.result
+    verdict = judge(result, thresholds, true_mount=true_mount)
+    written = None
+    if verdict.passed and args.out is not None:
+        written = str(result.save(args.out))
+    summary = _summary(
+        calibration, thresholds, verdict, written=written, X_guess=X_guess, true_mount=true_mount
+    )
+    if report_path is not None:
+        report_path.parent.mkdir(parents=True, exist_ok=True)
+        report_path.write_text(json.dumps({**summary, "result": result.to_dict()}, indent=2) + "\n")
+    _print_verdict(summary, verdict.lines(), out=args.out, report=report_path)
+    return 0 if verdict.passed else 1
+
+
+def _calibrate_on_cell(
+    args: argparse.Namespace, config: Any, cell: Any, X_guess: Any, thresholds: Any
+) -> Any:
+    """Connect, place (simulation) or guess (real cell) the board, run the poses and solve; disconnect."""
+    from calibration.board import BoardSpec
+    from calibration.cell_run import place_sim_board, run_on_cell
+    from calibration.pipeline import SolverSettings
+    from calibration.poses import PoseGenerationConfig, load_poses
+    from calibration.result import QualityLimits
+    from hardware.transforms import make_transform
+
+    board = BoardSpec()
     workspace = config.workspace
     center = (float(workspace.center[0]), float(workspace.center[1]))
     try:
@@ -165,7 +192,7 @@ def run(args: argparse.Namespace) -> int:
             Y_guess = make_transform(
                 [[1, 0, 0], [0, -1, 0], [0, 0, -1]], [center[0] - width / 2, center[1] + height / 2, 0.0]
             )
-        calibration = run_on_cell(
+        return run_on_cell(
             cell,
             camera=args.camera,
             mode=args.mode,
@@ -176,20 +203,19 @@ def run(args: argparse.Namespace) -> int:
             pose_config=PoseGenerationConfig(n_poses=args.n_poses, seed=args.seed),
             settings=SolverSettings(limits=QualityLimits(max_rms_px=thresholds.max_rms_px)),
             record_dir=args.record,
-            output=None,  # written below, on PASS only
+            output=None,  # written by run(), on PASS only
         )
-    except CalibrationError as err:
-        # Nothing to judge (no board, too few views, degenerate motion): say why; --record kept the samples.
-        print(f"calibration failed: {err}")
-        print("verdict: FAIL")
-        return 1
     finally:
         cell.disconnect()
+
+
+def _summary(
+    calibration: Any, thresholds: Any, verdict: Any, *, written: str | None, X_guess: Any, true_mount: Any
+) -> dict[str, Any]:
+    """What the report and the printout say of a calibration (and, in simulation, its true error)."""
+    from calibration.cell_run import transform_error
+
     result = calibration.result
-    verdict = judge(result, thresholds, true_mount=true_mount)
-    written = None
-    if verdict.passed and args.out is not None:
-        written = str(result.save(args.out))
     summary: dict[str, Any] = {
         "mode": result.mode,
         "method": result.method,
@@ -210,11 +236,7 @@ def run(args: argparse.Namespace) -> int:
         nominal_mm, nominal_deg = transform_error(X_guess, true_mount)
         summary["error_vs_true_mount"] = {"mm": round(mm, 3), "deg": round(deg, 4)}
         summary["nominal_mount_error"] = {"mm": round(nominal_mm, 3), "deg": round(nominal_deg, 4)}
-    if report_path is not None:
-        report_path.parent.mkdir(parents=True, exist_ok=True)
-        report_path.write_text(json.dumps({**summary, "result": result.to_dict()}, indent=2) + "\n")
-    _print_verdict(summary, verdict.lines(), out=args.out, report=report_path)
-    return 0 if verdict.passed else 1
+    return summary
 
 
 def _report_path(args: argparse.Namespace) -> Path | None:

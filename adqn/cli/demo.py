@@ -40,6 +40,8 @@ def register(subparsers: Any) -> None:
 
 def demo_argv(args: argparse.Namespace) -> list[str]:
     """The ``adqn pick-loop`` arguments the demo runs."""
+    from adqn.agents import model_available
+
     argv = ["--objects", str(args.objects), "--seed", str(args.seed), "--max-actions", str(args.max_actions)]
     if model_available(args.model):
         argv += ["--model", str(args.model)]
@@ -52,13 +54,9 @@ def demo_argv(args: argparse.Namespace) -> list[str]:
     return argv
 
 
-def model_available(model: Path) -> bool:
-    """Whether the model and its card are both there."""
-    return model.is_file() and model.with_suffix(".json").is_file()
-
-
 def run(args: argparse.Namespace) -> int:
     """Run the pick loop with the shipped model, or the heuristic agent when there is none."""
+    from adqn.agents import model_available
     from adqn.cli import pick_loop
 
     argv = demo_argv(args)

@@ -19,10 +19,10 @@ SCRIPTED = ("random", "heuristic")
 
 def method_arg(value: str) -> str:
     """A ``--method`` value: a scripted baseline, or NAME=PATH of a model (the path checked now)."""
-    if value in SCRIPTED:
-        return value
-    name, sep, path = value.partition("=")
-    if not sep or not name or not path:
+    if value in SCRIPTED or "=" not in value:
+        return value  # an unknown name is refused by parse_methods, with the same words
+    name, _, path = value.partition("=")
+    if not name or not path:
         raise argparse.ArgumentTypeError(
             f"{value!r}: use random, heuristic, or NAME=PATH for a trained model"
         )
@@ -101,13 +101,13 @@ def register(subparsers: Any) -> None:
 
 
 def parse_methods(methods: list[str], models: list[str]) -> list[Any]:
-    """``--method`` and ``--model`` values as MethodSpecs, in the order given (scripted ones first)."""
-    from adqn.eval.protocol import MethodSpec
+    """``--method`` and ``--model`` values as AgentSpecs, in the order given (scripted ones first)."""
+    from adqn.agents import AgentSpec
 
     specs = []
     for value in methods:
         if value in SCRIPTED:
-            specs.append(MethodSpec(name=value, kind=value))  # type: ignore[arg-type]
+            specs.append(AgentSpec.parse(value))
         elif "=" in value:
             models = [*models, value]
         else:
@@ -119,7 +119,7 @@ def parse_methods(methods: list[str], models: list[str]) -> list[Any]:
             name = Path(path).stem if Path(path).suffix else Path(path).name
         if not name or not path:
             raise UserError(f"--model {value!r}: expected PATH or NAME=PATH")
-        specs.append(MethodSpec(name=name, kind="model", model_path=Path(path)))
+        specs.append(AgentSpec(name=name, kind="model", model_path=Path(path)))
     if not specs:
         raise UserError("nothing to evaluate: give --method random/heuristic and/or --model [NAME=]PATH")
     return specs
@@ -147,17 +147,8 @@ def method_info(method: Any) -> dict[str, str]:
 
 def run(args: argparse.Namespace) -> int:
     """Check the inputs, run the protocol, write the report."""
-    from adqn.agents import PredictorUnavailableError
-    from adqn.eval.cases import (
-        CASES_DIR,
-        QUICK_CASES,
-        QUICK_VPG_CASES,
-        check_workspace,
-        load_cases,
-        load_vpg_cases,
-    )
-    from adqn.eval.protocol import ProtocolConfig, evaluate, prepare_methods
-    from adqn.eval.report import summarize, table2_markdown, vpg_markdown, write_report
+    from adqn.eval.protocol import ProtocolConfig, evaluate
+    from adqn.eval.report import write_report
     from hardware.config import CellConfig
 
     if args.runs < 1 or args.workers < 1 or args.strip_cases < 0:
@@ -165,19 +156,11 @@ def run(args: argparse.Namespace) -> int:
     args.vpg_cases = vpg_case_folder(args.vpg_cases)
     if args.vpg_only and args.vpg_cases is None:
         raise UserError("--vpg-only needs --vpg-cases (the shipped cases) or --vpg-cases DIR")
-    methods = parse_methods(args.method, args.model)
     # Every input is checked before the first run starts.
-    cases = []
-    if not args.vpg_only:
-        cases += load_cases(args.cases or CASES_DIR, names=QUICK_CASES if args.quick else None)
-    if args.vpg_cases is not None:
-        cases += load_vpg_cases(args.vpg_cases, names=QUICK_VPG_CASES if args.quick else None)
+    methods = parse_methods(args.method, args.model)
     cell = CellConfig()
-    check_workspace(cases, cell.workspace, table_height=cell.table_height)
-    try:
-        methods = prepare_methods(methods, cases)
-    except PredictorUnavailableError as err:
-        raise UserError(str(err)) from err
+    cases = _load_cases(args, cell)
+    methods = _prepare(methods, cases)
     config = ProtocolConfig(
         runs=1 if args.quick else args.runs,
         seed=args.seed,
@@ -190,7 +173,48 @@ def run(args: argparse.Namespace) -> int:
         methods, cases, config, cell=cell, workers=args.workers, progress=not args.no_progress
     )
     wall = time.perf_counter() - start
-    info = {
+    files = write_report(outcomes, args.out, info=_run_info(args, config, methods, cases, wall))
+    _print_tables(outcomes)
+    print(f"{len(outcomes)} runs in {wall:.0f} s; wrote {len(files)} files to {args.out}")
+    return 0
+
+
+def _load_cases(args: argparse.Namespace, cell: Any) -> list[Any]:
+    """The cases to run (paper suite unless --vpg-only, then VPG's), checked against the cell's workspace."""
+    from adqn.eval.cases import (
+        CASES_DIR,
+        QUICK_CASES,
+        QUICK_VPG_CASES,
+        check_workspace,
+        load_cases,
+        load_vpg_cases,
+    )
+
+    cases = []
+    if not args.vpg_only:
+        cases += load_cases(args.cases or CASES_DIR, names=QUICK_CASES if args.quick else None)
+    if args.vpg_cases is not None:
+        cases += load_vpg_cases(args.vpg_cases, names=QUICK_VPG_CASES if args.quick else None)
+    check_workspace(cases, cell.workspace, table_height=cell.table_height)
+    return cases
+
+
+def _prepare(methods: list[Any], cases: list[Any]) -> list[Any]:
+    """The methods with what their model files say, a missing predictor as a usage error."""
+    from adqn.agents import PredictorUnavailableError
+    from adqn.eval.protocol import prepare_methods
+
+    try:
+        return prepare_methods(methods, cases)
+    except PredictorUnavailableError as err:
+        raise UserError(str(err)) from err
+
+
+def _run_info(
+    args: argparse.Namespace, config: Any, methods: list[Any], cases: list[Any], wall: float
+) -> dict[str, Any]:
+    """How the benchmark was run, for results.json."""
+    return {
         "command_line": shlex.join(["adqn", *sys.argv[1:]]),
         "arguments": {k: str(v) for k, v in vars(args).items() if k != "func"},
         "wall_time_s": wall,
@@ -201,7 +225,12 @@ def run(args: argparse.Namespace) -> int:
             {"name": c.name, "suite": c.suite, "objects": c.objects, "limit": c.action_limit} for c in cases
         ],
     }
-    files = write_report(outcomes, args.out, info=info)
+
+
+def _print_tables(outcomes: list[Any]) -> None:
+    """Table 2 for the paper suite and VPG's metrics for VPG's cases, on stdout."""
+    from adqn.eval.report import summarize, table2_markdown, vpg_markdown
+
     results = summarize(outcomes)
     paper = [r for r in results if r.suite == "paper"]
     vpg = [r for r in results if r.suite == "vpg"]
@@ -209,5 +238,3 @@ def run(args: argparse.Namespace) -> int:
         print(table2_markdown(paper))
     if vpg:
         print(vpg_markdown(vpg, published=True))
-    print(f"{len(outcomes)} runs in {wall:.0f} s; wrote {len(files)} files to {args.out}")
-    return 0

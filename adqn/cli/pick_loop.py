@@ -1,6 +1,6 @@
 """`adqn pick-loop`: run the cell controller loop and measure picks per hour.
 
-Builds the cell (the PyBullet cell with a scene, or the real cell from its YAML), the decider (the shipped
+Builds the cell (the PyBullet cell with a scene, or the real cell from its YAML), the agent (the shipped
 ADQN model by default, a scripted agent, an ONNX model in process, or the grasp server over REST), runs
 :class:`~adqn.pickloop.PickLoop` and writes the report with its two pictures beside it. Picks per hour are
 computed on the cell timeline (``t_cell``), never on wall time. Exit status: 0 when the run ended normally
@@ -19,11 +19,10 @@ from typing import TYPE_CHECKING, Any
 
 from adqn import SHIPPED_MODEL
 from adqn.cli.args import existing_file
-from adqn.cli.demo import model_available
 from adqn.cli.main import UserError
 
 if TYPE_CHECKING:
-    from adqn.pickloop.decide import Decider
+    from adqn.agents import Agent
 
 logger = logging.getLogger(__name__)
 
@@ -39,6 +38,14 @@ def register(subparsers: Any) -> None:
         "is reached. Reports picks per hour from a timeline of every phase: serial, pipelined (capture and "
         "inference hidden behind motion) and the arm's physical bound.",
     )
+    _cell_arguments(parser)
+    _agent_arguments(parser)
+    _stop_arguments(parser)
+    _output_arguments(parser)
+    parser.set_defaults(func=run)
+
+
+def _cell_arguments(parser: argparse.ArgumentParser) -> None:
     cell = parser.add_argument_group("cell")
     cell.add_argument("--backend", choices=["sim", "real"], default="sim", help="simulated or physical cell")
     cell.add_argument(
@@ -54,7 +61,10 @@ def register(subparsers: Any) -> None:
     scene.add_argument("--objects", type=int, default=10, help="objects of the random clutter (test split)")
     scene.add_argument("--kind", choices=["clutter", "adhesive", "stack"], default="clutter")
     scene.add_argument("--seed", type=int, default=0, help="scene and camera-noise seed")
-    decide = parser.add_argument_group("decider (one of)")
+
+
+def _agent_arguments(parser: argparse.ArgumentParser) -> None:
+    decide = parser.add_argument_group("agent (one of)")
     who = decide.add_mutually_exclusive_group()
     who.add_argument(
         "--agent", choices=["heuristic", "random"], default=None, help="a scripted agent instead of a model"
@@ -74,12 +84,18 @@ def register(subparsers: Any) -> None:
     decide.add_argument("--primitives", default="shift,grasp", help="primitives a model may choose")
     decide.add_argument("--top-k", type=int, default=10, help="ranked actions asked for")
     decide.add_argument("--threads", type=int, default=None, help="onnxruntime threads for --model")
+
+
+def _stop_arguments(parser: argparse.ArgumentParser) -> None:
     stop = parser.add_argument_group("stopping")
     stop.add_argument("--picks", type=int, default=None, help="stop after this many picks")
     stop.add_argument(
         "--duration", type=float, default=None, help="stop after this many seconds of cell time"
     )
     stop.add_argument("--max-actions", type=int, default=30, help="stop after this many actions")
+
+
+def _output_arguments(parser: argparse.ArgumentParser) -> None:
     timing = parser.add_argument_group("timing and output")
     timing.add_argument(
         "--capture-time",
@@ -103,11 +119,10 @@ def register(subparsers: Any) -> None:
     )
     timing.add_argument("--record", type=Path, default=None, help="folder to save every cycle's data in")
     timing.add_argument("--quiet", action="store_true", help="no live progress line")
-    parser.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    """Build the cell and decider, run the loop, print and write the report."""
+    """Build the cell and agent, run the loop, print and write the report."""
     from adqn.pickloop import LoopConfig, PickLoop
     from adqn.pickloop.figures import write_figures
     from adqn.pickloop.loop import D435_FRAME_TIME
@@ -115,12 +130,12 @@ def run(args: argparse.Namespace) -> int:
     from adqn.pickloop.report import build_report, progress_line, write_report
 
     _validate(args)
-    decider, spec, closer = _decider(args)
-    logger.info("pick-loop: decider %s", decider.name)
+    agent = _agent(args)
+    logger.info("pick-loop: agent %s", agent.name)
     env = cell = None
     try:
         if args.backend == "sim":
-            env = _sim_env(args, spec)
+            env = _sim_env(args, agent.spec)
             cell, judge = _behind_safety(env.cell), SimJudge(env)
             default_capture: float | None = D435_FRAME_TIME
         else:
@@ -138,7 +153,7 @@ def run(args: argparse.Namespace) -> int:
         )
         show = _progress(progress_line, quiet=args.quiet)
         recorder = None if args.record is None else CycleRecorder(args.record)
-        loop = PickLoop(cell, decider, config, judge=judge, recorder=recorder, on_cycle=show)
+        loop = PickLoop(cell, agent, config, judge=judge, recorder=recorder, on_cycle=show)
         result = loop.run()
     finally:
         if not args.quiet and sys.stderr.isatty():
@@ -147,7 +162,7 @@ def run(args: argparse.Namespace) -> int:
             env.close()
         elif cell is not None:
             cell.disconnect()
-        closer()
+        _release(agent)
     report = build_report(result, meta=_meta(args, env))
     if args.report is not None:
         write_report(report, args.report, summary_path=args.summary)
@@ -173,66 +188,61 @@ def _validate(args: argparse.Namespace) -> None:
         raise UserError("--api-key is only used with --server")
 
 
-def _decider(args: argparse.Namespace) -> tuple[Decider, Any, Any]:
-    """The decider, the heightmap grid it needs (or None) and a function that releases it."""
-    from adqn.pickloop.decide import AgentDecider, PredictorDecider, ServerDecider
+def _agent(args: argparse.Namespace) -> Agent:
+    """The agent --agent, --model or --server names; the shipped model (or the heuristic) when none does."""
+    from adqn.agents import AgentSpec, ServerOptions, make_agent
+    from adqn.client import ServerUnavailableError
 
+    _default_agent(args)
     primitives = tuple(p.strip() for p in args.primitives.split(",") if p.strip())
-    if args.model is None and args.agent is None and args.server is None:
-        if model_available(SHIPPED_MODEL):
-            args.model = SHIPPED_MODEL
-            logger.info("pick-loop: no decider named: running the shipped ADQN model %s", SHIPPED_MODEL)
-        else:
-            args.agent = "heuristic"
-            logger.warning(
-                "pick-loop: no shipped model at %s (or its card %s): running the scripted HEURISTIC "
-                "agent, not a learned policy; name one with --model or --agent",
-                SHIPPED_MODEL,
-                SHIPPED_MODEL.with_suffix(".json").name,
-            )
     if args.model is not None:
-        from adqn.inference.predictor import Predictor
-
-        predictor = Predictor(args.model, threads=args.threads)
-        logger.info(
-            "pick-loop: ONNX model %s (%s, card %s), run in process",
-            args.model,
-            predictor.model_id,
-            args.model.with_suffix(".json").name,
-        )
-        return (
-            PredictorDecider(predictor, primitives=primitives, name=predictor.model_id),
-            predictor.spec,
-            _nothing,
-        )
-    if args.server is not None:
-        from adqn.client import GraspClient, ServerUnavailableError
-        from adqn.perception.grid import HeightmapSpec
-
-        client = GraspClient(
-            args.server,
-            api_key=args.api_key,
-            timeout=args.timeout,
-            retries=args.retries,
-            backoff=args.backoff,
-        )
-        try:
-            card = client.model_card()
-        except ServerUnavailableError as err:
-            client.close()
-            raise UserError(f"cannot reach the grasp server: {err}") from err
-        spec = HeightmapSpec.model_validate(card["heightmap_spec"])
-        name = f"server:{card.get('name', 'model')}@{str(card.get('onnx_sha256', ''))[:12]}"
-        return ServerDecider(client, primitives=primitives, spec=spec, name=name), spec, client.close
-    from adqn.agents import HeuristicAgent, RandomAgent
-
-    agent = RandomAgent(seed=args.seed) if args.agent == "random" else HeuristicAgent()
-    logger.info("pick-loop: scripted %s agent (not a learned policy)", args.agent)
-    return AgentDecider(agent), None, _nothing
+        spec = AgentSpec.parse(str(args.model), primitives=primitives)
+    elif args.server is not None:
+        spec = AgentSpec.parse(args.server, primitives=primitives)
+        if spec.kind != "server":
+            raise UserError(f"--server {args.server!r}: give the server's URL, e.g. http://127.0.0.1:8000")
+    else:
+        spec = AgentSpec.parse(args.agent)
+    options = ServerOptions(
+        api_key=args.api_key, timeout=args.timeout, retries=args.retries, backoff=args.backoff
+    )
+    try:
+        agent = make_agent(spec, seed=args.seed, threads=args.threads, server=options)
+    except ServerUnavailableError as err:
+        raise UserError(f"cannot reach the grasp server: {err}") from err
+    if spec.kind == "model":
+        card = Path(args.model).with_suffix(".json").name
+        logger.info("pick-loop: model %s (%s, card %s), run in process", args.model, agent.name, card)
+    elif spec.kind != "server":
+        logger.info("pick-loop: scripted %s agent (not a learned policy)", args.agent)
+    return agent
 
 
-def _nothing() -> None:
-    return None
+def _default_agent(args: argparse.Namespace) -> None:
+    """With no agent named: the shipped ADQN model, or the heuristic (with a warning) when it is missing."""
+    from adqn.agents import model_available
+
+    if args.model is not None or args.agent is not None or args.server is not None:
+        return
+    if model_available(SHIPPED_MODEL):
+        args.model = SHIPPED_MODEL
+        logger.info("pick-loop: no agent named: running the shipped ADQN model %s", SHIPPED_MODEL)
+        return
+    args.agent = "heuristic"
+    logger.warning(
+        "pick-loop: no shipped model at %s (or its card %s): running the scripted HEURISTIC "
+        "agent, not a learned policy; name one with --model or --agent",
+        SHIPPED_MODEL,
+        SHIPPED_MODEL.with_suffix(".json").name,
+    )
+
+
+def _release(agent: Agent) -> None:
+    """Close what the agent holds open (a server connection)."""
+    from adqn.agents import RemoteAgent
+
+    if isinstance(agent, RemoteAgent):
+        agent.close()
 
 
 def _sim_env(args: argparse.Namespace, spec: Any) -> Any:

@@ -19,10 +19,10 @@ import logging
 from dataclasses import dataclass
 from pathlib import Path
 
-from adqn.agents import HeuristicAgent
-from adqn.cli.main import configure_logging
+from adqn.agents import HeuristicAgent, Observation
 from adqn.eval.cases import CASES_DIR, INDEX_FILE, CaseEntry, CaseIndex, check_test_scene
 from adqn.perception.grid import HeightmapSpec
+from adqn.perception.heightmap import make_heightmaps
 from adqn.sim.arrangements import SceneKind, make_scene
 from adqn.sim.env import SimEnv
 from adqn.sim.scene import Scene
@@ -70,7 +70,8 @@ def heuristic_picks_one(env: SimEnv, scene: Scene) -> bool:
     env.reset(scene=scene)
     agent = HeuristicAgent()
     for _ in range(len(scene.objects)):
-        decision = agent.act(env.observe(), top_k=1)
+        frames = env.capture()
+        decision = agent.act(Observation(frames, make_heightmaps(frames, env.spec)), top_k=1)
         if not decision.actions:
             return False
         if env.step(decision.actions[0]).success:
@@ -136,7 +137,8 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0] if __doc__ else None)
     parser.add_argument("--out", type=Path, default=CASES_DIR, help="folder for the scene files and index")
     args = parser.parse_args(argv)
-    configure_logging("info")
+    # A module run on its own, outside the adqn CLI (which configures logging for its subcommands).
+    logging.basicConfig(level=logging.INFO, format="%(message)s")
     args.out.mkdir(parents=True, exist_ok=True)
     index = build_all(args.out)
     print(f"wrote {len(index.cases)} cases, {index.total_objects} objects, to {args.out}")

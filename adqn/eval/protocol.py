@@ -9,49 +9,23 @@ independent tasks spread over worker processes, each with its own PyBullet clien
 
 from __future__ import annotations
 
-import json
 import multiprocessing
 from collections.abc import Iterator, Sequence
-from dataclasses import dataclass, field, replace
-from pathlib import Path
-from typing import Literal
+from dataclasses import dataclass, replace
 
-import cv2
-import numpy as np
 import pybullet as p
-from numpy.typing import NDArray
 
 from adqn.actions import Action
-from adqn.agents import (
-    Agent,
-    HeightmapPredictor,
-    HeuristicAgent,
-    RandomAgent,
-    describe_model,
-    load_predictor,
-    make_model_agent,
-)
-from adqn.eval.cases import EvalCase, Suite, check_heightmap_spec
+from adqn.agents import Agent, AgentSpec, Observation, describe_model, load_predictor, make_agent
+from adqn.eval.cases import EvalCase, check_heightmap_spec
 from adqn.eval.metrics import ActionRecord, RunRecord
+from adqn.eval.pictures import step_picture
+from adqn.eval.runs import EndReason, RunOutcome, StepLog
 from adqn.perception.grid import HeightmapSpec
-from adqn.perception.heightmap import Heightmaps
+from adqn.perception.heightmap import make_heightmaps
 from adqn.progress import Progress
 from adqn.sim.env import SimEnv, StepResult
-from adqn.viz import draw_actions, heightmap_image
 from hardware.config import CellConfig
-
-EndReason = Literal["cleared", "workspace-empty", "action-limit", "stalled", "no-action", "sim-error"]
-
-
-@dataclass(frozen=True)
-class MethodSpec:
-    """A method to evaluate: a scripted agent, or a trained model file (ONNX or checkpoint)."""
-
-    name: str
-    kind: Literal["random", "heuristic", "model"]
-    model_path: Path | None = None
-    trained_method: str = "adqn"  # for models: adqn, vpg, grasp-only or dqn (from the card/checkpoint)
-    spec: HeightmapSpec | None = None  # for models: the grid they were trained on
 
 
 @dataclass(frozen=True)
@@ -86,86 +60,10 @@ class ProtocolConfig:
 
 
 @dataclass(frozen=True)
-class StepLog:
-    """One executed action of a run, for the per-run log."""
-
-    primitive: str
-    success: bool
-    pixel: tuple[int, int]
-    rotation: int
-    score: float
-    sim_time: float
-    inference_time: float
-    objects_left: int
-    objects_lost: int
-    error: str | None
-
-
-@dataclass
-class RunOutcome:
-    """Everything one run produced."""
-
-    method: str
-    suite: Suite
-    case_index: int
-    record: RunRecord
-    end: EndReason
-    steps: list[StepLog] = field(default_factory=list)
-    frames: list[NDArray[np.uint8]] = field(default_factory=list)
-    error: str | None = None  # why the simulator gave up, when ``end`` is "sim-error"
-
-    def to_dict(self) -> dict[str, object]:
-        """Plain-JSON form of the run (pictures left out)."""
-        r = self.record
-        return {
-            "method": self.method,
-            "suite": self.suite,
-            "case": r.case,
-            "run": r.run,
-            "seed": r.seed,
-            "objects": r.objects,
-            "picks": r.picks,
-            "actions": len(r.actions),
-            "objects_lost": r.objects_lost,
-            "end": self.end,
-            "error": self.error,
-            "steps": [vars(s) | {"pixel": list(s.pixel)} for s in self.steps],
-        }
-
-
-def read_run_records(path: Path) -> dict[tuple[str, str], list[RunRecord]]:
-    """The runs of a runs.jsonl (as :meth:`RunOutcome.to_dict` wrote them) by (suite, method)."""
-    grouped: dict[tuple[str, str], list[RunRecord]] = {}
-    for line in path.read_text().splitlines():
-        if not line.strip():
-            continue
-        run = json.loads(line)
-        actions = [
-            ActionRecord(
-                primitive=s["primitive"],
-                success=bool(s["success"]),
-                motion_time=float(s["sim_time"]),
-                inference_time=float(s["inference_time"]),
-            )
-            for s in run["steps"]
-        ]
-        record = RunRecord(
-            case=run["case"],
-            objects=int(run["objects"]),
-            actions=actions,
-            objects_lost=int(run["objects_lost"]),
-            seed=int(run["seed"]),
-            run=int(run["run"]),
-        )
-        grouped.setdefault((run["suite"], run["method"]), []).append(record)
-    return grouped
-
-
-@dataclass(frozen=True)
 class RunTask:
     """One run to execute in a worker."""
 
-    method: MethodSpec
+    method: AgentSpec
     case: EvalCase
     case_index: int
     run: int
@@ -180,7 +78,7 @@ def run_seed(base: int, case_index: int, run: int) -> int:
     return base + 1000 * case_index + run
 
 
-def prepare_methods(methods: Sequence[MethodSpec], cases: Sequence[EvalCase]) -> list[MethodSpec]:
+def prepare_methods(methods: Sequence[AgentSpec], cases: Sequence[EvalCase]) -> list[AgentSpec]:
     """Check every method before any run starts and fill in what model files say about themselves.
 
     Raises:
@@ -208,7 +106,7 @@ def prepare_methods(methods: Sequence[MethodSpec], cases: Sequence[EvalCase]) ->
 
 
 def make_tasks(
-    methods: Sequence[MethodSpec], cases: Sequence[EvalCase], config: ProtocolConfig, cell: CellConfig
+    methods: Sequence[AgentSpec], cases: Sequence[EvalCase], config: ProtocolConfig, cell: CellConfig
 ) -> list[RunTask]:
     """Every (method, case, run) of the benchmark; case indices count within each suite."""
     tasks = []
@@ -225,7 +123,7 @@ def make_tasks(
 
 
 def evaluate(
-    methods: Sequence[MethodSpec],
+    methods: Sequence[AgentSpec],
     cases: Sequence[EvalCase],
     config: ProtocolConfig,
     *,
@@ -268,24 +166,6 @@ def _execute_all(tasks: Sequence[RunTask], workers: int) -> Iterator[RunOutcome]
     context = multiprocessing.get_context("spawn")
     with context.Pool(workers) as pool:
         yield from pool.imap_unordered(execute, tasks)
-
-
-_PREDICTORS: dict[Path, HeightmapPredictor] = {}
-
-
-def make_agent(method: MethodSpec, *, seed: int, threads: int | None = None) -> Agent:
-    """The agent of a method for one run, seeded by the run; a model is loaded once per process."""
-    if method.kind == "random":
-        return RandomAgent(seed=seed)
-    if method.kind == "heuristic":
-        return HeuristicAgent()
-    if method.model_path is None:
-        raise ValueError(f"method {method.name!r} is a model but has no model path")
-    if method.model_path not in _PREDICTORS:
-        _PREDICTORS[method.model_path] = load_predictor(method.model_path, threads=threads)
-    return make_model_agent(
-        _PREDICTORS[method.model_path], name=method.name, trained_method=method.trained_method, seed=seed
-    )
 
 
 def execute(task: RunTask) -> RunOutcome:
@@ -346,17 +226,14 @@ def run_episode(
     outcome = RunOutcome(agent.name, case.suite, 0, record, "action-limit")
     streak = 0
     while True:
-        if env.objects_left == 0:
-            outcome.end = "cleared" if record.picks >= case.objects else "workspace-empty"
+        end = _end_before_acting(env, record, case, streak=streak, failure_streak=failure_streak)
+        if end is not None:
+            outcome.end = end
             break
-        if len(record.actions) >= case.action_limit:
-            outcome.end = "action-limit"
-            break
-        if failure_streak is not None and streak > failure_streak:
-            outcome.end = "stalled"
-            break
-        heightmaps = env.observe()
-        decision = agent.act(heightmaps, top_k=top_k)
+        # What env.observe() fuses, with the frames kept: a remote agent sends those to its server.
+        views = env.capture()
+        heightmaps = make_heightmaps(views, env.spec)
+        decision = agent.act(Observation(views, heightmaps), top_k=top_k)
         if not decision.actions:
             outcome.end = "no-action"
             break
@@ -374,6 +251,20 @@ def run_episode(
             outcome.end, outcome.error = "sim-error", result.error
             break
     return outcome
+
+
+def _end_before_acting(
+    env: SimEnv, record: RunRecord, case: EvalCase, *, streak: int, failure_streak: int | None
+) -> EndReason | None:
+    """Why the run ends before its next action (the table is empty, the limit or the failure streak is
+    reached), or None to go on."""
+    if env.objects_left == 0:
+        return "cleared" if record.picks >= case.objects else "workspace-empty"
+    if len(record.actions) >= case.action_limit:
+        return "action-limit"
+    if failure_streak is not None and streak > failure_streak:
+        return "stalled"
+    return None
 
 
 def _step(env: SimEnv, action: Action) -> tuple[StepResult, bool]:
@@ -413,21 +304,3 @@ def _step_log(action: Action, result: StepResult, inference_time: float) -> Step
         objects_lost=result.objects_lost,
         error=result.error,
     )
-
-
-def step_picture(
-    heightmaps: Heightmaps, action: Action, result: StepResult, *, step: int
-) -> NDArray[np.uint8]:
-    """The heightmaps seen before a step, the executed action drawn on them, and its outcome below."""
-    image = draw_actions(
-        heightmap_image(heightmaps, scale=1), [action], resolution=heightmaps.spec.resolution, label=False
-    )
-    verdict = "ok" if result.success else "failed"
-    if result.error:
-        verdict = "simulator error" if result.error.startswith("simulator") else "not executable"
-    if result.objects_lost:
-        verdict += f", {result.objects_lost} lost"
-    caption = np.full((18, image.shape[1], 3), 255, np.uint8)
-    text = f"{step}: {action.primitive.value} {verdict}"
-    cv2.putText(caption, text, (4, 13), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (0, 0, 0), 1, cv2.LINE_AA)
-    return np.concatenate([image, caption], axis=0)

@@ -15,14 +15,12 @@ from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
-import cv2
 import numpy as np
-from numpy.typing import NDArray
 
 from adqn.eval.cases import Suite
 from adqn.eval.metrics import MethodMetrics, compute_metrics, picks_per_hour_by_run, success_rate_by_run
-from adqn.eval.protocol import RunOutcome, read_run_records
-from adqn.viz import write_png
+from adqn.eval.pictures import image_strip
+from adqn.eval.runs import RunOutcome, read_run_records
 
 # Table 2 of the paper (V-REP, UR5), every column. Our methods map onto its columns: dqn -> DQN,
 # grasp-only -> Grasping-Only, vpg -> VPG-Target, adqn -> ADQN (Ours).
@@ -316,30 +314,6 @@ def bar_chart(results: Sequence[MethodResult], path: Path, *, title: str) -> Pat
     fig.savefig(path, dpi=100)
     plt.close(fig)
     return path
-
-
-def image_strip(outcomes: Sequence[RunOutcome], path: Path) -> Path | None:
-    """One row per run that kept pictures: its name, then the heightmaps of its first steps."""
-    rows = []
-    for o in outcomes:
-        if not o.frames:
-            continue
-        label = (
-            f"{o.method} | {o.record.case} | run {o.record.run} | picked {o.record.picks}/{o.record.objects}"
-        )
-        frames = np.concatenate(
-            [np.pad(f, ((0, 0), (0, 4), (0, 0)), constant_values=255) for f in o.frames], axis=1
-        )
-        band = np.full((22, frames.shape[1], 3), 255, np.uint8)
-        cv2.putText(band, label, (4, 16), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (0, 0, 0), 1, cv2.LINE_AA)
-        rows.append(np.concatenate([band, frames], axis=0))
-    if not rows:
-        return None
-    width = max(r.shape[1] for r in rows)
-    padded: list[NDArray[np.uint8]] = [
-        np.pad(r, ((0, 6), (0, width - r.shape[1]), (0, 0)), constant_values=255) for r in rows
-    ]
-    return write_png(path, np.concatenate(padded, axis=0))
 
 
 def write_report(outcomes: Sequence[RunOutcome], out: Path, *, info: dict[str, object]) -> list[Path]:

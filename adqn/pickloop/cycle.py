@@ -14,12 +14,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from adqn.actions import Primitive
+from adqn.agents import Agent, Observation, RankedActions
 from adqn.client import GraspRequestError, ServerUnavailableError
 from adqn.execution import ActionPlan, Refusal, execute_plan, plan_action
 from adqn.perception.grid import HeightmapSpec
 from adqn.perception.heightmap import make_heightmaps
 from adqn.pickloop.config import LoopConfig
-from adqn.pickloop.decide import Decider, Observation, Proposal
 from adqn.pickloop.outcome import Stop, StopReason
 from adqn.pickloop.timeline import CycleRecord, Outcome, PhaseKind, PhaseRecord, Rejection
 from adqn.pickloop.timing import MotionTimer, RecordingArm, ViewGuard, WatchedGripper, capture_record
@@ -149,12 +149,12 @@ def screen(
     return observation
 
 
-def decide(decider: Decider, observation: Observation, cycle: CycleRecord, *, top_k: int) -> Proposal | Stop:
-    """Ask the decider for ranked actions (the inference phase); a server that fails stops the run."""
+def decide(agent: Agent, observation: Observation, cycle: CycleRecord, *, top_k: int) -> RankedActions | Stop:
+    """Ask the agent for ranked actions (the inference phase); a server that fails stops the run."""
     start = time.perf_counter()
     stop: Stop | None = None
     try:
-        proposal = decider.decide(observation, top_k=top_k)
+        proposal = agent.act(observation, top_k=top_k)
     except ServerUnavailableError as err:
         stop = Stop(StopReason.SERVER_UNAVAILABLE, str(err))
     except GraspRequestError as err:
@@ -166,7 +166,7 @@ def decide(decider: Decider, observation: Observation, cycle: CycleRecord, *, to
     return proposal
 
 
-def act(station: Station, cycle: CycleRecord, proposal: Proposal) -> Stop | None:
+def act(station: Station, cycle: CycleRecord, proposal: RankedActions) -> Stop | None:
     """Execute the best proposed action the planner accepts; the next ranked one if it refuses."""
     for rank, action in enumerate(proposal.actions):
         start = time.perf_counter()

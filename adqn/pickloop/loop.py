@@ -19,10 +19,10 @@ from contextlib import contextmanager
 from types import FrameType
 from typing import Protocol
 
+from adqn.agents import Agent, Observation, RankedActions
 from adqn.perception.grid import HeightmapSpec
 from adqn.pickloop.config import D435_FRAME_TIME, LoopConfig
 from adqn.pickloop.cycle import Station, Streaks, act, decide, look, park, prepare_view, screen
-from adqn.pickloop.decide import Decider, Observation, Proposal
 from adqn.pickloop.outcome import LoopResult, Stop, StopReason, limit_reached
 from adqn.pickloop.timeline import CycleRecord, Outcome, Timeline
 from hardware.cell import Cell
@@ -61,7 +61,7 @@ class Recorder(Protocol):
         """Save one cycle's frames and heightmaps."""
         ...
 
-    def cycle(self, cycle: CycleRecord, proposal: Proposal | None) -> None:
+    def cycle(self, cycle: CycleRecord, proposal: RankedActions | None) -> None:
         """Save one finished cycle."""
         ...
 
@@ -71,7 +71,7 @@ class PickLoop:
 
     Args:
         cell: any connected cell (simulated or real).
-        decider: who proposes the ranked actions.
+        agent: who proposes the ranked actions (scripted, a model in process, or the grasp server).
         config: observation and stop settings.
         judge: simulator facts to record beside each cycle.
         recorder: where to save every cycle's frames, heightmaps and outcome.
@@ -84,7 +84,7 @@ class PickLoop:
     def __init__(
         self,
         cell: Cell,
-        decider: Decider,
+        agent: Agent,
         config: LoopConfig,
         *,
         judge: Judge | None = None,
@@ -95,12 +95,12 @@ class PickLoop:
         if missing:
             raise ValueError(f"the cell has no camera {missing}; it has {sorted(cell.cameras)}")
         self.station = Station.wrap(cell, config.cameras)
-        self.decider = decider
+        self.agent = agent
         self.config = config
         self.judge = judge
         self.recorder = recorder
         self.on_cycle = on_cycle
-        self.spec = decider.spec or HeightmapSpec.from_workspace(cell.config.workspace)
+        self.spec = agent.spec or HeightmapSpec.from_workspace(cell.config.workspace)
         self.timeline = Timeline()
         self.stop_requested = False
         self._streaks = Streaks()
@@ -121,7 +121,7 @@ class PickLoop:
             timeline=self.timeline,
             stop_reason=stop.reason,
             stop_detail=stop.detail,
-            decider=self.decider.name,
+            decider=self.agent.name,
             cameras=self.config.cameras,
             capture_time_per_frame=self.config.capture_time_per_frame,
             pipelining=not station.guard.on_arm,
@@ -146,7 +146,7 @@ class PickLoop:
             if stop is not None:
                 return stop
 
-    def _guarded_cycle(self, cycle: CycleRecord) -> tuple[Proposal | None, Stop | None]:
+    def _guarded_cycle(self, cycle: CycleRecord) -> tuple[RankedActions | None, Stop | None]:
         """One cycle; a device fault or a second Ctrl-C stops the arm at once and ends the run."""
         try:
             return self._cycle(cycle)
@@ -161,7 +161,7 @@ class PickLoop:
             self.station.arm.stop()
         return None, Stop(reason, detail)
 
-    def _cycle(self, cycle: CycleRecord) -> tuple[Proposal | None, Stop | None]:
+    def _cycle(self, cycle: CycleRecord) -> tuple[RankedActions | None, Stop | None]:
         """View, look, screen, decide, act: the proposal (if any) and the stop (if the run must end)."""
         config, station = self.config, self.station
         stop = prepare_view(station, cycle)
@@ -176,7 +176,7 @@ class PickLoop:
         if self.stop_requested:
             cycle.detail = "stop requested before acting"
             return None, None
-        proposal = decide(self.decider, observation, cycle, top_k=config.top_k)
+        proposal = decide(self.agent, observation, cycle, top_k=config.top_k)
         if isinstance(proposal, Stop):
             return None, proposal
         if self.stop_requested:
@@ -194,7 +194,7 @@ class PickLoop:
             return proposal, Stop(StopReason.NO_VALID_ACTION, detail)
         return proposal, None
 
-    def _finish(self, cycle: CycleRecord, proposal: Proposal | None) -> None:
+    def _finish(self, cycle: CycleRecord, proposal: RankedActions | None) -> None:
         if proposal is not None:
             cycle.timings = dict(proposal.timings)
         if self.judge is not None:

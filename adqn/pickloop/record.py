@@ -23,9 +23,9 @@ import cv2
 import numpy as np
 import pybullet as p
 
+from adqn.agents import Observation, RankedActions
 from adqn.perception.grid import HeightmapSpec
 from adqn.perception.heightmap import Heightmaps
-from adqn.pickloop.decide import Observation, Proposal
 from adqn.pickloop.timeline import CycleRecord
 from adqn.viz import draw_actions, heightmap_image, write_png
 from hardware.types import CameraIntrinsics, RGBDFrame
@@ -84,7 +84,7 @@ class CycleRecorder:
         write_png(folder / "heightmaps.png", heightmap_image(hm, scale=HEIGHTMAP_SCALE))
         self._heightmaps[index] = hm
 
-    def cycle(self, cycle: CycleRecord, proposal: Proposal | None) -> None:
+    def cycle(self, cycle: CycleRecord, proposal: RankedActions | None) -> None:
         """Save the finished cycle as ``cycle.json`` and a line of ``cycles.jsonl``; draw its actions."""
         folder = self.folder(cycle.index)
         folder.mkdir(parents=True, exist_ok=True)

@@ -13,12 +13,12 @@ import numpy as np
 import pytest
 
 from adqn.actions import Action, Primitive, make_action
-from adqn.agents import Decision, PredictorAgent
+from adqn.agents import AgentSpec, Observation, PredictorAgent, RankedActions
 from adqn.cli import eval as eval_cli
 from adqn.cli.main import UserError
 from adqn.eval.cases import QUICK_CASES, CaseError, EvalCase, load_cases
 from adqn.eval.metrics import compute_metrics
-from adqn.eval.protocol import MethodSpec, ProtocolConfig, evaluate, make_tasks, prepare_methods, run_episode
+from adqn.eval.protocol import ProtocolConfig, evaluate, make_tasks, prepare_methods, run_episode
 from adqn.inference.model_card import ModelCard, TensorInfo, sha256_of
 from adqn.perception.grid import HeightmapSpec
 from adqn.perception.heightmap import Heightmaps
@@ -52,8 +52,8 @@ class ScriptedAgent:
     def __init__(self, action: Action) -> None:
         self.action = action
 
-    def act(self, heightmaps: Heightmaps, *, top_k: int = 10) -> Decision:
-        return Decision([self.action], 0.25)
+    def act(self, observation: Observation, *, top_k: int = 10) -> RankedActions:
+        return RankedActions([self.action], 0.25)
 
 
 def _action(primitive: Primitive, x: float, y: float) -> Action:
@@ -64,7 +64,7 @@ def _action(primitive: Primitive, x: float, y: float) -> Action:
 def test_heuristic_two_cases_one_run(env: SimEnv) -> None:
     cases = load_cases(names=["case-10-adhesive", "case-11-stack"])
     config = ProtocolConfig(runs=1, strip_cases=1, strip_steps=2)
-    outcomes = evaluate([MethodSpec("heuristic", "heuristic")], cases, config, workers=1, progress=False)
+    outcomes = evaluate([AgentSpec("heuristic", "heuristic")], cases, config, workers=1, progress=False)
     assert [o.record.case for o in outcomes] == ["case-10-adhesive", "case-11-stack"]
     for outcome, case in zip(outcomes, cases, strict=True):
         r = outcome.record
@@ -116,7 +116,7 @@ def test_a_simulator_failure_ends_the_run_and_is_counted(env: SimEnv) -> None:
 
 def test_runs_differ_by_seed_and_methods_share_seeds() -> None:
     cases = load_cases(names=QUICK_CASES[:2])
-    methods = [MethodSpec("random", "random"), MethodSpec("heuristic", "heuristic")]
+    methods = [AgentSpec("random", "random"), AgentSpec("heuristic", "heuristic")]
     tasks = make_tasks(methods, cases, ProtocolConfig(runs=3, strip_cases=1), CellConfig())
     assert len(tasks) == 2 * 2 * 3
     seeds = {(t.method.name, t.case.name, t.run): t.seed for t in tasks}
@@ -153,11 +153,11 @@ def test_model_on_another_workspace_is_refused_before_any_run(tmp_path: Path) ->
     _card_for(onnx, HeightmapSpec(x_min=0.30, x_max=0.748))
     cases = load_cases(names=QUICK_CASES[:1])
     with pytest.raises(CaseError, match=r"model shifted .* was trained on heightmaps of x \[0.3, 0.748\]"):
-        prepare_methods([MethodSpec("shifted", "model", model_path=onnx)], cases)
+        prepare_methods([AgentSpec("shifted", "model", model_path=onnx)], cases)
     with pytest.raises(FileNotFoundError, match="no ONNX model"):
-        prepare_methods([MethodSpec("gone", "model", model_path=tmp_path / "gone.onnx")], cases)
+        prepare_methods([AgentSpec("gone", "model", model_path=tmp_path / "gone.onnx")], cases)
     with pytest.raises(ValueError, match="unique"):
-        prepare_methods([MethodSpec("random", "random"), MethodSpec("random", "random")], cases)
+        prepare_methods([AgentSpec("random", "random"), AgentSpec("random", "random")], cases)
 
 
 def _cli(*argv: str) -> argparse.Namespace:
@@ -191,9 +191,9 @@ def test_cli_refuses_bad_input_before_running(tmp_path: Path) -> None:
 def test_results_name_an_evaluated_model_file_by_its_sha256(tmp_path: Path) -> None:
     model = tmp_path / "m.onnx"
     model.write_bytes(b"not really a model, but a file with a hash")
-    info = eval_cli.method_info(MethodSpec(name="m", kind="model", model_path=model))
+    info = eval_cli.method_info(AgentSpec(name="m", kind="model", model_path=model))
     assert info == {"name": "m", "kind": "model", "model": str(model), "sha256": sha256_of(model)}
-    assert eval_cli.method_info(MethodSpec(name="random", kind="random")) == {
+    assert eval_cli.method_info(AgentSpec(name="random", kind="random")) == {
         "name": "random",
         "kind": "random",
         "model": "",
@@ -224,10 +224,11 @@ def test_predictor_agent_measures_inference_and_honours_primitives() -> None:
         spec=SPEC,
     )
     predictor = _TablePredictor()
-    decision = PredictorAgent(predictor, primitives=("grasp",)).act(heightmaps, top_k=3)
+    observation = Observation(frames=[], heightmaps=heightmaps)
+    decision = PredictorAgent(predictor, primitives=("grasp",)).act(observation, top_k=3)
     assert decision.inference_time >= 0.01
     assert [a.primitive for a in decision.actions] == [Primitive.GRASP]
     dqn = PredictorAgent(predictor, random_primitive=True, seed=3)
     for _ in range(20):
-        dqn.act(heightmaps)
+        dqn.act(observation)
     assert {q for q in predictor.asked[1:]} == {("shift",), ("grasp",)}

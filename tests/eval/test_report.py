@@ -17,7 +17,6 @@ from adqn.eval.metrics import (
     picks_per_hour_by_run,
     success_rate_by_run,
 )
-from adqn.eval.protocol import RunOutcome, StepLog, read_run_records
 from adqn.eval.report import (
     MethodResult,
     paper_table2_markdown,
@@ -28,6 +27,7 @@ from adqn.eval.report import (
     vpg_markdown,
     write_report,
 )
+from adqn.eval.runs import RunOutcome, StepLog, read_run_records
 
 
 def _a(primitive: str, success: bool, motion: float = 10.0) -> ActionRecord:

@@ -8,9 +8,10 @@ from pathlib import Path
 
 import pytest
 
+from adqn.agents import RemoteAgent
 from adqn.client import GraspClient
 from adqn.inference.export import export_checkpoint
-from adqn.pickloop import LoopConfig, Outcome, PickLoop, ServerDecider, StopReason
+from adqn.pickloop import LoopConfig, Outcome, PickLoop, StopReason
 from adqn.pickloop.record import SimJudge
 from adqn.pickloop.report import build_report, write_report
 from server.app import create_app
@@ -87,7 +88,7 @@ def test_a_server_that_goes_down_mid_run_stops_the_loop_safely(
 
     try:
         with sim_env(scene=centre_scene(5, seed=3)) as env:
-            decider = ServerDecider(client, primitives=("grasp",), spec=TINY_SPEC)
+            decider = RemoteAgent(client, primitives=("grasp",), spec=TINY_SPEC)
             config = LoopConfig(cameras=("overhead",), max_actions=5)
             loop = PickLoop(
                 env.cell, decider, config, judge=SimJudge(env), on_cycle=stop_server_after_first_cycle

@@ -14,10 +14,10 @@ import numpy as np
 import pytest
 
 from adqn.actions import Primitive, make_action
-from adqn.agents import HeuristicAgent
+from adqn.agents import HeuristicAgent, Observation, RankedActions
 from adqn.cli import pick_loop
 from adqn.perception.heightmap import make_heightmaps
-from adqn.pickloop import AgentDecider, LoopConfig, Observation, Outcome, PickLoop, Proposal, StopReason
+from adqn.pickloop import LoopConfig, Outcome, PickLoop, StopReason
 from adqn.pickloop.record import SimJudge, load_cycle
 from adqn.pickloop.report import build_report, write_report
 from hardware.safety import SafeArm, SafetyConfig
@@ -111,12 +111,12 @@ class MissFirst:
 
     def __init__(self) -> None:
         self.calls = 0
-        self.heuristic = AgentDecider(HeuristicAgent())
+        self.heuristic = HeuristicAgent()
 
-    def decide(self, observation: Observation, *, top_k: int) -> Proposal:
+    def act(self, observation: Observation, *, top_k: int = 10) -> RankedActions:
         self.calls += 1
         if self.calls > 1:
-            return self.heuristic.decide(observation, top_k=top_k)
+            return self.heuristic.act(observation, top_k=top_k)
         hm = observation.heightmaps
         free = (hm.depth < 0.005).astype(np.uint8)
         free[:30], free[-30:], free[:, :30], free[:, -30:] = 0, 0, 0, 0  # stay well inside the workspace
@@ -124,7 +124,7 @@ class MissFirst:
         action = make_action(
             Primitive.GRASP, row=int(row), col=int(col), rotation=0, surface_height=0.0, spec=hm.spec
         )
-        return Proposal([action])
+        return RankedActions([action])
 
 
 def test_a_grasp_that_closes_on_nothing_is_counted_and_the_loop_goes_on() -> None:
@@ -155,9 +155,7 @@ def test_an_empty_depth_image_is_observed_again() -> None:
     with sim_env(objects=1, seed=2) as env:
         camera = EmptyDepthCamera(env.cell.cameras["overhead"], failures=1)
         cell = cell_view(env.cell, cameras={"overhead": camera})
-        result = PickLoop(
-            cell, AgentDecider(HeuristicAgent()), LoopConfig(cameras=OVERHEAD, max_actions=1)
-        ).run()
+        result = PickLoop(cell, HeuristicAgent(), LoopConfig(cameras=OVERHEAD, max_actions=1)).run()
     first, second = result.timeline.cycles[:2]
     assert first.outcome is Outcome.BAD_OBSERVATION
     assert "0 of 1 frames had valid depth" in str(first.detail)
@@ -171,7 +169,7 @@ def test_a_camera_that_never_sees_depth_stops_the_loop_with_a_report(tmp_path: P
         camera = EmptyDepthCamera(env.cell.cameras["overhead"], failures=100)
         cell = cell_view(env.cell, cameras={"overhead": camera})
         config = LoopConfig(cameras=OVERHEAD, max_bad_observations=2)
-        result = PickLoop(cell, AgentDecider(HeuristicAgent()), config).run()
+        result = PickLoop(cell, HeuristicAgent(), config).run()
     assert result.stop_reason is StopReason.NO_OBSERVATION
     assert camera.captures == 3
     assert all(cycle.outcome is Outcome.BAD_OBSERVATION for cycle in result.timeline.cycles)
@@ -193,9 +191,7 @@ def test_ctrl_c_during_a_grasp_finishes_the_pick_then_stops() -> None:
                 os.kill(os.getpid(), signal.SIGINT)
 
         cell = cell_view(env.cell, gripper=HookedGripper(env.cell.gripper, interrupt))
-        loop = PickLoop(
-            cell, AgentDecider(HeuristicAgent()), LoopConfig(cameras=OVERHEAD), judge=SimJudge(env)
-        )
+        loop = PickLoop(cell, HeuristicAgent(), LoopConfig(cameras=OVERHEAD), judge=SimJudge(env))
         result = loop.run()
         assert not env.cell.gripper.state().object_detected
     assert sent
@@ -209,9 +205,7 @@ def test_ctrl_c_during_a_grasp_finishes_the_pick_then_stops() -> None:
 def test_a_robot_fault_stops_the_loop_and_is_reported() -> None:
     with sim_env(objects=1, seed=2) as env:
         arm = FaultyArm(env.cell.arm, fail_at=1)
-        result = PickLoop(
-            cell_view(env.cell, arm=arm), AgentDecider(HeuristicAgent()), LoopConfig(cameras=OVERHEAD)
-        ).run()
+        result = PickLoop(cell_view(env.cell, arm=arm), HeuristicAgent(), LoopConfig(cameras=OVERHEAD)).run()
     assert result.stop_reason is StopReason.HARDWARE_FAULT
     assert "torque limit" in result.stop_detail
     assert arm.stops == 1
@@ -226,12 +220,12 @@ class OutsideOnly:
     name = "outside"
     spec = None
 
-    def decide(self, observation: Observation, *, top_k: int) -> Proposal:
+    def act(self, observation: Observation, *, top_k: int = 10) -> RankedActions:
         action = make_action(
             Primitive.GRASP, row=5, col=5, rotation=0, surface_height=0.02, spec=observation.heightmaps.spec
         )
         moved = replace(action, position=action.position - np.array([0.2, 0.0, 0.0]))
-        return Proposal([moved, moved])
+        return RankedActions([moved, moved])
 
 
 def test_no_valid_action_re_observes_then_stops() -> None:
@@ -249,7 +243,7 @@ def test_with_the_wrist_camera_the_arm_observes_from_its_pose_and_nothing_overla
     # The default observation posture shows the wrist camera 42 % of the workspace.
     config = LoopConfig(cameras=("wrist",), max_picks=1, min_coverage=0.3)
     with sim_env(objects=2, seed=1) as env:
-        result = PickLoop(env.cell, AgentDecider(HeuristicAgent()), config).run()
+        result = PickLoop(env.cell, HeuristicAgent(), config).run()
     assert result.stop_reason is StopReason.PICKS
     assert not result.pipelining
     cycle = result.timeline.cycles[-1]
@@ -264,9 +258,10 @@ def test_with_no_decider_named_the_shipped_model_runs(caplog: pytest.LogCaptureF
     pick_loop.register(parser.add_subparsers())
     args = parser.parse_args(["pick-loop"])
     with caplog.at_level("INFO", logger="adqn.cli.pick_loop"):
-        decider, spec, _ = pick_loop._decider(args)
+        agent = pick_loop._agent(args)
+        spec = agent.spec
     assert args.model == pick_loop.SHIPPED_MODEL and spec is not None
-    assert decider.name.startswith("predictor:adqn@")
+    assert agent.name.startswith("predictor:adqn@")
     assert "shipped ADQN model" in caplog.text
 
 
@@ -278,8 +273,9 @@ def test_without_the_shipped_model_the_heuristic_runs_and_says_so(
     pick_loop.register(parser.add_subparsers())
     args = parser.parse_args(["pick-loop"])
     with caplog.at_level("INFO", logger="adqn.cli.pick_loop"):
-        decider, spec, _ = pick_loop._decider(args)
+        agent = pick_loop._agent(args)
+        spec = agent.spec
     assert args.agent == "heuristic" and spec is None
-    assert isinstance(decider, AgentDecider)
+    assert isinstance(agent, HeuristicAgent)
     warning = next(r for r in caplog.records if r.levelname == "WARNING")
     assert "HEURISTIC" in warning.getMessage() and "adqn.onnx" in warning.getMessage()

@@ -16,8 +16,8 @@ import numpy as np
 import pytest
 
 from adqn.actions import Primitive, make_action
-from adqn.agents import HeuristicAgent
-from adqn.pickloop import AgentDecider, LoopConfig, Observation, PickLoop, Proposal
+from adqn.agents import HeuristicAgent, Observation, RankedActions
+from adqn.pickloop import LoopConfig, PickLoop
 from adqn.pickloop.report import build_report
 from hardware.safety import SafeArm, SafetyConfig
 from tests.pickloop import cell_view, sim_env
@@ -233,11 +233,11 @@ class Mixed:
     spec = None
 
     def __init__(self) -> None:
-        self.inner = AgentDecider(HeuristicAgent())
+        self.inner = HeuristicAgent()
         self.calls = 0
 
-    def decide(self, observation: Observation, *, top_k: int) -> Proposal:
-        good = self.inner.decide(observation, top_k=top_k)
+    def act(self, observation: Observation, *, top_k: int = 10) -> RankedActions:
+        good = self.inner.act(observation, top_k=top_k)
         spec, best = observation.heightmaps.spec, good.actions[0]
         self.calls += 1
         bad = [
@@ -251,7 +251,7 @@ class Mixed:
             bad.append(
                 make_action(Primitive.SHIFT, row=best.row, col=col, rotation=0, surface_height=0.0, spec=spec)
             )
-        return Proposal(bad + good.actions, good.timings)
+        return RankedActions(bad + good.actions, good.inference_time, good.timings)
 
 
 def test_refusals_shifts_and_misses_are_unchanged() -> None:

@@ -1,0 +1,95 @@
+"""The grasp server as an agent: the observation's raw frames out over REST, ranked actions back.
+
+This is the path a cell controller takes (:class:`adqn.client.GraspClient`), so the pick loop can measure
+exactly what a deployed cell would see, network and server included.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+from adqn.agents.base import Observation, RankedActions
+from adqn.client import GraspClient, ServerUnavailableError
+from adqn.perception.grid import HeightmapSpec
+
+
+@dataclass(frozen=True)
+class ServerOptions:
+    """How a remote agent talks to the server: API key, seconds per request, retries and first backoff."""
+
+    api_key: str | None = None
+    timeout: float = 10.0
+    retries: int = 3
+    backoff: float = 0.5
+
+
+class RemoteAgent:
+    """A grasp server over REST.
+
+    Errors of the client (``ServerUnavailableError`` after its bounded retries, ``GraspRequestError``
+    when the server refuses the input) propagate to the caller; the pick loop stops safely on them.
+
+    Args:
+        client: the connection to the server (closed by :meth:`close`).
+        primitives: primitives the server may choose.
+        spec: the served model's grid, when known (for the caller's own clear-workspace check).
+        name: the agent's name in reports.
+    """
+
+    def __init__(
+        self,
+        client: GraspClient,
+        *,
+        primitives: Sequence[str] = ("shift", "grasp"),
+        spec: HeightmapSpec | None = None,
+        name: str = "server",
+    ) -> None:
+        self.client = client
+        self.primitives = tuple(primitives)
+        self._spec = spec
+        self.name = name
+
+    @classmethod
+    def connect(
+        cls, url: str, *, options: ServerOptions | None = None, primitives: Sequence[str] = ("shift", "grasp")
+    ) -> RemoteAgent:
+        """The server at ``url``, its grid and name read from its model card.
+
+        Raises:
+            ServerUnavailableError: if the server cannot be reached through the client's retries.
+        """
+        options = options or ServerOptions()
+        client = GraspClient(
+            url,
+            api_key=options.api_key,
+            timeout=options.timeout,
+            retries=options.retries,
+            backoff=options.backoff,
+        )
+        try:
+            card = client.model_card()
+        except ServerUnavailableError:
+            client.close()
+            raise
+        spec = HeightmapSpec.model_validate(card["heightmap_spec"])
+        name = f"server:{card.get('name', 'model')}@{str(card.get('onnx_sha256', ''))[:12]}"
+        return cls(client, primitives=primitives, spec=spec, name=name)
+
+    @property
+    def spec(self) -> HeightmapSpec | None:
+        """The served model's grid, when known."""
+        return self._spec
+
+    def act(self, observation: Observation, *, top_k: int = 10) -> RankedActions:
+        """The server's ranked actions for the observation's frames (its own timings under ``server_*``)."""
+        t0 = time.perf_counter()
+        response = self.client.grasps(observation.frames, top_k=top_k, primitives=self.primitives)
+        elapsed = time.perf_counter() - t0
+        timings = {f"server_{key}": float(value) for key, value in response.timings.items()}
+        return RankedActions(list(response.actions), elapsed, timings)
+
+    def close(self) -> None:
+        """Close the connection to the server."""
+        self.client.close()

@@ -1,0 +1,92 @@
+"""One evaluation run as it is recorded: its executed steps, its end, and the runs.jsonl form of both."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Literal
+
+import numpy as np
+from numpy.typing import NDArray
+
+from adqn.eval.cases import Suite
+from adqn.eval.metrics import ActionRecord, RunRecord
+
+EndReason = Literal["cleared", "workspace-empty", "action-limit", "stalled", "no-action", "sim-error"]
+
+
+@dataclass(frozen=True)
+class StepLog:
+    """One executed action of a run, for the per-run log."""
+
+    primitive: str
+    success: bool
+    pixel: tuple[int, int]
+    rotation: int
+    score: float
+    sim_time: float
+    inference_time: float
+    objects_left: int
+    objects_lost: int
+    error: str | None
+
+
+@dataclass
+class RunOutcome:
+    """Everything one run produced."""
+
+    method: str
+    suite: Suite
+    case_index: int
+    record: RunRecord
+    end: EndReason
+    steps: list[StepLog] = field(default_factory=list)
+    frames: list[NDArray[np.uint8]] = field(default_factory=list)
+    error: str | None = None  # why the simulator gave up, when ``end`` is "sim-error"
+
+    def to_dict(self) -> dict[str, object]:
+        """Plain-JSON form of the run (pictures left out)."""
+        r = self.record
+        return {
+            "method": self.method,
+            "suite": self.suite,
+            "case": r.case,
+            "run": r.run,
+            "seed": r.seed,
+            "objects": r.objects,
+            "picks": r.picks,
+            "actions": len(r.actions),
+            "objects_lost": r.objects_lost,
+            "end": self.end,
+            "error": self.error,
+            "steps": [vars(s) | {"pixel": list(s.pixel)} for s in self.steps],
+        }
+
+
+def read_run_records(path: Path) -> dict[tuple[str, str], list[RunRecord]]:
+    """The runs of a runs.jsonl (as :meth:`RunOutcome.to_dict` wrote them) by (suite, method)."""
+    grouped: dict[tuple[str, str], list[RunRecord]] = {}
+    for line in path.read_text().splitlines():
+        if not line.strip():
+            continue
+        run = json.loads(line)
+        actions = [
+            ActionRecord(
+                primitive=s["primitive"],
+                success=bool(s["success"]),
+                motion_time=float(s["sim_time"]),
+                inference_time=float(s["inference_time"]),
+            )
+            for s in run["steps"]
+        ]
+        record = RunRecord(
+            case=run["case"],
+            objects=int(run["objects"]),
+            actions=actions,
+            objects_lost=int(run["objects_lost"]),
+            seed=int(run["seed"]),
+            run=int(run["run"]),
+        )
+        grouped.setdefault((run["suite"], run["method"]), []).append(record)
+    return grouped
