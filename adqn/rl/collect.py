@@ -18,7 +18,7 @@ from adqn.perception.heightmap import Heightmaps
 from adqn.policy import QChoice, epsilon_greedy, state_value, to_action
 from adqn.rl.config import TrainConfig
 from adqn.rl.learner import QLearner
-from adqn.rl.replay import Observation, ReplayBuffer
+from adqn.rl.replay import ReplayBuffer, StoredObservation
 from adqn.rl.reward import RewardModel
 
 
@@ -104,7 +104,7 @@ class Collector:
             self._new_episode()
         heightmaps = self.env.observe()
         q = learner.q_maps(heightmaps)
-        obs_id = self.replay.add_observation(Observation.of(heightmaps))
+        obs_id = self.replay.add_observation(StoredObservation.of(heightmaps))
         if self._pending_slot is not None:
             value = state_value(q.shift_q, q.grasp_q, heightmaps.depth, primitives=self.config.primitives)
             self.replay.complete(self._pending_slot, next_obs_id=obs_id, next_max_q=value)

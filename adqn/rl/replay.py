@@ -37,15 +37,16 @@ TRANSITION_DTYPE = np.dtype(
 
 
 @dataclass(frozen=True)
-class Observation:
-    """One heightmap observation as stored."""
+class StoredObservation:
+    """What the replay keeps of an observation: its heightmap arrays (no frames, no grid; see
+    :class:`adqn.agents.Observation` for what the cameras saw)."""
 
     color: NDArray[np.uint8]  # H x W x 3
     valid: NDArray[np.bool_]  # H x W
     depth: NDArray[np.float32]  # H x W, metres above the table
 
     @classmethod
-    def of(cls, heightmaps: Heightmaps) -> Observation:
+    def of(cls, heightmaps: Heightmaps) -> StoredObservation:
         """What the replay stores of ``heightmaps``."""
         return cls(color=heightmaps.color, valid=heightmaps.valid, depth=heightmaps.depth)
 
@@ -97,7 +98,7 @@ class ReplayBuffer:
             self._load()
 
     # -- observations ---------------------------------------------------------------------------
-    def add_observation(self, obs: Observation) -> int:
+    def add_observation(self, obs: StoredObservation) -> int:
         """Store an observation; returns its id."""
         obs_id = self._next_obs_id
         self._next_obs_id += 1
@@ -107,10 +108,10 @@ class ReplayBuffer:
         os.replace(tmp, path)
         return obs_id
 
-    def observation(self, obs_id: int) -> Observation:
+    def observation(self, obs_id: int) -> StoredObservation:
         """Load a stored observation."""
         with np.load(self._obs_path(obs_id)) as data:
-            return Observation(
+            return StoredObservation(
                 color=data["color"], valid=data["valid"], depth=data["depth"].astype(np.float32)
             )
 

@@ -7,12 +7,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from adqn.rl.replay import Observation, ReplayBuffer
+from adqn.rl.replay import ReplayBuffer, StoredObservation
 
 
-def _obs(value: int) -> Observation:
+def _obs(value: int) -> StoredObservation:
     color = np.full((8, 8, 3), value % 255, dtype=np.uint8)
-    return Observation(
+    return StoredObservation(
         color=color, valid=np.ones((8, 8), bool), depth=np.full((8, 8), value / 1000, np.float32)
     )
 
