@@ -51,7 +51,8 @@ def test_serve_without_model_serves_the_shipped_one(monkeypatch: pytest.MonkeyPa
     served: list[ServerSettings] = []
     monkeypatch.delenv("ADQN_MODEL", raising=False)
     monkeypatch.setattr(serve, "SHIPPED_MODEL", tiny_model())
-    monkeypatch.setattr("server.app.run_server", served.append)
+    # The real runner is replaced: it takes the settings and the port socket bound before the model loads.
+    monkeypatch.setattr("server.runner.run_server", lambda settings, sock=None: served.append(settings) or True)
     monkeypatch.chdir(tmp_path)  # the default must not depend on the working directory
     assert serve.run(parse(serve, ["serve"])) == 0
     assert served[0].model == tiny_model()
