@@ -5,7 +5,7 @@ PY := $(VENV)/bin/python
 PIP := $(VENV)/bin/pip
 STAMP := $(VENV)/.installed
 
-.PHONY: setup demo test lint typecheck unit clean
+.PHONY: setup demo test lint typecheck imports unit clean
 
 # System libraries: Open3D needs libusb-1.0 and libGL; installed only when missing (Debian/Ubuntu).
 setup: $(STAMP)
@@ -28,10 +28,14 @@ lint: setup
 typecheck: setup
 	$(VENV)/bin/mypy
 
+# The layering of the packages (.importlinter): hardware <- calibration <- adqn <- server, no cycles.
+imports: setup
+	$(VENV)/bin/lint-imports --no-cache
+
 unit: setup
 	OMP_NUM_THREADS=2 $(VENV)/bin/pytest -q
 
-test: lint typecheck unit
+test: lint typecheck imports unit
 
 clean:
 	rm -rf $(VENV) .pytest_cache .mypy_cache .ruff_cache
