@@ -52,7 +52,11 @@ def test_serve_without_model_serves_the_shipped_one(monkeypatch: pytest.MonkeyPa
     monkeypatch.delenv("ADQN_MODEL", raising=False)
     monkeypatch.setattr(serve, "SHIPPED_MODEL", tiny_model())
     # The real runner is replaced: it takes the settings and the port socket bound before the model loads.
-    monkeypatch.setattr("server.runner.run_server", lambda settings, sock=None: served.append(settings) or True)
+    def run_server(settings: ServerSettings, sock: object = None) -> bool:
+        served.append(settings)
+        return True
+
+    monkeypatch.setattr("server.runner.run_server", run_server)
     monkeypatch.chdir(tmp_path)  # the default must not depend on the working directory
     assert serve.run(parse(serve, ["serve"])) == 0
     assert served[0].model == tiny_model()
