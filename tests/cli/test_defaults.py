@@ -51,6 +51,7 @@ def test_serve_without_model_serves_the_shipped_one(monkeypatch: pytest.MonkeyPa
     served: list[ServerSettings] = []
     monkeypatch.delenv("ADQN_MODEL", raising=False)
     monkeypatch.setattr(serve, "SHIPPED_MODEL", tiny_model())
+
     # The real runner is replaced: it takes the settings and the port socket bound before the model loads.
     def run_server(settings: ServerSettings, sock: object = None) -> bool:
         served.append(settings)
