@@ -11,6 +11,7 @@ Torch-based so training and the ONNX predictor (torch tensors on CPU) share it.
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Sequence
 from typing import NamedTuple
@@ -82,13 +83,17 @@ def rotate_inputs(
         )
     indices = _indices(rotations, num_rotations)
     padded = _pad(torch.cat([color, depth], dim=0), padded_size)
-    batch = padded.unsqueeze(0).expand(len(indices), -1, -1, -1)
     grid = _grid(indices, num_rotations, padded_size, sign=1.0, like=padded)
-    smooth = F.grid_sample(batch, grid, mode="bilinear", padding_mode="zeros", align_corners=False)
-    mask_batch = batch[:, MASK_CHANNEL : MASK_CHANNEL + 1]
+    # One padded image serves every rotation (expand is a view). RGB and depth share one bilinear pass;
+    # the mask, sampled nearest, stays out of it: grid_sample treats channels independently, so this is
+    # the same arithmetic as sampling all five and discarding the mask's bilinear copy.
+    smooth_channels = [*range(MASK_CHANNEL), MASK_CHANNEL + 1]
+    smooth_batch = padded[smooth_channels].unsqueeze(0).expand(len(indices), -1, -1, -1)
+    smooth = F.grid_sample(smooth_batch, grid, mode="bilinear", padding_mode="zeros", align_corners=False)
+    mask_batch = padded[MASK_CHANNEL : MASK_CHANNEL + 1].unsqueeze(0).expand(len(indices), -1, -1, -1)
     mask = F.grid_sample(mask_batch, grid, mode="nearest", padding_mode="zeros", align_corners=False)
     rotated_color = torch.cat([smooth[:, :MASK_CHANNEL], mask], dim=1)
-    return RotatedInputs(color=rotated_color, depth=smooth[:, MASK_CHANNEL + 1 :])
+    return RotatedInputs(color=rotated_color, depth=smooth[:, MASK_CHANNEL:])
 
 
 def unrotate_maps(
@@ -121,9 +126,11 @@ def unrotate_maps(
         raise ValueError(f"{len(indices)} rotation indices for {q_batch.shape[0]} Q maps")
     size = q_batch.shape[-1]
     top, left = pad_offsets(height, width, size)
-    grid = _grid(indices, num_rotations, size, sign=-1.0, like=q_batch)
+    # Sample only the output pixels that survive the crop: grid_sample computes every output pixel from
+    # its own grid entry, so this equals sampling the full S x S frame and cropping, at (H W) / S^2 the work.
+    grid = _grid(indices, num_rotations, size, sign=-1.0, like=q_batch, crop=(top, left, height, width))
     maps = F.grid_sample(q_batch, grid, mode="bilinear", padding_mode="zeros", align_corners=False)
-    return maps[:, 0, top : top + height, left : left + width]
+    return maps[:, 0]
 
 
 def rotated_pixel(
@@ -179,15 +186,53 @@ def _pad(x: Tensor, size: int) -> Tensor:
     return F.pad(x, (left, size - width - left, top, size - height - top))
 
 
-def _grid(indices: list[int], num_rotations: int, size: int, *, sign: float, like: Tensor) -> Tensor:
-    # affine_grid maps output (x = col, y = row) to the sampled input point; on a square frame the
-    # normalised coordinates share one scale, so a rotation there is a rotation in pixels.
-    yaws = torch.tensor(indices, dtype=torch.float64) * (2.0 * math.pi / num_rotations)
-    c, s = torch.cos(yaws), sign * torch.sin(yaws)
-    zeros = torch.zeros_like(c)
-    theta = torch.stack([torch.stack([c, -s, zeros], -1), torch.stack([s, c, zeros], -1)], dim=1)
-    return F.affine_grid(
-        theta.to(dtype=like.dtype, device=like.device),
-        [len(indices), 1, size, size],
-        align_corners=False,
-    )
+def _grid(
+    indices: list[int],
+    num_rotations: int,
+    size: int,
+    *,
+    sign: float,
+    like: Tensor,
+    crop: tuple[int, int, int, int] | None = None,
+) -> Tensor:
+    """The sampling grid [len(indices), rows, cols, 2] of the given rotations, from the cache.
+
+    ``crop`` (top, left, rows, cols) keeps only that window of the S x S output frame.
+    """
+    key = (num_rotations, size, sign, like.dtype, str(like.device))
+    full = _full_grid(*key) if crop is None else _cropped_grid(*key, crop)
+    if indices == list(range(num_rotations)):
+        return full
+    return full[indices]
+
+
+@functools.lru_cache(maxsize=16)
+def _cropped_grid(
+    num_rotations: int,
+    size: int,
+    sign: float,
+    dtype: torch.dtype,
+    device: str,
+    crop: tuple[int, int, int, int],
+) -> Tensor:
+    top, left, rows, cols = crop
+    full = _full_grid(num_rotations, size, sign, dtype, device)
+    return full[:, top : top + rows, left : left + cols].contiguous()
+
+
+@functools.lru_cache(maxsize=16)
+def _full_grid(num_rotations: int, size: int, sign: float, dtype: torch.dtype, device: str) -> Tensor:
+    # Every decision used to rebuild this grid, which cost as much as the sampling itself; it depends
+    # only on the key, so it is built once. affine_grid treats batch entries independently, so a subset
+    # indexed from the full grid is bitwise the grid built for that subset alone. Built outside inference
+    # mode so a grid first made by a predictor can still serve training's autograd graph.
+    with torch.inference_mode(False), torch.no_grad():
+        # affine_grid maps output (x = col, y = row) to the sampled input point; on a square frame the
+        # normalised coordinates share one scale, so a rotation there is a rotation in pixels.
+        yaws = torch.arange(num_rotations, dtype=torch.float64) * (2.0 * math.pi / num_rotations)
+        c, s = torch.cos(yaws), sign * torch.sin(yaws)
+        zeros = torch.zeros_like(c)
+        theta = torch.stack([torch.stack([c, -s, zeros], -1), torch.stack([s, c, zeros], -1)], dim=1)
+        return F.affine_grid(
+            theta.to(dtype=dtype, device=device), [num_rotations, 1, size, size], align_corners=False
+        )
