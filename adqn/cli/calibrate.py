@@ -27,7 +27,7 @@ def register(subparsers: Any) -> None:
         "reprojection error), and print PASS or FAIL against the thresholds below (exit status 1 on FAIL). "
         "In simulation a textured board lies on the table and the wrist camera is mounted with a known "
         "error, so the translation and rotation thresholds apply to the error against the true mount; on a "
-        "real cell, with no ground truth, to the 95 %% bootstrap radius of the answer. The calibration file "
+        "real cell, with no ground truth, to the 95 % bootstrap radius of the answer. The calibration file "
         "is written only on PASS; the report (--report) is written either way.",
     )
     _cell_options(parser)
