@@ -35,6 +35,33 @@ class ExportCheck(BaseModel):
     top1_agreement: float = Field(description="fraction of states with the same best action")
 
 
+class ParityReport(BaseModel):
+    """How a variant (another precision or runtime) compares with the fp32 reference: the parity gate.
+
+    A variant passes when its best action is the reference's on at least ``min_agreement`` of the
+    observations and its best action's Q is within ``max_q_diff`` of the reference's on every one.
+    """
+
+    observations: int = Field(description="held-out observations compared")
+    origin: str = Field(description="what the observations are (split, seeds)")
+    reference: str = Field(description="what the variant was compared with")
+    candidate: str = Field(description="the backend and file that ran the variant")
+    top1_agreement: float = Field(description="fraction of observations with the same best action")
+    max_top1_q_diff: float = Field(description="largest |Q(best, variant) - Q(best, reference)|")
+    mean_top1_q_diff: float
+    min_agreement: float
+    max_q_diff: float
+    passed: bool
+
+
+class LiveCheck(BaseModel):
+    """A few observations shipped beside a variant with the reference's answers, re-run at server start."""
+
+    file: str = Field(description="the .npz beside the model (adqn.inference.observations format)")
+    sha256: str
+    observations: int
+
+
 class ModelCard(BaseModel):
     """Everything a consumer of an exported model needs to know about it."""
 
@@ -61,6 +88,11 @@ class ModelCard(BaseModel):
     actions: int | None = Field(None, description="actions the training run had executed at this checkpoint")
     evaluation: dict[str, Any] | None = Field(None, description="evaluation results, when known")
     export_check: ExportCheck | None = None
+    precision: str = Field("fp32", description="fp32, fp16 (weights) or int8 (static QDQ)")
+    source: str | None = Field(None, description="for a variant: the fp32 model it was made from (id)")
+    calibration: str | None = Field(None, description="int8: the observations it was calibrated on")
+    parity: ParityReport | None = Field(None, description="the parity gate, for variants")
+    live_check: LiveCheck | None = None
     exported_at: str | None = None
 
     @property

@@ -1,6 +1,7 @@
 """The one predictor: RGB-D frames -> heightmaps -> rotated batch -> Q maps -> ranked actions with poses.
 
-``Predictor`` runs an exported ONNX model in onnxruntime; ``TorchPredictor`` runs a torch network in
+``Predictor`` runs an exported ONNX model on an inference backend (onnxruntime, OpenVINO, int8; see
+:mod:`adqn.inference.backends`); ``TorchPredictor`` runs a torch network in
 eager mode. They share everything but the forward pass, so evaluation, the server, the pick loop and
 the benchmarks all see the same pipeline.
 """
@@ -15,15 +16,16 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import onnxruntime as ort
 import torch
 from numpy.typing import NDArray
 
 from adqn.actions import Action, Primitive
+from adqn.cpu import CpuInfo
+from adqn.inference.backends import Backend, OrtBackend, check_interface, make_backend, variant_path
 from adqn.inference.model_card import ModelCard, load_model_card, sha256_of
 from adqn.model.checkpoint import load_checkpoint as read_checkpoint
 from adqn.model.config import ModelConfig
-from adqn.model.network import INPUT_NAMES, OUTPUT_NAMES, build_network
+from adqn.model.network import build_network
 from adqn.model.qmaps import QMaps, compute_q_maps
 from adqn.perception.grid import HeightmapSpec
 from adqn.perception.heightmap import Heightmaps, make_heightmaps
@@ -198,26 +200,39 @@ class BasePredictor(ABC):
 
 
 class Predictor(BasePredictor):
-    """Runs an exported ONNX model (with its model card beside it) in one shared onnxruntime session.
+    """Runs an exported ONNX model (with its model card beside it) on one inference backend.
 
-    Thread-safe: ``InferenceSession.run`` may be called from several threads and every call keeps its
-    state local.
+    The backend (:mod:`adqn.inference.backends`) runs only the graph; heightmaps, rotation and ranking are
+    the shared pipeline. Thread-safe: every backend may be called from several threads.
     """
 
-    def __init__(self, model_path: Path | str, *, threads: int | None = None) -> None:
-        """Load a model and check it against its card.
+    def __init__(
+        self,
+        model_path: Path | str,
+        *,
+        threads: int | None = None,
+        backend: str = "ort",
+        cpu: CpuInfo | None = None,
+    ) -> None:
+        """Load a model (the variant the backend reads, see ``variant_path``) and check it against its card.
 
         Args:
-            model_path: the .onnx file; its card (same name, .json) must lie beside it.
-            threads: onnxruntime intra-op threads (None: onnxruntime's default, all cores).
+            model_path: the .onnx file; its card (same name, .json) must lie beside it. For the ``int8``
+                backend, its int8 variant NAME-int8.onnx is loaded instead.
+            threads: intra-op threads of the backend (None: the runtime's default, all cores).
+            backend: ``ort``, ``cuda``, ``openvino`` or ``int8``.
+            cpu: the CPU whose features choose fast paths (None: this machine's).
 
         Raises:
             FileNotFoundError: if the model or its card is missing.
             ModelMismatchError: if the file's sha256 or its input shapes disagree with the card.
+            BackendUnavailableError: if the backend cannot run here (names the extra to install).
         """
-        path = Path(model_path)
+        path = variant_path(Path(model_path), backend)
         if not path.is_file():
-            raise FileNotFoundError(f"no ONNX model at {path}: export one with `adqn export`")
+            how = "`adqn export --precision int8`" if backend == "int8" else "`adqn export`"
+            raise FileNotFoundError(f"no ONNX model at {path}: export one with {how}")
+        self.path = path
         self.card: ModelCard = load_model_card(path)
         self.sha256 = sha256_of(path)
         if self.sha256 != self.card.onnx_sha256:
@@ -225,15 +240,13 @@ class Predictor(BasePredictor):
                 f"{path} has sha256 {self.sha256} but its card says {self.card.onnx_sha256}: the model was "
                 "changed after export; export it again"
             )
-        options = ort.SessionOptions()
-        if threads is not None:
-            options.intra_op_num_threads = threads
-        options.inter_op_num_threads = 1
-        self._session = ort.InferenceSession(str(path), options, providers=["CPUExecutionProvider"])
+        self.backend: Backend = make_backend(backend, path, threads=threads, cpu=cpu)
         super().__init__(
             self.card.heightmap_spec, num_rotations=self.card.num_rotations, padded_size=self.card.padded_size
         )
-        self._check_session()
+        problem = check_interface(self.backend, self.padded_size)
+        if problem is not None:
+            raise ModelMismatchError(problem)
 
     @property
     def model_id(self) -> str:
@@ -241,28 +254,17 @@ class Predictor(BasePredictor):
         return self.card.model_id
 
     @property
-    def providers(self) -> list[str]:
-        """The onnxruntime execution providers the session runs on, in priority order."""
-        return list(self._session.get_providers())
+    def backend_name(self) -> str:
+        """The backend running the graph: ort, cuda, openvino or int8."""
+        return self.backend.name
 
-    def _check_session(self) -> None:
-        inputs = {i.name: i.shape for i in self._session.get_inputs()}
-        outputs = [o.name for o in self._session.get_outputs()]
-        if set(inputs) != set(INPUT_NAMES) or list(outputs) != list(OUTPUT_NAMES):
-            raise ModelMismatchError(
-                f"the model has inputs {sorted(inputs)} and outputs {outputs}; expected inputs "
-                f"{list(INPUT_NAMES)} and outputs {list(OUTPUT_NAMES)}"
-            )
-        for name, channels in zip(INPUT_NAMES, (4, 1), strict=True):
-            if list(inputs[name][1:]) != [channels, self.padded_size, self.padded_size]:
-                raise ModelMismatchError(
-                    f"input {name!r} has shape {inputs[name]} but the card says "
-                    f"[R, {channels}, {self.padded_size}, {self.padded_size}]"
-                )
+    @property
+    def providers(self) -> list[str]:
+        """The onnxruntime execution providers the session runs on (empty for other runtimes)."""
+        return self.backend.providers if isinstance(self.backend, OrtBackend) else []
 
     def _forward(self, color: torch.Tensor, depth: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        feeds = {"color": color.numpy(), "depth": depth.numpy()}
-        shift, grasp = self._session.run(list(OUTPUT_NAMES), feeds)
+        shift, grasp = self.backend.run(color.numpy(), depth.numpy())
         return torch.from_numpy(shift), torch.from_numpy(grasp)
 
 
