@@ -26,7 +26,10 @@ def register(subparsers: Any) -> None:
     )
     parser.add_argument("--preset", choices=["cpu", "paper"], default="cpu", help="hyper-parameter preset")
     parser.add_argument(
-        "--method", choices=["adqn", "vpg", "grasp-only", "dqn"], default="adqn", help="method to train"
+        "--method",
+        choices=["adqn", "vpg", "grasp-only", "dqn", "q-learning"],
+        default="adqn",
+        help="method to train",
     )
     parser.add_argument("--out", type=Path, required=True, help="run directory, e.g. runs/adqn-cpu")
     parser.add_argument(

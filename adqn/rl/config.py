@@ -17,9 +17,21 @@ from adqn.model.config import MODEL_PRESETS, ModelConfig
 from adqn.perception.grid import HeightmapSpec
 from adqn.rl.reward import RewardConfig
 
-Method = Literal["adqn", "vpg", "grasp-only", "dqn"]
+Method = Literal["adqn", "vpg", "grasp-only", "dqn", "q-learning"]
 PresetName = Literal["cpu", "paper"]
-METHODS: tuple[Method, ...] = ("adqn", "vpg", "grasp-only", "dqn")
+METHODS: tuple[Method, ...] = ("adqn", "vpg", "grasp-only", "dqn", "q-learning")
+# Vanilla online Q-learning (the paper's baseline 3, first half): one TD step on each transition, alone, as
+# soon as its target is known; the target's max_a Q(s', a) comes from the online net when s' is seen (no
+# target network). The replay is only the hand-over of the transition awaiting s' and the one just
+# completed: two slots, never sampled.
+Q_LEARNING: dict[str, object] = {
+    "batch_size": 1,
+    "updates_per_action": 1,
+    "min_replay": 1,
+    "replay_capacity": 2,
+    "bootstrap": "stored",
+    "target_sync_every": 1,
+}
 
 
 class EpisodeConfig(BaseModel):
@@ -99,6 +111,8 @@ class TrainConfig(BaseModel):
             )
         if self.epsilon_min > self.epsilon_start:
             raise ValueError("epsilon_min must not exceed epsilon_start")
+        if self.method == "q-learning":
+            self._check_q_learning()
         size = self.network.heightmap_size
         if self.heightmap.shape != (size, size):
             raise ValueError(
@@ -106,6 +120,22 @@ class TrainConfig(BaseModel):
                 f"network expects {size} x {size}: change heightmap.resolution or model.heightmap_size"
             )
         return self
+
+    def _check_q_learning(self) -> None:
+        """Refuse settings vanilla Q-learning cannot honour (it has no replay and no target network)."""
+        wrong = {key: getattr(self, key) for key, value in Q_LEARNING.items() if getattr(self, key) != value}
+        if wrong:
+            given = ", ".join(f"{key}={value!r}" for key, value in wrong.items())
+            needed = ", ".join(f"{key}={Q_LEARNING[key]!r}" for key in wrong)
+            raise ValueError(
+                f"method 'q-learning' learns from each transition once, as it happens, with no replay and no "
+                f"target network: {given} is impossible, it needs {needed}"
+            )
+
+    @property
+    def keeps_target(self) -> bool:
+        """Whether the learner keeps a target network (vanilla Q-learning bootstraps from the online one)."""
+        return self.method != "q-learning"
 
     @property
     def network(self) -> ModelConfig:
@@ -115,7 +145,7 @@ class TrainConfig(BaseModel):
 
     @property
     def attention(self) -> bool:
-        """Whether the trunks carry CBAM blocks (the VPG and DQN baselines have none)."""
+        """Whether the trunks carry CBAM blocks (the VPG, DQN and Q-learning baselines have none)."""
         return self.method in ("adqn", "grasp-only")
 
     @property
@@ -157,6 +187,8 @@ def make_train_config(preset: str, method: str = "adqn", **overrides: object) ->
     values: dict[str, object] = {**PRESETS[preset], "method": method}
     if method == "vpg":
         values["reward"] = RewardConfig(kind="vpg")
+    if method == "q-learning":
+        values.update(Q_LEARNING)
     values.update(overrides)
     return TrainConfig.model_validate(values)
 

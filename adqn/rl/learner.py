@@ -81,7 +81,11 @@ class _Executed:
 
 
 class QLearner:
-    """Online and target ADQN networks with Adam and a Huber TD loss on the executed action only."""
+    """Online and target ADQN networks with Adam and a Huber TD loss on the executed action only.
+
+    A method without a target network (``TrainConfig.keeps_target`` false: vanilla Q-learning) has
+    ``target`` None, and asking for the target's Q maps is an error.
+    """
 
     def __init__(
         self, model_config: ModelConfig, train_config: TrainConfig, *, cpu: CpuInfo | None = None
@@ -92,20 +96,26 @@ class QLearner:
         # Resolved once: every forward and update of this learner computes the same way.
         self.compute = resolve_compute(train_config, cpu)
         self.online: ADQNNet = build_network(model_config)
-        self.target: ADQNNet = copy.deepcopy(self.online)
-        self.target.eval()
-        for p in self.target.parameters():
-            p.requires_grad_(False)
         if self.compute.channels_last:
             self.online = self.online.to(memory_format=torch.channels_last)  # type: ignore[call-overload]
-            self.target = self.target.to(memory_format=torch.channels_last)  # type: ignore[call-overload]
+        # Vanilla Q-learning keeps no target copy: its bootstrap is the online net's (config.keeps_target).
+        self.target: ADQNNet | None = None
+        if train_config.keeps_target:
+            self.target = copy.deepcopy(self.online)
+            self.target.eval()
+            for p in self.target.parameters():
+                p.requires_grad_(False)
         self.optimizer = torch.optim.Adam(self.online.parameters(), lr=train_config.learning_rate)
         self.updates = 0
 
     # -- inference ------------------------------------------------------------------------------
     def q_maps(self, heightmaps: Heightmaps, *, network: str = "online") -> QMaps:
-        """16-rotation forward pass of one observation, maps rotated back to the heightmap grid."""
-        net = self.online if network == "online" else self.target
+        """16-rotation forward pass of one observation, maps rotated back to the heightmap grid.
+
+        Raises:
+            ValueError: for ``network="target"`` when this learner keeps no target network.
+        """
+        net = self.online if network == "online" else self._target_net()
         was_training = net.training
         net.eval()
 
@@ -150,7 +160,7 @@ class QLearner:
         loss.backward()  # type: ignore[no-untyped-call]
         self.optimizer.step()
         self.updates += 1
-        if self.updates % cfg.target_sync_every == 0:
+        if self.target is not None and self.updates % cfg.target_sync_every == 0:
             self.sync_target()
         return float(loss.detach())
 
@@ -162,27 +172,40 @@ class QLearner:
             return self._q_at(executed).numpy().astype(np.float32)
 
     def sync_target(self) -> None:
-        """Copy the online weights into the target network."""
-        self.target.load_state_dict(self.online.state_dict())
+        """Copy the online weights into the target network.
+
+        Raises:
+            ValueError: when this learner keeps no target network.
+        """
+        self._target_net().load_state_dict(self.online.state_dict())
 
     # -- persistence ----------------------------------------------------------------------------
     def state_dict(self) -> dict[str, object]:
-        """Everything needed to resume learning."""
-        return {
+        """Everything needed to resume learning (no "target" entry without a target network)."""
+        state: dict[str, object] = {
             "online": self.online.state_dict(),
-            "target": self.target.state_dict(),
             "optimizer": self.optimizer.state_dict(),
             "updates": self.updates,
         }
+        if self.target is not None:
+            state["target"] = self.target.state_dict()
+        return state
 
     def load_state_dict(self, state: dict[str, object]) -> None:
         """Restore from ``state_dict()``."""
         self.online.load_state_dict(state["online"])  # type: ignore[arg-type]
-        self.target.load_state_dict(state["target"])  # type: ignore[arg-type]
+        if self.target is not None:
+            self.target.load_state_dict(state["target"])  # type: ignore[arg-type]
         self.optimizer.load_state_dict(state["optimizer"])  # type: ignore[arg-type]
         self.updates = int(state["updates"])  # type: ignore[call-overload]
 
     # -- helpers --------------------------------------------------------------------------------
+    def _target_net(self) -> ADQNNet:
+        if self.target is None:
+            method = self.config.method
+            raise ValueError(f"method {method!r} keeps no target network: it bootstraps from the online one")
+        return self.target
+
     def _executed(self, batch: Batch, states: Sequence[Heightmaps], *, symmetry: bool) -> _Executed:
         rotations_of = self.model_config.num_rotations
         colors, depths, rows, cols, heads, samples = [], [], [], [], [], []

@@ -139,6 +139,7 @@ class Trainer:
         }
         resume_state = {
             "learner": self.learner.state_dict(),
+            "updates": self.updates.state_dict(),
             "state": vars(self.state).copy(),
             "shift_expectation": vars(self.rewards.expectation).copy(),
             "recent_grasps": list(self.stats.recent_grasps),
@@ -149,6 +150,8 @@ class Trainer:
     def _restore(self) -> None:
         ckpt = self.checkpoints.load()
         self.learner.load_state_dict(ckpt["learner"])
+        if "updates" in ckpt:  # absent from checkpoints saved before Q-learning recorded it
+            self.updates.load_state_dict(ckpt["updates"])
         self.collector.state = TrainState(**ckpt["state"])
         self.state.needs_reset = True
         self.rewards.expectation = ShiftExpectation(**ckpt["shift_expectation"])

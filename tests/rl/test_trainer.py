@@ -21,7 +21,7 @@ from adqn.inference.predictor import load_checkpoint as load_model
 from adqn.model.checkpoint import load_checkpoint, save_checkpoint
 from adqn.perception.heightmap import Heightmaps
 from adqn.policy import state_value
-from adqn.rl.config import TrainConfig, make_train_config
+from adqn.rl.config import Q_LEARNING, TrainConfig, make_train_config
 from adqn.rl.learner import QLearner
 from adqn.rl.provenance import source_commit
 from adqn.rl.replay import ReplayBuffer
@@ -129,16 +129,22 @@ def test_a_second_run_into_the_same_folder_is_refused(tmp_path: Path) -> None:
     assert code == 2
 
 
-@pytest.mark.parametrize("method", ["grasp-only", "vpg", "dqn"])
+@pytest.mark.parametrize("method", ["grasp-only", "vpg", "dqn", "q-learning"])
 def test_each_baseline_trains_from_the_same_code(tmp_path: Path, method: str) -> None:
     run = tmp_path / method
     argv = ["train", "--method", method, "--out", str(run), "--max-actions", "6", "--no-progress"]
-    assert main([*argv, *_set_flags(tiny_overrides(epsilon_start=1.0, epsilon_min=1.0))]) == 0
+    overrides = tiny_overrides(epsilon_start=1.0, epsilon_min=1.0)
+    if method == "q-learning":  # it sets its own replay and batch (one transition at a time)
+        overrides = {k: v for k, v in overrides.items() if k not in Q_LEARNING}
+    assert main([*argv, *_set_flags(overrides)]) == 0
     records = [json.loads(line) for line in (run / "log.jsonl").read_text().splitlines()]
     assert [r["action"] for r in records] == list(range(1, 7))
     checkpoint = load_checkpoint(run / "checkpoints" / "latest.pt")
     assert checkpoint["method"] == method and f"--method {method}" in checkpoint["train_command"]
-    # No attention in the VPG and DQN networks (baselines 2 and 3); grasp-only keeps ADQN's trunks.
+    assert ("target" in checkpoint["learner"]) == (method != "q-learning")
+    if method == "q-learning":  # one update per transition whose target was known by the end
+        assert checkpoint["learner"]["updates"] == checkpoint["updates"]["learned_through"] + 1 > 0
+    # No attention in the VPG, DQN and Q-learning networks (baselines 2 and 3); grasp-only keeps ADQN's.
     has_attention = any("attention" in key for key in checkpoint["model_state"])
     assert has_attention == (method == "grasp-only")
     if method == "grasp-only":
