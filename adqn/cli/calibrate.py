@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import json
+from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
@@ -228,7 +229,7 @@ def _summary(
         "written": written,
         "poses": len(calibration.poses),
         "poses_skipped": [{"index": s.index, "reason": s.reason} for s in calibration.capture.skipped],
-        "thresholds": thresholds.model_dump(),
+        "thresholds": asdict(thresholds),
         "verdict": verdict.to_dict(),
     }
     if true_mount is not None:
