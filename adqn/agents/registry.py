@@ -19,8 +19,10 @@ from adqn.perception.grid import HeightmapSpec
 if TYPE_CHECKING:
     from adqn.inference.predictor import BasePredictor
 
-AgentKind = Literal["random", "heuristic", "model", "server"]
+AgentKind = Literal["random", "heuristic", "oracle-grasp", "oracle-shift", "model", "server"]
 SCRIPTED: tuple[AgentKind, ...] = ("random", "heuristic")
+# Privileged, sim-only agents (adqn.agents.oracles): they need the simulated cell bound to them.
+ORACLES: tuple[AgentKind, ...] = ("oracle-grasp", "oracle-shift")
 SERVER_SCHEMES = ("http://", "https://")
 
 
@@ -51,7 +53,7 @@ class AgentSpec:
     @classmethod
     def parse(cls, value: str, *, name: str = "", primitives: tuple[str, ...] | None = None) -> AgentSpec:
         """The spec a string names: ``heuristic``, ``random``, ``http(s)://host:port`` or a model path."""
-        if value in SCRIPTED:
+        if value in SCRIPTED or value in ORACLES:
             return cls(name=name or value, kind=value)  # type: ignore[arg-type]
         if value.startswith(SERVER_SCHEMES):
             return cls(name=name, kind="server", url=value, primitives=primitives)
@@ -87,6 +89,10 @@ def make_agent(
         return RandomAgent(seed=seed)
     if spec.kind == "heuristic":
         return HeuristicAgent()
+    if spec.kind in ORACLES:
+        from adqn.agents.oracles import OracleAgent  # the simulator, only where an oracle is asked for
+
+        return OracleAgent(shifts=spec.kind == "oracle-shift")
     if spec.kind == "server":
         if spec.url is None:
             raise ValueError(f"agent {spec.name!r} is a server but has no URL")

@@ -14,7 +14,7 @@ from typing import Any
 from adqn.cli.args import existing_dir, model_source
 from adqn.cli.main import UserError
 
-SCRIPTED = ("random", "heuristic")
+SCRIPTED = ("random", "heuristic", "oracle-grasp", "oracle-shift")
 
 
 def method_arg(value: str) -> str:

@@ -25,6 +25,7 @@ from adqn.perception.grid import HeightmapSpec
 from adqn.perception.heightmap import make_heightmaps
 from adqn.sim.arrangements import SceneKind, make_scene
 from adqn.sim.env import SimEnv
+from adqn.sim.objects import Split
 from adqn.sim.scene import Scene
 from hardware.config import CellConfig
 
@@ -79,8 +80,18 @@ def heuristic_picks_one(env: SimEnv, scene: Scene) -> bool:
     return False
 
 
-def build_case(env: SimEnv, index: int, kind: SceneKind, objects: int) -> BuiltCase:
+def build_case(
+    env: SimEnv,
+    index: int,
+    kind: SceneKind,
+    objects: int,
+    *,
+    split: Split = "test",
+    seed_base: int = SEED_BASE,
+) -> BuiltCase:
     """The first scene of the case's seed sequence that passes every check.
+
+    ``split`` "train" with another ``seed_base`` builds a validation case of training objects.
 
     Raises:
         RuntimeError: if no seed passes within ``MAX_ATTEMPTS``.
@@ -88,14 +99,15 @@ def build_case(env: SimEnv, index: int, kind: SceneKind, objects: int) -> BuiltC
     name = case_name(index, kind)
     workspace = env.cell_config.workspace
     for attempt in range(MAX_ATTEMPTS):
-        seed = case_seed(index, attempt)
-        # "urdf" keeps dropped objects to the test URDFs; rows and stacks are procedural blocks.
-        scene = make_scene(kind, objects, seed, "test", workspace, library="urdf")
+        seed = case_seed(index, attempt) - SEED_BASE + seed_base
+        # "urdf" keeps dropped objects to the split's URDFs; rows and stacks are procedural blocks.
+        scene = make_scene(kind, objects, seed, split, workspace, library="urdf")
         if len(scene.objects) != objects:
             continue
         metadata = {**scene.metadata, "case": name, "attempts": attempt + 1}
         scene = scene.model_copy(update={"name": name, "metadata": metadata})
-        check_test_scene(scene, origin=name)
+        if split == "test":
+            check_test_scene(scene, origin=name)
         if not heuristic_picks_one(env, scene):
             continue
         entry = CaseEntry(

@@ -25,6 +25,10 @@ from hardware.config import Workspace
 
 CASES_DIR = Path(__file__).parent / "cases"
 VPG_CASES_DIR = Path(__file__).parent / "vpg_cases"
+# Packed tray scenes where shifting matters (``python -m adqn.eval.build_packed``).
+PACKED_CASES_DIR = Path(__file__).parent / "packed_cases"
+# Training-split cases, paper-style and packed, for choosing checkpoints; the test suites never are.
+VALIDATION_CASES_DIR = Path(__file__).parent / "validation_cases"
 INDEX_FILE = "index.json"
 PAPER_CASES = 30
 PAPER_OBJECTS = 147
@@ -47,10 +51,13 @@ class CaseEntry(BaseModel):
 
     name: str
     file: str
-    kind: Literal["clutter", "adhesive", "stack"]
+    kind: Literal["clutter", "adhesive", "stack", "packed"]
     objects: int = Field(ge=1)
     seed: int
     attempts: int = Field(default=1, ge=1, description="seeds tried until this one passed the checks")
+    graspable_at_start: int | None = Field(
+        default=None, ge=0, description="objects admitting a collision-free top-down grasp in the start pose"
+    )
 
 
 class CaseIndex(BaseModel):
@@ -60,7 +67,7 @@ class CaseIndex(BaseModel):
 
     format_version: Literal[1] = 1
     generator: str
-    split: Literal["test"] = "test"
+    split: Literal["test", "train"] = Field(default="test", description="train: the validation cases")
     total_objects: int
     cases: tuple[CaseEntry, ...]
 
@@ -144,7 +151,10 @@ def load_cases(
                 f"{path} holds {len(scene.objects)} objects but the index says {entry.objects}: "
                 "rebuild the cases with `python -m adqn.eval.build_cases`"
             )
-        check_test_scene(scene, origin=str(path))
+        if index.split == "test":
+            check_test_scene(scene, origin=str(path))
+        elif scene.split != "train":  # a validation case must never show a test object
+            raise CaseError(f"{path}: split is {scene.split!r} in a folder of training-split cases")
         cases.append(_case(entry.name, scene, limit_factor, "paper"))
     return cases
 

@@ -17,6 +17,7 @@ import pybullet as p
 
 from adqn.actions import Action
 from adqn.agents import Agent, AgentSpec, Observation, describe_model, load_predictor, make_agent
+from adqn.agents.oracles import PrivilegedAgent
 from adqn.eval.cases import EvalCase, check_heightmap_spec
 from adqn.eval.metrics import ActionRecord, RunRecord
 from adqn.eval.pictures import step_picture
@@ -219,6 +220,8 @@ def run_episode(
         frames: keep a picture of the first this-many steps (heightmaps with the chosen action).
     """
     env.reset(scene=case.scene)
+    if isinstance(agent, PrivilegedAgent):  # an oracle reads the simulator's object poses
+        agent.bind(env)
     # Objects that roll out of the workspace while the case settles are lost, not quietly dropped from m.
     record = RunRecord(
         case.name, case.objects, seed=seed, run=run, objects_lost=case.objects - env.objects_left

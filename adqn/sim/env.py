@@ -21,6 +21,7 @@ from adqn.perception.heightmap import Heightmaps, make_heightmaps
 from adqn.sim.arrangements import make_scene
 from adqn.sim.facts import held_object
 from adqn.sim.scene import Scene, load_scene
+from adqn.sim.tray import spawn_tray
 from hardware.config import CellConfig
 from hardware.errors import NOT_EXECUTABLE
 from hardware.primitives import Phase, place_in_bin
@@ -82,6 +83,7 @@ class SimEnv:
     cell: SimCell = field(init=False)
     objects: list[int] = field(init=False, default_factory=list)
     scene: Scene | None = field(init=False, default=None)
+    tray: int | None = field(init=False, default=None)
 
     def __post_init__(self) -> None:
         for name in self.cameras:
@@ -114,8 +116,15 @@ class SimEnv:
         for body in self.objects:
             p.removeBody(body, physicsClientId=self.client)
         self.objects = []
+        if self.tray is not None:
+            p.removeBody(self.tray, physicsClientId=self.client)
+            self.tray = None
         self.cell.reset_robot()
         self._rest(teleport=True)
+        if scene.tray is not None:
+            self.tray = spawn_tray(
+                self.client, scene.tray, scene.workspace, table_height=scene.table_height
+            )
         self.objects = load_scene(self.client, scene)
         self.scene = scene
         self.cell.world.step(SETTLE_STEPS)

@@ -17,6 +17,7 @@ import pybullet as p
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from adqn.sim.objects import TEST_IDS, ObjectSpec, SceneError, Split, spawn
+from adqn.sim.tray import Tray
 from hardware.config import Workspace
 
 __all__ = [
@@ -71,6 +72,7 @@ class Scene(BaseModel):
     split: Split = Field(default="train", description="a train scene never holds a test object")
     workspace: Workspace = Workspace()
     table_height: float = Field(default=0.0, allow_inf_nan=False)
+    tray: Tray | None = Field(default=None, description="a walled picking tray around the objects")
     objects: tuple[SceneObject, ...] = ()
     metadata: dict[str, str | int | float | bool] = Field(default_factory=dict)
 
