@@ -13,11 +13,11 @@ from contextlib import asynccontextmanager
 from functools import partial
 
 import anyio
-import onnxruntime
 from fastapi import FastAPI
 
 from adqn import __version__
 from adqn.inference.predictor import Predictor
+from adqn.inference.selection import Selection, select_predictor
 from server.admission import ADMITTED_PATHS, AdmissionMiddleware, inference_limiter
 from server.deps import ServingState
 from server.docs import add_offline_docs
@@ -70,8 +70,11 @@ async def _lifespan(app: FastAPI) -> AsyncIterator[None]:
     settings: ServerSettings = app.state.settings
     started = time.perf_counter()
     logger.info("model: %s", settings.model)
-    predictor = await anyio.to_thread.run_sync(partial(Predictor, settings.model, threads=settings.threads))
-    _log_model(predictor, settings)
+    selection = await anyio.to_thread.run_sync(
+        partial(select_predictor, settings.model, settings.backend, threads=settings.threads)
+    )
+    predictor = selection.predictor
+    _log_model(selection)
     T_flange_cam = None if settings.calibration is None else load_hand_eye(settings.calibration)
     if settings.calibration is not None:
         logger.info("hand-eye calibration: %s", settings.calibration)
@@ -94,8 +97,9 @@ async def _lifespan(app: FastAPI) -> AsyncIterator[None]:
         app.state.serving = None
 
 
-def _log_model(predictor: Predictor, settings: ServerSettings) -> None:
+def _log_model(selection: Selection) -> None:
     """What an operator checks first when answers look wrong: which model, on what, over which grid."""
+    predictor: Predictor = selection.predictor
     card = predictor.card
     trained = "not recorded" if card.actions is None else f"{card.actions} actions"
     logger.info(
@@ -106,12 +110,12 @@ def _log_model(predictor: Predictor, settings: ServerSettings) -> None:
         card.onnx_sha256[:12],
         trained,
     )
-    threads = "onnxruntime's default" if settings.threads is None else str(settings.threads)
     logger.info(
-        "backend: onnxruntime %s, providers %s, intra-op threads %s",
-        onnxruntime.__version__,
-        ", ".join(predictor.providers),
-        threads,
+        "backend: %s (%s, %s); %s",
+        predictor.backend_name,
+        card.precision,
+        predictor.backend.describe(),
+        selection.reason,
     )
     spec = predictor.spec
     rows, cols = spec.shape

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import ipaddress
 from pathlib import Path
+from typing import Literal
 
 from pydantic import Field, SecretStr, field_validator, model_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
@@ -38,7 +39,10 @@ class ServerSettings(BaseSettings):
             loopback it is enforced there too.
         calibration: eye-in-hand calibration file (from ``adqn calibrate``) giving T_flange_cam;
             needed for requests that send the flange pose instead of ``T_base_cam``.
-        threads: onnxruntime intra-op threads (None: onnxruntime's default).
+        threads: intra-op threads of the inference backend (None: the runtime's default).
+        backend: what runs the model: ``ort`` (onnxruntime fp32), ``openvino`` (the ``fast`` extra),
+            ``int8`` (the model's NAME-int8.onnx variant), ``cuda`` (onnxruntime's GPU providers), or
+            ``auto``: the fastest of those available whose variant passes its parity gate, timed at start.
         workers: inference threads; requests beyond them wait, up to ``max_in_flight`` in total.
         max_in_flight: requests to the grasp routes being served or waiting; more get 503.
         retry_after_s: the Retry-After hint sent with a 503.
@@ -55,6 +59,7 @@ class ServerSettings(BaseSettings):
     api_key: SecretStr | None = None
     calibration: Path | None = None
     threads: int | None = Field(None, ge=1)
+    backend: Literal["auto", "ort", "openvino", "int8", "cuda"] = "ort"
     workers: int = Field(1, ge=1)
     max_in_flight: int = Field(4, ge=1)
     retry_after_s: int = Field(1, ge=0)

@@ -21,6 +21,7 @@ FLAGS = {
     "api_key": "--api-key",
     "calibration": "--calibration",
     "threads": "--threads",
+    "backend": "--backend",
 }
 
 
@@ -39,7 +40,14 @@ def register(subparsers: Any) -> None:
     parser.add_argument("--port", type=int, default=None, help="TCP port, 1-65535 (default 8000)")
     parser.add_argument("--api-key", default=None, help="shared secret expected in X-API-Key")
     parser.add_argument("--calibration", type=Path, default=None, help="hand-eye calibration file")
-    parser.add_argument("--threads", type=int, default=None, help="onnxruntime threads")
+    parser.add_argument("--threads", type=int, default=None, help="inference threads (default: all cores)")
+    parser.add_argument(
+        "--backend",
+        default=None,
+        help="what runs the model: auto (the fastest on this CPU of those whose variant passed its parity "
+        "gate, timed at start), ort (default), openvino (needs the fast extra), int8 (NAME-int8.onnx beside "
+        "the model), cuda (onnxruntime-gpu)",
+    )
     parser.set_defaults(func=run)
 
 
@@ -84,6 +92,15 @@ def run(args: argparse.Namespace) -> int:
     except ModelFileError as err:
         sock.close()
         raise UserError(f"{_name('model', given)} {err}") from err
+    try:
+        from adqn.inference.backends import BackendUnavailableError
+        from adqn.inference.parity import ParityError
+        from adqn.inference.selection import check_backend
+
+        check_backend(settings.model, settings.backend)
+    except (BackendUnavailableError, ParityError, FileNotFoundError, ValueError) as err:
+        sock.close()
+        raise UserError(f"{_name('backend', given)} {settings.backend}: {err}") from err
     return 0 if run_server(settings, sock=sock) else 3
 
 

@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import importlib
 import json
-import logging
 import threading
 from abc import ABC, abstractmethod
 from pathlib import Path
@@ -29,8 +28,6 @@ from numpy.typing import NDArray
 
 from adqn.cpu import CpuInfo, native_bf16, read_cpu_info
 from adqn.model.network import INPUT_NAMES, OUTPUT_NAMES
-
-logger = logging.getLogger(__name__)
 
 BackendName = Literal["ort", "cuda", "openvino", "int8"]
 BACKENDS: tuple[BackendName, ...] = ("ort", "cuda", "openvino", "int8")
@@ -226,14 +223,12 @@ def make_backend(name: str, path: Path, *, threads: int | None = None, cpu: CpuI
     if name == "openvino":
         return OpenVinoBackend(path, threads=threads, cpu=cpu)
     if name == "int8":
-        if openvino_installed():
-            backend: Backend = OpenVinoBackend(path, threads=threads, cpu=cpu)
-        else:
-            # One line, once: the int8 model still runs, only slower than OpenVINO would run it.
-            logger.info(
-                "int8: OpenVINO is not installed, running the int8 model in onnxruntime (%s)", FAST_EXTRA
-            )
-            backend = OrtBackend(path, threads=threads)
+        # Without OpenVINO the int8 model still runs, in onnxruntime (describe() says which runtime).
+        backend: Backend = (
+            OpenVinoBackend(path, threads=threads, cpu=cpu)
+            if openvino_installed()
+            else OrtBackend(path, threads=threads)
+        )
         backend.name = "int8"
         return backend
     raise ValueError(f"unknown backend {name!r}: use one of {', '.join(BACKENDS)} (or auto when serving)")

@@ -22,7 +22,13 @@ from adqn.cpu import CpuInfo, read_cpu_info
 from adqn.inference.model_card import ModelCard, card_path, load_model_card, sha256_of
 from adqn.inference.observations import ObservationSet
 from adqn.inference.parity import LIVE_OBSERVATIONS, Top1, best_actions, compare, enforce, write_live_check
-from adqn.inference.predictor import BasePredictor, ModelMismatchError, Predictor
+from adqn.inference.predictor import (
+    BasePredictor,
+    ModelMismatchError,
+    Predictor,
+    TorchPredictor,
+    load_checkpoint,
+)
 from adqn.model.qmaps import compute_q_maps
 from adqn.perception.heightmap import Heightmaps
 
@@ -213,3 +219,36 @@ def _variant_card(source: ModelCard, staged: Path, *, precision: str, calibratio
             "exported_at": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
         }
     )
+
+
+def export_checkpoint_variant(
+    checkpoint_path: Path,
+    out: Path,
+    *,
+    precision: VariantPrecision,
+    held_out: ObservationSet,
+    calibration: ObservationSet | None = None,
+    threads: int | None = None,
+) -> ModelCard:
+    """The ``precision`` variant of a training checkpoint, gated against its fp32 torch network.
+
+    The fp32 ONNX is exported (and verified against torch) in a scratch folder first; only the variant
+    is written. See :func:`export_variant` for the arguments and errors.
+    """
+    from adqn.inference.export import export_checkpoint
+
+    checkpoint = load_checkpoint(checkpoint_path)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(prefix="adqn-fp32-", dir=out.parent) as scratch:
+        fp32 = Path(scratch) / f"{out.stem}-fp32.onnx"
+        export_checkpoint(checkpoint_path, fp32)
+        return export_variant(
+            fp32,
+            out,
+            precision=precision,
+            held_out=held_out,
+            calibration=calibration,
+            reference=TorchPredictor(checkpoint.network, checkpoint.spec, config=checkpoint.config),
+            reference_name=f"fp32 torch eager, checkpoint {checkpoint.path.name}",
+            threads=threads,
+        )
