@@ -28,7 +28,12 @@ pytestmark = pytest.mark.slow
 CAMERAS = ("overhead", "oblique", "wrist")
 # The fixed cameras see the tiny model's workspace; the wrist camera at the arm's rest pose does not.
 FIXED_CAMERAS = ("overhead", "oblique")
-CLI = "import sys; from adqn.cli.main import main; sys.exit(main(sys.argv[1:]))"
+# Ctrl-C as at a terminal: a process started in the background of a non-interactive shell (nohup, CI
+# runners) inherits SIGINT ignored, and uvicorn restores whatever handler it found after shutting down.
+CLI = (
+    "import signal, sys; signal.signal(signal.SIGINT, signal.default_int_handler); "
+    "from adqn.cli.main import main; sys.exit(main(sys.argv[1:]))"
+)
 
 
 def free_port() -> int:
