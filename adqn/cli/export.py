@@ -36,13 +36,15 @@ def register(subparsers: Any) -> None:
         "--held-out",
         type=int,
         default=200,
-        help="int8/fp16: held-out observations to record for the parity gate (default 200)",
+        help="int8/fp16: held-out observations for the parity gate, recorded or the first of --held-out-data "
+        "(default 200)",
     )
     parser.add_argument(
         "--calibration",
         type=int,
         default=64,
-        help="int8: calibration observations to record (default 64; other seeds than the held-out ones)",
+        help="int8: calibration observations, recorded or the first of --calibration-data (default 64; other "
+        "seeds than the held-out ones)",
     )
     parser.add_argument(
         "--held-out-data", type=existing_file, default=None, help="recorded held-out observations (.npz)"
@@ -123,7 +125,8 @@ def _export_variant(args: argparse.Namespace) -> int:
 
     def observations(data: Path | None, count: int, seed: int, purpose: str) -> ObservationSet:
         if data is not None:
-            return load_observations(data)
+            # The first `count` of a longer recording: its order is its seed order.
+            return load_observations(data).head(count)
         print(f"recording {count} {purpose} observations (training split, seeds from {seed})")
         return record_observations(count, seed, "train", spec=spec, purpose=purpose)
 
