@@ -15,6 +15,8 @@ from adqn.cli.args import existing_dir, model_source
 from adqn.cli.main import UserError
 
 SCRIPTED = ("random", "heuristic", "oracle-grasp", "oracle-shift")
+SUITES = ("paper", "vpg", "packed")
+SUITE_CHOICES = (*SUITES, "all")
 
 
 def method_arg(value: str) -> str:
@@ -93,11 +95,31 @@ def register(subparsers: Any) -> None:
         "from DIR, or the cases shipped with adqn when DIR is left out",
     )
     parser.add_argument("--vpg-only", action="store_true", help="run only the VPG cases of --vpg-cases")
+    _add_suite_arguments(parser)
     parser.add_argument("--seed", type=int, default=0, help="base seed of the runs")
     parser.add_argument("--top-k", type=int, default=10, help="actions each agent ranks per step")
     parser.add_argument("--strip-cases", type=int, default=3, help="cases per method shown in strip.png")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.set_defaults(func=run)
+
+
+def _add_suite_arguments(parser: argparse.ArgumentParser) -> None:
+    """``--suite`` and ``--timing-repeats``."""
+    parser.add_argument(
+        "--suite",
+        choices=SUITE_CHOICES,
+        default=None,
+        help="the case suite(s), one Table 2 each: paper (--cases DIR, or the committed cases), vpg "
+        "(--vpg-cases DIR, or the shipped ones), packed (the tray cases) or all (default: paper, plus vpg "
+        "with --vpg-cases)",
+    )
+    parser.add_argument(
+        "--timing-repeats",
+        type=int,
+        default=7,
+        help="decisions timed per method before the runs, on one fixed observation; Table 2's inference "
+        "time is their median (0: use the times measured during the runs)",
+    )
 
 
 def parse_methods(methods: list[str], models: list[str]) -> list[Any]:
@@ -151,8 +173,10 @@ def run(args: argparse.Namespace) -> int:
     from adqn.eval.report import write_report
     from hardware.config import CellConfig
 
-    if args.runs < 1 or args.workers < 1 or args.strip_cases < 0:
-        raise UserError("--runs and --workers must be at least 1, --strip-cases at least 0")
+    if args.runs < 1 or args.workers < 1 or args.strip_cases < 0 or args.timing_repeats < 0:
+        raise UserError(
+            "--runs and --workers must be at least 1, --strip-cases and --timing-repeats at least 0"
+        )
     args.vpg_cases = vpg_case_folder(args.vpg_cases)
     if args.vpg_only and args.vpg_cases is None:
         raise UserError("--vpg-only needs --vpg-cases (the shipped cases) or --vpg-cases DIR")
@@ -168,35 +192,85 @@ def run(args: argparse.Namespace) -> int:
         strip_cases=args.strip_cases,
         threads=max(1, (os.cpu_count() or 1) // args.workers),
     )
+    inference, how = _time_inference(args, methods, cases, config, cell)
     start = time.perf_counter()
     outcomes = evaluate(
         methods, cases, config, cell=cell, workers=args.workers, progress=not args.no_progress
     )
     wall = time.perf_counter() - start
-    files = write_report(outcomes, args.out, info=_run_info(args, config, methods, cases, wall))
-    _print_tables(outcomes)
+    info = {**_run_info(args, config, methods, cases, wall), "inference_timing": how}
+    figures = {name: t.seconds for name, t in inference.items()}
+    files = write_report(
+        outcomes, args.out, info=info, inference=figures, inference_how=str(how.get("method", ""))
+    )
+    _print_tables(outcomes, figures)
     print(f"{len(outcomes)} runs in {wall:.0f} s; wrote {len(files)} files to {args.out}")
     return 0
 
 
+def selected_suites(args: argparse.Namespace) -> list[str]:
+    """The suites to run: ``--suite``'s, or without it the paper's (unless --vpg-only) and VPG's with
+    --vpg-cases."""
+    if args.suite is None:
+        return ([] if args.vpg_only else ["paper"]) + ([] if args.vpg_cases is None else ["vpg"])
+    if args.vpg_only:
+        raise UserError("--vpg-only and --suite: give one of them (--suite vpg runs only VPG's cases)")
+    return list(SUITES) if args.suite == "all" else [args.suite]
+
+
+def packed_case_folder() -> Path:
+    """The packed suite's folder, refused with the command that builds it where it is not built."""
+    from adqn.eval import cases
+
+    folder: Path | None = getattr(cases, "PACKED_CASES_DIR", None)
+    if folder is None or not (folder / cases.INDEX_FILE).is_file():
+        raise UserError(
+            "--suite packed: the packed suite is not built; build it with `python -m adqn.eval.build_packed` "
+            "or run a case folder with --suite paper --cases DIR"
+        )
+    return folder
+
+
 def _load_cases(args: argparse.Namespace, cell: Any) -> list[Any]:
-    """The cases to run (paper suite unless --vpg-only, then VPG's), checked against the cell's workspace."""
+    """The cases of the selected suites, in suite order, checked against the cell's workspace."""
+    from dataclasses import replace
+
     from adqn.eval.cases import (
         CASES_DIR,
         QUICK_CASES,
         QUICK_VPG_CASES,
+        VPG_CASES_DIR,
         check_workspace,
         load_cases,
         load_vpg_cases,
     )
 
     cases = []
-    if not args.vpg_only:
-        cases += load_cases(args.cases or CASES_DIR, names=QUICK_CASES if args.quick else None)
-    if args.vpg_cases is not None:
-        cases += load_vpg_cases(args.vpg_cases, names=QUICK_VPG_CASES if args.quick else None)
+    for suite in selected_suites(args):
+        if suite == "paper":
+            cases += load_cases(args.cases or CASES_DIR, names=QUICK_CASES if args.quick else None)
+        elif suite == "vpg":
+            folder = args.vpg_cases or VPG_CASES_DIR
+            cases += load_vpg_cases(folder, names=QUICK_VPG_CASES if args.quick else None)
+        else:  # the packed suite runs the paper's protocol on its own cases, labelled as its own suite
+            packed = load_cases(packed_case_folder())
+            cases += [replace(c, suite="packed") for c in (packed[:4] if args.quick else packed)]
     check_workspace(cases, cell.workspace, table_height=cell.table_height)
     return cases
+
+
+def _time_inference(
+    args: argparse.Namespace, methods: list[Any], cases: list[Any], config: Any, cell: Any
+) -> tuple[dict[str, Any], dict[str, object]]:
+    """Each method's decision time, timed before any run starts (none with --timing-repeats 0)."""
+    from adqn.eval.inference_timing import TimingConfig, time_inference
+
+    if args.timing_repeats == 0:
+        return {}, {"method": "measured during the runs (--timing-repeats 0)"}
+    timing = TimingConfig(
+        repeats=args.timing_repeats, seed=args.seed, threads=config.threads, top_k=args.top_k
+    )
+    return time_inference(methods, cases[0], timing, cell=cell)
 
 
 def _prepare(methods: list[Any], cases: list[Any]) -> list[Any]:
@@ -227,14 +301,14 @@ def _run_info(
     }
 
 
-def _print_tables(outcomes: list[Any]) -> None:
-    """Table 2 for the paper suite and VPG's metrics for VPG's cases, on stdout."""
-    from adqn.eval.report import summarize, table2_markdown, vpg_markdown
+def _print_tables(outcomes: list[Any], inference: dict[str, float]) -> None:
+    """One Table 2 per suite, and VPG's metrics for VPG's cases, on stdout."""
+    from adqn.eval.report import SUITE_TITLES, summarize, table2_markdown, vpg_markdown
 
-    results = summarize(outcomes)
-    paper = [r for r in results if r.suite == "paper"]
-    vpg = [r for r in results if r.suite == "vpg"]
-    if paper:
-        print(table2_markdown(paper))
-    if vpg:
-        print(vpg_markdown(vpg, published=True))
+    results = summarize(outcomes, inference=inference)
+    for suite in dict.fromkeys(r.suite for r in results):
+        mine = [r for r in results if r.suite == suite]
+        print(f"{SUITE_TITLES.get(suite, suite)}:\n")
+        print(table2_markdown(mine, paper_column=suite == "paper"))
+        if suite == "vpg":
+            print(vpg_markdown(mine, published=True))

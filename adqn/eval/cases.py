@@ -37,7 +37,7 @@ GRIPPER_OPENING = 0.085  # m: the 2F-85's stroke
 QUICK_CASES = ("case-00-clutter", "case-01-adhesive", "case-02-stack", "case-03-clutter")
 QUICK_VPG_CASES = ("vpg-test-10-obj-00", "vpg-test-10-obj-05")
 
-Suite = Literal["paper", "vpg"]
+Suite = Literal["paper", "vpg", "packed"]
 
 
 class CaseError(ValueError):

@@ -6,6 +6,11 @@ Paper, section 4.3 and Table 2:
   per-object grasp success averaged over runs;
 - mean time per action = simulated motion time + measured inference time;
 - efficiency per hour = successful picks per hour = 3600 / mean time x grasp efficiency.
+Inference time, unlike motion time, depends on how loaded the machine is while the benchmark runs. Given a
+method's inference figure timed apart from the runs (:mod:`adqn.eval.inference_timing`), mean time and
+picks per hour use it in place of the times measured during the runs, which are kept beside it.
+Shifts: shifts per action, and the share of shifts that changed the scene (an object moved by more than
+the simulator's threshold, ``adqn.sim.env.MOVED``, or left the workspace).
 VPG (Zeng et al. 2018) on its hard cases:
 - completion = share of runs that pick all N objects without more than 10 consecutive failed or
   no-change actions;
@@ -29,6 +34,12 @@ class ActionRecord:
     success: bool  # grasp: object picked; shift: scene changed
     motion_time: float  # simulated seconds
     inference_time: float  # measured seconds
+    scene_changed: bool | None = None  # None where not recorded (then a shift's success says it)
+
+    @property
+    def changed_scene(self) -> bool:
+        """Whether the action moved an object beyond the simulator's threshold."""
+        return self.success if self.scene_changed is None else self.scene_changed
 
 
 @dataclass
@@ -81,14 +92,33 @@ class MethodMetrics:
     vpg_completion: float
     vpg_grasp_success: float
     vpg_action_efficiency: float
+    shifts: int = 0
+    shifts_per_action: float = 0.0
+    shifts_changed_scene: float = 0.0  # share of the shifts; 0 without shifts
+    mean_inference_time_in_runs: float = 0.0  # measured during the runs, under the benchmark's own load
+    inference_timed_apart: bool = False  # mean_inference_time is a figure timed apart from the runs
 
     def to_dict(self) -> dict[str, float | int | str]:
         """Plain-JSON form."""
         return dict(vars(self))
 
 
-def compute_metrics(method: str, runs: Sequence[RunRecord]) -> MethodMetrics:
+def shift_share_changed(actions: Sequence[ActionRecord]) -> float:
+    """The share of the shifts among ``actions`` that changed the scene (0 without shifts)."""
+    shifts = [a for a in actions if a.primitive == "shift"]
+    return sum(a.changed_scene for a in shifts) / len(shifts) if shifts else 0.0
+
+
+def compute_metrics(
+    method: str, runs: Sequence[RunRecord], *, inference_time: float | None = None
+) -> MethodMetrics:
     """Table 2 and VPG metrics over all runs of one method.
+
+    Args:
+        method: the method's name.
+        runs: its runs.
+        inference_time: seconds per decision timed apart from the runs; None uses the times measured
+            during the runs.
 
     Raises:
         ValueError: when there are no runs.
@@ -104,8 +134,10 @@ def compute_metrics(method: str, runs: Sequence[RunRecord]) -> MethodMetrics:
     objects_total = sum(rs[0].objects for rs in by_case.values())
     picked_per_runset = sum(float(np.mean([r.picks for r in rs])) for rs in by_case.values())
     motion = float(np.mean([a.motion_time for a in actions])) if actions else 0.0
-    inference = float(np.mean([a.inference_time for a in actions])) if actions else 0.0
+    in_runs = float(np.mean([a.inference_time for a in actions])) if actions else 0.0
+    inference = in_runs if inference_time is None else inference_time
     mean_time = motion + inference
+    shifts = sum(1 for a in actions if a.primitive == "shift")
     efficiency = picks / n_actions if n_actions else 0.0
     completed = [r for r in runs if r.vpg_completed()]
     return MethodMetrics(
@@ -130,6 +162,11 @@ def compute_metrics(method: str, runs: Sequence[RunRecord]) -> MethodMetrics:
         vpg_action_efficiency=(
             float(np.mean([r.objects / len(r.actions) for r in completed])) if completed else 0.0
         ),
+        shifts=shifts,
+        shifts_per_action=shifts / n_actions if n_actions else 0.0,
+        shifts_changed_scene=shift_share_changed(actions),
+        mean_inference_time_in_runs=in_runs,
+        inference_timed_apart=inference_time is not None,
     )
 
 
@@ -141,15 +178,20 @@ def passes(runs: Sequence[RunRecord]) -> dict[int, list[RunRecord]]:
     return dict(sorted(grouped.items()))
 
 
-def picks_per_hour_by_run(runs: Sequence[RunRecord]) -> dict[int, float]:
+def picks_per_hour_by_run(
+    runs: Sequence[RunRecord], *, inference_time: float | None = None
+) -> dict[int, float]:
     """Successful picks per hour of each pass over the cases (all runs with the same run index).
 
-    The spread of these values is the "+-" of Table 2's efficiency row.
+    The spread of these values is the "+-" of Table 2's efficiency row. ``inference_time``: as in
+    :func:`compute_metrics`.
     """
     rates = {}
     for index, group in passes(runs).items():
         actions = [a for r in group for a in r.actions]
-        seconds = sum(a.motion_time + a.inference_time for a in actions)
+        seconds = sum(
+            a.motion_time + (a.inference_time if inference_time is None else inference_time) for a in actions
+        )
         rates[index] = 3600.0 * sum(r.picks for r in group) / seconds if seconds > 0 else 0.0
     return rates
 

@@ -136,7 +136,7 @@ def evaluate(
 
     Args:
         methods: prepared methods (see :func:`prepare_methods`).
-        cases: the cases of one or both suites.
+        cases: the cases of one or more suites (outcomes follow the order the suites first appear in).
         config: runs, seeds, pictures.
         cell: the simulated cell (the default cell if None).
         workers: processes running cases in parallel; 1 runs everything in this process.
@@ -154,7 +154,8 @@ def evaluate(
     finally:
         bar.close()
     order = {m.name: i for i, m in enumerate(methods)}
-    outcomes.sort(key=lambda o: (order[o.method], o.suite != "paper", o.case_index, o.record.run))
+    suites = {suite: i for i, suite in enumerate(dict.fromkeys(c.suite for c in cases))}
+    outcomes.sort(key=lambda o: (order[o.method], suites[o.suite], o.case_index, o.record.run))
     return outcomes
 
 
@@ -242,9 +243,7 @@ def run_episode(
             break
         action = decision.actions[0]
         result, sim_error = _step(env, action)
-        record.actions.append(
-            ActionRecord(action.primitive.value, result.success, result.sim_time, decision.inference_time)
-        )
+        record.actions.append(_action_record(action, result, decision.inference_time))
         record.objects_lost += result.objects_lost
         streak = 0 if result.success else streak + 1
         outcome.steps.append(_step_log(action, result, decision.inference_time))
@@ -294,6 +293,16 @@ def _step(env: SimEnv, action: Action) -> tuple[StepResult, bool]:
         return failed, True
 
 
+def _action_record(action: Action, result: StepResult, inference_time: float) -> ActionRecord:
+    return ActionRecord(
+        action.primitive.value,
+        result.success,
+        result.sim_time,
+        inference_time,
+        scene_changed=result.scene_changed,
+    )
+
+
 def _step_log(action: Action, result: StepResult, inference_time: float) -> StepLog:
     return StepLog(
         primitive=action.primitive.value,
@@ -306,4 +315,5 @@ def _step_log(action: Action, result: StepResult, inference_time: float) -> Step
         objects_left=result.objects_left,
         objects_lost=result.objects_lost,
         error=result.error,
+        scene_changed=bool(result.scene_changed),
     )

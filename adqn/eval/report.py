@@ -10,7 +10,7 @@ from __future__ import annotations
 import csv
 import json
 from collections import Counter
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 
 from adqn.eval.cases import Suite
+from adqn.eval.charts import bar_chart
 from adqn.eval.metrics import MethodMetrics, compute_metrics, picks_per_hour_by_run, success_rate_by_run
 from adqn.eval.pictures import image_strip
 from adqn.eval.runs import RunOutcome, read_run_records
@@ -41,7 +42,11 @@ VPG_PUBLISHED = (
     ("push+grasp reactive (VPG paper)", 48.2, 59.0, 46.4),
     ("VPG (VPG paper)", 82.7, 77.2, 60.1),
 )
-SUITE_TITLES = {"paper": "Test cases, paper protocol", "vpg": "VPG's hard cases"}
+SUITE_TITLES = {
+    "paper": "Test cases, paper protocol",
+    "vpg": "VPG's hard cases",
+    "packed": "Packed tray cases, paper protocol",
+}
 
 
 @dataclass(frozen=True)
@@ -106,8 +111,17 @@ class CaseRow:
     vpg_completion: float
 
 
-def summarize(outcomes: Sequence[RunOutcome]) -> list[MethodResult]:
-    """Metrics of every (suite, method) present, in the order the outcomes list them."""
+def summarize(
+    outcomes: Sequence[RunOutcome], *, inference: Mapping[str, float] | None = None
+) -> list[MethodResult]:
+    """Metrics of every (suite, method) present, in the order the outcomes list them.
+
+    Args:
+        outcomes: the runs.
+        inference: each method's decision time timed apart from the runs, s
+            (:mod:`adqn.eval.inference_timing`); a method without one uses the times its runs measured.
+    """
+    inference = inference or {}
     groups: dict[tuple[Suite, str], list[RunOutcome]] = {}
     for o in outcomes:
         groups.setdefault((o.suite, o.method), []).append(o)
@@ -115,11 +129,12 @@ def summarize(outcomes: Sequence[RunOutcome]) -> list[MethodResult]:
     for (suite, method), group in groups.items():
         records = [o.record for o in group]
         ends: dict[str, int] = dict(Counter(str(o.end) for o in group))
+        timed = inference.get(method)
         results.append(
             MethodResult(
                 suite,
-                compute_metrics(method, records),
-                picks_per_hour_by_run(records),
+                compute_metrics(method, records, inference_time=timed),
+                picks_per_hour_by_run(records, inference_time=timed),
                 ends,
                 success_rate_by_run(records),
             )
@@ -155,7 +170,16 @@ def per_case(outcomes: Sequence[RunOutcome]) -> list[CaseRow]:
 
 
 def read_paper_results(path: Path) -> list[MethodResult]:
-    """The paper-suite results of an ``adqn eval`` results.json, in its order.
+    """The paper-suite results of an ``adqn eval`` results.json, in its order (see :func:`read_results`).
+
+    Raises:
+        FileNotFoundError: if there is no file at ``path``.
+    """
+    return [r for r in read_results(path) if r.suite == "paper"]
+
+
+def read_results(path: Path) -> list[MethodResult]:
+    """Every suite's results of an ``adqn eval`` results.json, in its order.
 
     A results.json written before the success rate's spread was recorded gets it from the runs.jsonl
     beside it, with the same definition.
@@ -171,11 +195,10 @@ def read_paper_results(path: Path) -> list[MethodResult]:
     records = read_run_records(runs_file) if runs_file.is_file() else {}
     results = []
     for row in json.loads(path.read_text())["results"]:
-        if row["suite"] != "paper":
-            continue
         result = MethodResult.from_dict(row)
-        if not result.success_by_run and ("paper", result.metrics.method) in records:
-            by_run = success_rate_by_run(records[("paper", result.metrics.method)])
+        key = (result.suite, result.metrics.method)
+        if not result.success_by_run and key in records:
+            by_run = success_rate_by_run(records[key])
             result = replace(result, success_by_run=by_run)
         results.append(result)
     return results
@@ -205,9 +228,10 @@ def table2_markdown(results: Sequence[MethodResult], *, paper_column: bool = Tru
         PAPER_ADQN["hourly"],
     )
     add("Grasp efficiency (picks / actions, %)", [f"{100 * m.grasp_efficiency:.1f}" for m in ms])
-    add(
-        "Motion / inference time (s)", [f"{m.mean_motion_time:.2f} / {m.mean_inference_time:.3f}" for m in ms]
-    )
+    add("Motion / inference time (s)", [f"{m.mean_motion_time:.2f} / {_inference(m)}" for m in ms])
+    add("Completion (runs clearing the case, %)", [f"{100 * m.vpg_completion:.1f}" for m in ms])
+    add("Shifts per action", [f"{m.shifts_per_action:.2f}" for m in ms])
+    add("Shifts that changed the scene (%)", [_changed(m) for m in ms])
     add("Objects lost (all runs)", [str(m.objects_lost) for m in ms])
     add("Runs (cleared / ended by a simulator error)", [_runs(r) for r in results])
     return "\n".join(lines) + "\n"
@@ -270,6 +294,15 @@ def _std(values: Iterable[float]) -> float:
     return float(np.std(items, ddof=1)) if len(items) > 1 else 0.0
 
 
+def _inference(m: MethodMetrics) -> str:
+    """The inference figure Table 2 used, marked when it was measured during the runs."""
+    return f"{m.mean_inference_time:.3f}" + ("" if m.inference_timed_apart else " (in runs)")
+
+
+def _changed(m: MethodMetrics) -> str:
+    return f"{100 * m.shifts_changed_scene:.0f} (of {m.shifts})" if m.shifts else "– (no shifts)"
+
+
 def _runs(result: MethodResult) -> str:
     ends = result.ends
     return f"{result.metrics.runs} ({ends.get('cleared', 0)} / {ends.get('sim-error', 0)})"
@@ -283,49 +316,25 @@ def _thousands(n: int) -> str:
     return f"{n / 1000:.2f} k" if n >= 1000 else str(n)
 
 
-def bar_chart(results: Sequence[MethodResult], path: Path, *, title: str) -> Path:
-    """Bars of success rate, grasp efficiency and VPG completion, and picks per hour, per method."""
-    import matplotlib
-
-    matplotlib.use("Agg")  # files only, no display
-    import matplotlib.pyplot as plt
-
-    names = [r.metrics.method for r in results]
-    x = np.arange(len(names))
-    fig, (left, right) = plt.subplots(1, 2, figsize=(4 + 1.6 * len(names), 4), constrained_layout=True)
-    shares = (
-        ("success rate", [r.metrics.success_rate for r in results]),
-        ("grasp efficiency", [r.metrics.grasp_efficiency for r in results]),
-        ("VPG completion", [r.metrics.vpg_completion for r in results]),
-    )
-    width = 0.8 / len(shares)
-    for i, (label, values) in enumerate(shares):
-        left.bar(x + (i - 1) * width, [100 * v for v in values], width, label=label)
-    left.set_xticks(x, names)
-    left.set_ylim(0, 120)  # headroom for the legend above 100 %
-    left.set_yticks(range(0, 101, 20))
-    left.set_ylabel("%")
-    left.legend(loc="upper center", ncol=3, fontsize="x-small")
-    right.bar(x, [r.metrics.picks_per_hour for r in results], 0.6, yerr=[r.hourly_std for r in results])
-    right.set_xticks(x, names)
-    right.set_ylabel("successful picks per hour")
-    fig.suptitle(title)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
-    return path
-
-
-def write_report(outcomes: Sequence[RunOutcome], out: Path, *, info: dict[str, object]) -> list[Path]:
+def write_report(
+    outcomes: Sequence[RunOutcome],
+    out: Path,
+    *,
+    info: dict[str, object],
+    inference: Mapping[str, float] | None = None,
+    inference_how: str | None = None,
+) -> list[Path]:
     """Write every output of a benchmark run into ``out``; returns the files written.
 
     Args:
         outcomes: the runs, as :func:`adqn.eval.protocol.evaluate` returns them.
         out: the output folder (created).
         info: how the run was made (command, configuration, wall time), copied into results.json.
+        inference: each method's decision time timed apart from the runs (see :func:`summarize`).
+        inference_how: how those were measured, in words (said under each Table 2).
     """
     out.mkdir(parents=True, exist_ok=True)
-    results = summarize(outcomes)
+    results = summarize(outcomes, inference=inference)
     cases = per_case(outcomes)
     suites: list[Suite] = list(dict.fromkeys(r.suite for r in results))
     written: list[Path] = []
@@ -333,14 +342,18 @@ def write_report(outcomes: Sequence[RunOutcome], out: Path, *, info: dict[str, o
     for suite in suites:
         mine = [r for r in results if r.suite == suite]
         n_cases = len({c.case for c in cases if c.suite == suite})
-        title = f"{SUITE_TITLES[suite]}: {n_cases} cases, {mine[0].metrics.objects_total} objects"
+        title = f"{SUITE_TITLES.get(suite, suite)}: {n_cases} cases, {mine[0].metrics.objects_total} objects"
         sections += [f"## {title}", ""]
+        table = table2_markdown(mine, paper_column=suite == "paper")
+        sections += ["Table 2 of the paper:", "", table, _TABLE2_NOTES, ""]
+        if inference_how:
+            sections += [f"Inference time in Table 2: {inference_how}.", ""]
         if suite == "paper":
-            sections += ["Table 2 of the paper:", "", table2_markdown(mine), _TABLE2_NOTES, ""]
             sections += ["The paper's own Table 2 (V-REP, UR5), for comparison:", "", paper_table2_markdown()]
         sections += ["VPG's metrics:", "", vpg_markdown(mine, published=suite == "vpg"), ""]
         suffix = "" if suite == "paper" else f"-{suite}"
-        written.append(bar_chart(mine, out / f"methods{suffix}.png", title=title))
+        chart = out / f"methods{suffix}.png"
+        written.append(bar_chart([r.metrics for r in mine], [r.hourly_std for r in mine], chart, title=title))
     sections += ["## Per case", "", per_case_markdown(cases)]
     written.append(_write(out / "report.md", "\n".join(sections)))
     document = {**info, "results": [r.to_dict() for r in results], "per_case": [vars(c) for c in cases]}
@@ -357,8 +370,11 @@ def write_report(outcomes: Sequence[RunOutcome], out: Path, *, info: dict[str, o
 
 _TABLE2_NOTES = (
     "Success rate = objects picked / objects to pick, averaged over runs; mean time = simulated motion "
-    "time + measured inference time per action; efficiency = successful picks per hour (± the standard "
-    "deviation over passes, one pass = one run of every case). The paper does not say what its Actions row "
+    "time + inference time per action (one figure per method timed apart from the runs where said below); "
+    "efficiency = successful picks per hour (± the standard "
+    "deviation over passes, one pass = one run of every case). Completion = runs that picked every object "
+    "without more than 10 failed or no-change actions in a row (VPG's rule); a shift changed the scene when "
+    "an object moved more than 1 cm or left the workspace. The paper does not say what its Actions row "
     "counts: with 2 x m actions per run, 10 runs of 147 objects allow at most 2,940."
 )
 

@@ -30,6 +30,7 @@ class StepLog:
     objects_left: int
     objects_lost: int
     error: str | None
+    scene_changed: bool | None = None  # an object moved beyond the simulator's threshold; None: not known
 
 
 @dataclass
@@ -77,6 +78,8 @@ def read_run_records(path: Path) -> dict[tuple[str, str], list[RunRecord]]:
                 success=bool(s["success"]),
                 motion_time=float(s["sim_time"]),
                 inference_time=float(s["inference_time"]),
+                # Logs written before it was recorded: a shift's success is the scene having changed.
+                scene_changed=None if s.get("scene_changed") is None else bool(s["scene_changed"]),
             )
             for s in run["steps"]
         ]

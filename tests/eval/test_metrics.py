@@ -2,9 +2,13 @@
 
 from __future__ import annotations
 
+import json
+from pathlib import Path
+
 import pytest
 
-from adqn.eval.metrics import ActionRecord, RunRecord, compute_metrics
+from adqn.eval.metrics import ActionRecord, RunRecord, compute_metrics, picks_per_hour_by_run
+from adqn.eval.runs import read_run_records
 
 
 def _a(primitive: str, success: bool, motion: float = 10.0, inference: float = 0.5) -> ActionRecord:
@@ -52,3 +56,55 @@ def test_vpg_completion_fails_after_eleven_consecutive_failures() -> None:
 def test_no_runs_is_an_error() -> None:
     with pytest.raises(ValueError, match="no runs"):
         compute_metrics("demo", [])
+
+
+def test_shifts_per_action_and_the_share_that_changed_the_scene_from_a_runs_log(tmp_path: Path) -> None:
+    def step(primitive: str, success: bool, **extra: object) -> dict[str, object]:
+        return {"primitive": primitive, "success": success, "sim_time": 10.0, "inference_time": 0.5, **extra}
+
+    runs = [
+        # Recorded: a shift that moved nothing, one that did, and a failed grasp that still moved things.
+        [
+            step("shift", False, scene_changed=False),
+            step("shift", True, scene_changed=True),
+            step("grasp", False, scene_changed=True),
+            step("grasp", True, scene_changed=True),
+        ],
+        # Written before scene_changed was recorded: a shift's success is the scene having changed.
+        [step("shift", True), step("shift", False), step("grasp", True)],
+    ]
+    lines = [
+        json.dumps(
+            {
+                "suite": "packed",
+                "method": "m",
+                "case": f"c{i}",
+                "run": 0,
+                "seed": 0,
+                "objects": 2,
+                "objects_lost": 0,
+                "steps": steps,
+            }
+        )
+        for i, steps in enumerate(runs)
+    ]
+    (tmp_path / "runs.jsonl").write_text("\n".join(lines) + "\n")
+    records = read_run_records(tmp_path / "runs.jsonl")[("packed", "m")]
+    m = compute_metrics("m", records)
+    assert (m.shifts, m.actions) == (4, 7)
+    assert m.shifts_per_action == pytest.approx(4 / 7)
+    assert m.shifts_changed_scene == pytest.approx(2 / 4)  # the changed grasp is no shift
+    assert compute_metrics("m", [RunRecord("g", 1, [_a("grasp", True)])]).shifts_changed_scene == 0.0
+
+
+def test_a_timed_inference_figure_replaces_the_times_measured_in_the_runs() -> None:
+    runs = _runs()  # every action measured 0.5 s of inference in its run
+    m = compute_metrics("demo", runs, inference_time=0.1)
+    assert m.inference_timed_apart and m.mean_inference_time == 0.1
+    assert m.mean_inference_time_in_runs == pytest.approx(0.5)
+    assert m.mean_time_per_action == pytest.approx(92 / 9 + 0.1)
+    assert m.picks_per_hour == pytest.approx(3600 / (92 / 9 + 0.1) * 6 / 9)
+    untimed = compute_metrics("demo", runs)
+    assert not untimed.inference_timed_apart and untimed.mean_inference_time == pytest.approx(0.5)
+    # One pass (run 0) of 6 picks over 92 s of motion and 9 decisions.
+    assert picks_per_hour_by_run(runs, inference_time=0.1) == {0: pytest.approx(3600 * 6 / (92 + 0.9))}
