@@ -146,17 +146,7 @@ def export_variant(
         ModelMismatchError: if ``source`` is not an fp32 model or its file is not its card's.
         ValueError: for int8 without calibration observations, or calibration seeds among held-out ones.
     """
-    source_card = load_model_card(source)
-    if source_card.precision != "fp32" or sha256_of(source) != source_card.onnx_sha256:
-        raise ModelMismatchError(f"{source} must be an fp32 model matching its card to make a variant from")
-    if precision == "int8":
-        if calibration is None:
-            raise ValueError("an int8 variant needs calibration observations")
-        overlap = set(calibration.seeds) & set(held_out.seeds)
-        if overlap:
-            raise ValueError(f"calibration and held-out observations share seeds {sorted(overlap)[:5]}")
-    if out.suffix != ".onnx" or out.resolve() == source.resolve():
-        raise ValueError(f"the variant must go to a new .onnx file, got {out}")
+    source_card = _check_request(source, out, precision=precision, held_out=held_out, calibration=calibration)
     with tempfile.TemporaryDirectory(prefix="adqn-variant-", dir=out.parent) as scratch:
         staged = Path(scratch) / out.name
         how = None
@@ -168,10 +158,7 @@ def export_variant(
         card = _variant_card(source_card, staged, precision=precision, calibration=how)
         card.save(card_path(staged))
         if reference is None:
-            reference = Predictor(source, threads=threads)
-            check = source_card.export_check
-            matched = "" if check is None else f", which matched torch within {check.max_abs_diff:.2g}"
-            reference_name = f"fp32 ONNX {source_card.model_id} in onnxruntime{matched} at its export"
+            reference, reference_name = _onnx_reference(source, source_card, threads)
         candidate = Predictor(staged, threads=threads, backend="int8" if precision == "int8" else "ort")
         ref_best = best_actions(reference, held_out.heightmaps)
         cand_best = best_actions(candidate, held_out.heightmaps)
@@ -183,14 +170,46 @@ def export_variant(
             candidate_name=f"{out.name} on {candidate.backend.describe()}",
         )
         enforce(report, what=f"{out.name} ({precision})")
-        live = _live_subset(held_out, cand_best, ref_best)
+        live, live_answers = _live_subset(held_out, cand_best, ref_best)
         card = card.model_copy(
-            update={"parity": report, "live_check": write_live_check(live[0], live[1], staged)}
+            update={"parity": report, "live_check": write_live_check(live, live_answers, staged)}
         )
-        card.save(card_path(staged))
-        for file in (staged, card_path(staged), staged.with_suffix(".parity.npz")):
-            shutil.move(str(file), out.parent / file.name)
+        return _publish(card, staged, out)
+
+
+def _publish(card: ModelCard, staged: Path, out: Path) -> ModelCard:
+    """Move a variant that passed its gate, its card and its live-check file from scratch to ``out``."""
+    card.save(card_path(staged))
+    for file in (staged, card_path(staged), staged.with_suffix(".parity.npz")):
+        shutil.move(str(file), out.parent / file.name)
     return card
+
+
+def _onnx_reference(source: Path, card: ModelCard, threads: int | None) -> tuple[Predictor, str]:
+    """The fp32 ONNX in onnxruntime as the reference, named with how it matched torch at its export."""
+    check = card.export_check
+    matched = "" if check is None else f", which matched torch within {check.max_abs_diff:.2g}"
+    return Predictor(
+        source, threads=threads
+    ), f"fp32 ONNX {card.model_id} in onnxruntime{matched} at its export"
+
+
+def _check_request(
+    source: Path, out: Path, *, precision: str, held_out: ObservationSet, calibration: ObservationSet | None
+) -> ModelCard:
+    """The source's card, once the request is known to make sense (see :func:`export_variant`)."""
+    source_card = load_model_card(source)
+    if source_card.precision != "fp32" or sha256_of(source) != source_card.onnx_sha256:
+        raise ModelMismatchError(f"{source} must be an fp32 model matching its card to make a variant from")
+    if precision == "int8":
+        if calibration is None:
+            raise ValueError("an int8 variant needs calibration observations")
+        overlap = set(calibration.seeds) & set(held_out.seeds)
+        if overlap:
+            raise ValueError(f"calibration and held-out observations share seeds {sorted(overlap)[:5]}")
+    if out.suffix != ".onnx" or out.resolve() == source.resolve():
+        raise ValueError(f"the variant must go to a new .onnx file, got {out}")
+    return source_card
 
 
 def _live_subset(
