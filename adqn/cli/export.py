@@ -69,6 +69,13 @@ def register(subparsers: Any) -> None:
 def run(args: argparse.Namespace) -> int:
     """Export, record the model's own evaluation results when given, and print the card's summary."""
     from adqn.cli.main import UserError
+
+    # Checked before torch is imported: a usage error answers at once.
+    if args.precision == "fp32" and args.checkpoint.suffix == ".onnx":
+        raise UserError(
+            f"argument checkpoint: {args.checkpoint} is an ONNX model (fp32), not a training checkpoint: "
+            "give a run folder or a .pt checkpoint, or --precision int8/fp16 for a variant of it"
+        )
     from adqn.inference.export import export_checkpoint
     from adqn.inference.model_card import EvaluationMismatchError, card_evaluation, card_path
 
@@ -80,10 +87,6 @@ def run(args: argparse.Namespace) -> int:
             raise UserError(f"--evaluation {args.evaluation}: not a readable results.json ({err})") from err
     if args.precision != "fp32":
         return _export_variant(args)
-    if args.checkpoint.suffix == ".onnx":
-        raise UserError(
-            f"{args.checkpoint} is already fp32 ONNX: give a checkpoint, or --precision int8/fp16"
-        )
     card = export_checkpoint(args.checkpoint, args.out, verify_states=args.verify_states)
     print(f"wrote {args.out} and its model card (sha256 {card.onnx_sha256[:12]}...)")
     if results is not None:
