@@ -5,7 +5,7 @@ from __future__ import annotations
 import statistics
 
 from adqn.eval.build_packed import graspable_at_start
-from adqn.eval.cases import PACKED_CASES_DIR, load_cases, read_index
+from adqn.eval.cases import CASES_DIR, PACKED_CASES_DIR, VALIDATION_CASES_DIR, load_cases, read_index
 from adqn.sim.packed import make_packed_scene
 
 
@@ -37,3 +37,14 @@ def test_a_committed_case_regenerates_from_its_seed_with_its_recorded_count() ->
     rebuilt = make_packed_scene(entry.seed, "test")
     assert [o.spec for o in rebuilt.objects] == [o.spec for o in scene.objects]
     assert graspable_at_start(scene) == entry.graspable_at_start
+
+
+def test_the_validation_split_is_training_objects_on_seeds_no_test_suite_uses() -> None:
+    validation = read_index(VALIDATION_CASES_DIR)
+    assert validation.split == "train"
+    assert {entry.kind for entry in validation.cases} >= {"clutter", "adhesive", "stack", "packed"}
+    suites = (CASES_DIR, PACKED_CASES_DIR)
+    test_seeds = {entry.seed for folder in suites for entry in read_index(folder).cases}
+    assert test_seeds.isdisjoint(entry.seed for entry in validation.cases)
+    cases = load_cases(VALIDATION_CASES_DIR)  # every file valid, training-split objects only
+    assert len(cases) == len(validation.cases)
