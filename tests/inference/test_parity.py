@@ -178,7 +178,7 @@ def test_export_cli_writes_a_gated_fp16_variant(tmp_path: Path, capsys: pytest.C
     assert "top-1 agreement 100.0%" in capsys.readouterr().out
     assert json.loads(card_path(out).read_text())["parity"]["observations"] == 3
     assert main(["export", str(source), "--out", str(tmp_path / "again.onnx")]) == 2
-    assert "already fp32 ONNX" in capsys.readouterr().err
+    assert "is an ONNX model (fp32), not a training checkpoint" in capsys.readouterr().err
 
 
 @pytest.mark.slow
