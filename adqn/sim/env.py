@@ -122,9 +122,7 @@ class SimEnv:
         self.cell.reset_robot()
         self._rest(teleport=True)
         if scene.tray is not None:
-            self.tray = spawn_tray(
-                self.client, scene.tray, scene.workspace, table_height=scene.table_height
-            )
+            self.tray = spawn_tray(self.client, scene.tray, scene.workspace, table_height=scene.table_height)
         self.objects = load_scene(self.client, scene)
         self.scene = scene
         self.cell.world.step(SETTLE_STEPS)
