@@ -101,15 +101,22 @@ class OrtBackend(Backend):
         return f"onnxruntime {ort.__version__}, providers {providers}, intra-op threads {threads}"
 
 
+def openvino_precision(flags: frozenset[str]) -> str:
+    """OpenVINO's inference precision for a CPU with these flags.
+
+    bf16 halves the memory traffic where the CPU multiplies bf16 natively (AMX, avx512_bf16); elsewhere
+    OpenVINO would emulate it, so f32 is both faster and exact there.
+    """
+    return "bf16" if native_bf16(flags) else "f32"
+
+
 class OpenVinoBackend(Backend):
     """OpenVINO on the CPU, one infer request per calling thread (a request is not thread-safe)."""
 
     def __init__(self, path: Path, *, threads: int | None = None, cpu: CpuInfo | None = None) -> None:
         ov = import_openvino()
         cpu = cpu or read_cpu_info()
-        # bf16 halves the memory traffic where the CPU multiplies bf16 natively; elsewhere OpenVINO would
-        # emulate it, so f32 is both faster and exact there.
-        self.precision = "bf16" if native_bf16(cpu.flags) else "f32"
+        self.precision = openvino_precision(cpu.flags)
         config: dict[str, Any] = {"INFERENCE_PRECISION_HINT": self.precision, "PERFORMANCE_HINT": "LATENCY"}
         if threads is not None:
             config["INFERENCE_NUM_THREADS"] = threads

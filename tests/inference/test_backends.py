@@ -10,7 +10,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from adqn.cpu import CpuInfo
+from adqn.cpu import CpuInfo, read_cpu_info
 from adqn.inference import backends
 from adqn.inference.backends import BackendUnavailableError, available_backends, make_backend, variant_path
 from adqn.inference.export import synthetic_states
@@ -54,11 +54,16 @@ def test_each_backend_ranks_like_onnxruntime_fp32(backend: str) -> None:
 
 @pytest.mark.skipif("openvino" not in available_backends(), reason="OpenVINO (the fast extra) not installed")
 def test_openvino_precision_follows_the_cpu_flags() -> None:
-    avx2 = make_backend("openvino", tiny_model(), threads=1, cpu=AVX2_ONLY)
-    amx = make_backend("openvino", tiny_model(), threads=1, cpu=AMX)
-    assert isinstance(avx2, backends.OpenVinoBackend) and isinstance(amx, backends.OpenVinoBackend)
-    assert avx2.precision == "f32" and "no native bf16" in avx2.describe()
-    assert amx.precision == "bf16"
+    assert backends.openvino_precision(AVX2_ONLY.flags) == "f32"
+    assert backends.openvino_precision(AMX.flags) == "bf16"
+    # The backend itself is built with this machine's own flags only: compiling with a bf16 hint on a CPU
+    # without native bf16 is never done by the project, and on an AVX2-only EPYC (OpenVINO 2026.5) it left
+    # the process crashing on a later SIGINT.
+    backend = make_backend("openvino", tiny_model(), threads=1)
+    assert isinstance(backend, backends.OpenVinoBackend)
+    assert backend.precision == backends.openvino_precision(read_cpu_info().flags)
+    reason = "native bf16" if backend.precision == "bf16" else "no native bf16"
+    assert reason in backend.describe()
 
 
 def _without_openvino(monkeypatch: pytest.MonkeyPatch) -> None:
