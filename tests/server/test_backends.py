@@ -19,19 +19,9 @@ CASES = [
     for name in available_backends()
     if name in ("ort", "openvino", "cuda")
 ]
-# A randomly initialised tiny network cannot pass int8's gate (its Q maps are nearly flat), so int8 is
-# served with the shipped model and its gated variant.
-CASES.append(
-    pytest.param(
-        "int8",
-        lambda: Path(SHIPPED_MODEL),
-        id="int8",
-        marks=[
-            pytest.mark.slow,
-            pytest.mark.skipif(not SHIPPED_INT8.is_file(), reason=f"{SHIPPED_INT8} not exported"),
-        ],
-    )
-)
+# No int8 variant passes the parity gate yet (a random tiny network's Q maps are nearly flat, and static
+# quantisation of the shipped model agrees on 59 % of top-1 actions): the server's int8 path is the refusal
+# tested in tests/inference/test_parity.py. A gated variant beside a model joins this list by name.
 
 
 @pytest.mark.parametrize(("backend", "model"), CASES)
