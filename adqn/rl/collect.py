@@ -17,8 +17,7 @@ from adqn.model.qmaps import QMaps
 from adqn.perception.heightmap import Heightmaps
 from adqn.policy import QChoice, epsilon_greedy, state_value, to_action
 from adqn.rl.config import TrainConfig
-from adqn.rl.learner import QLearner
-from adqn.rl.replay import ReplayBuffer, StoredObservation
+from adqn.rl.replay import StoredObservation
 from adqn.rl.reward import RewardModel
 
 
@@ -37,6 +36,31 @@ class StepOutcome(Protocol):
     def objects_lost(self) -> int: ...
     @property
     def sim_time(self) -> float: ...
+
+
+class TransitionSink(Protocol):
+    """Where the collector writes observations and transitions: the run's replay, or (in an actor of
+    :mod:`adqn.distributed`) the episode it will send to the learner's replay."""
+
+    def add_observation(self, obs: StoredObservation) -> int: ...
+    def add(
+        self, *, obs_id: int, primitive: int, rotation: int, row: int, col: int, reward: float, step: int
+    ) -> int: ...
+    def complete(self, slot: int, *, next_obs_id: int, next_max_q: float) -> None: ...
+    def terminate(self, slot: int) -> None: ...
+
+
+class QSource(Protocol):
+    """What acting needs of a network: the Q maps of an observation (the learner, or a policy snapshot)."""
+
+    def q_maps(self, heightmaps: Heightmaps) -> QMaps: ...
+
+
+def reward_for(rewards: RewardModel, primitive: Primitive, outcome: StepOutcome) -> float:
+    """The reward of a primitive's outcome (a shift's also moves the running expectation E(r))."""
+    if primitive is Primitive.GRASP:
+        return rewards.grasp(outcome.success)
+    return rewards.shift(dx=outcome.dx, scene_changed=outcome.scene_changed)
 
 
 class TrainingEnv(Protocol):
@@ -86,7 +110,7 @@ class Collector:
         self,
         config: TrainConfig,
         env: TrainingEnv,
-        replay: ReplayBuffer,
+        replay: TransitionSink,
         rewards: RewardModel,
         rng: np.random.Generator,
     ) -> None:
@@ -98,7 +122,7 @@ class Collector:
         self.state = TrainState()
         self._pending_slot: int | None = None
 
-    def observe(self, learner: QLearner) -> Seen:
+    def observe(self, learner: QSource) -> Seen:
         """Observe s_t, store it, and complete the previous transition with max_a Q(s_t, a)."""
         if self.state.needs_reset:
             self._new_episode()
@@ -139,11 +163,7 @@ class Collector:
         )
         wall0 = time.monotonic()
         outcome = self.env.step(action)
-        reward = (
-            self.rewards.grasp(outcome.success)
-            if action.primitive is Primitive.GRASP
-            else self.rewards.shift(dx=outcome.dx, scene_changed=outcome.scene_changed)
-        )
+        reward = reward_for(self.rewards, action.primitive, outcome)
         slot = self.replay.add(
             obs_id=seen.obs_id,
             primitive=1 if action.primitive is Primitive.GRASP else 0,
@@ -168,16 +188,19 @@ class Collector:
         if step.outcome.objects_lost > 0:
             self.state.needs_reset = True
 
+    def end_episode(self) -> None:
+        """End the scene's last transition: it has no s' (the next scene is another state)."""
+        if self._pending_slot is not None:
+            self.replay.terminate(self._pending_slot)
+            self._pending_slot = None
+
     def _new_episode(self) -> None:
         ep = self.config.episode
         weights = np.array([ep.clutter_weight, ep.adhesive_weight, ep.stack_weight])
         kind = str(self.rng.choice(["clutter", "adhesive", "stack"], p=weights / weights.sum()))
         seed = int(self.rng.integers(0, 2**31 - 1))
         self.env.reset(kind=kind, objects=ep.objects, seed=seed)
-        # The last transition of the previous scene has no s' in this one.
-        if self._pending_slot is not None:
-            self.replay.terminate(self._pending_slot)
-            self._pending_slot = None
+        self.end_episode()
         self.state.episodes += 1
         self.state.episode_actions = 0
         self.state.consecutive_failures = 0

@@ -144,6 +144,7 @@ class Trainer:
             "shift_expectation": vars(self.rewards.expectation).copy(),
             "recent_grasps": list(self.stats.recent_grasps),
             "rng": rng_state(self.rng),
+            **self.extra_resume_state(),
         }
         self.checkpoints.save(model, resume_state, actions=self.state.actions)
 
@@ -160,6 +161,14 @@ class Trainer:
         self.commits = list(ckpt.get("commits", []))
         self.computes = list(ckpt.get("computes", []))
         self.stats.truncate(self.state.actions)
+        self.restore_extra_state(ckpt)
+
+    def extra_resume_state(self) -> dict[str, Any]:
+        """What a subclass adds to each checkpoint (the actor-learner's ledger); nothing here."""
+        return {}
+
+    def restore_extra_state(self, checkpoint: dict[str, Any]) -> None:
+        """Read back what :meth:`extra_resume_state` saved (a checkpoint of this class has none)."""
 
     def summary(self) -> dict[str, Any]:
         """Counters and rolling figures of the run so far."""
