@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import difflib
 import json
+import sys
 import typing
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -24,7 +25,12 @@ def register(subparsers: Any) -> None:
         "Writes config.json, log.jsonl (one line per action), checkpoints/latest.pt, the replay buffer "
         "and curve.png under --out; --resume continues a stopped run.",
     )
-    parser.add_argument("--preset", choices=["cpu", "paper"], default="cpu", help="hyper-parameter preset")
+    parser.add_argument(
+        "--preset",
+        choices=["cpu", "fast", "paper"],
+        default="cpu",
+        help="hyper-parameter preset (fast: the cpu preset with the trunks run once per state)",
+    )
     parser.add_argument(
         "--method",
         choices=["adqn", "vpg", "grasp-only", "dqn", "q-learning"],
@@ -48,7 +54,36 @@ def register(subparsers: Any) -> None:
     )
     parser.add_argument("--seed", type=int, default=None, help="random seed (default: the preset's)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    _add_actor_arguments(parser)
     parser.set_defaults(func=run)
+
+
+def _add_actor_arguments(parser: argparse.ArgumentParser) -> None:
+    """``--actors``, ``--ray-address`` and how the actors explore and get weights."""
+    parser.add_argument(
+        "--actors",
+        type=int,
+        default=0,
+        help="cell actors on Ray feeding one learner (Ape-X style; needs the distributed extra); 0 trains "
+        "in this process, one cell, as before",
+    )
+    parser.add_argument(
+        "--ray-address",
+        default=None,
+        metavar="ADDR",
+        help="join the Ray cluster at ADDR (e.g. auto, or HEAD:6379) instead of starting a local Ray",
+    )
+    parser.add_argument(
+        "--publish-every", type=int, default=10, help="learner updates between weights sent to the actors"
+    )
+    parser.add_argument(
+        "--epsilon-spread",
+        type=float,
+        default=0.0,
+        metavar="ALPHA",
+        help="actor i of N explores with eps ** (1 + ALPHA i / (N - 1)) (Ape-X used 7); 0: every actor "
+        "follows the run's schedule",
+    )
 
 
 def parse_overrides(items: list[str]) -> dict[str, Any]:
@@ -85,12 +120,15 @@ def run(args: argparse.Namespace) -> int:
     """Check the run folder and the config, build the environment and the trainer; train; report."""
     if args.max_actions < 0:
         raise UserError("--max-actions must be 0 or more")
+    check_actor_options(args)
     # The run folder is checked before anything heavy is imported: a wrong --out answers at once.
     check_run_dir(args.out, resume=args.resume)
     config = build_config(args)
     if args.resume:
         check_unfinished(args.out, config, args.max_actions)
 
+    if args.actors:
+        return run_actors(args, config)
     from adqn.rl.trainer import Trainer
     from adqn.sim.env import SimEnv
     from hardware.config import CellConfig
@@ -108,6 +146,49 @@ def run(args: argparse.Namespace) -> int:
         summary = trainer.run(args.max_actions, progress=not args.no_progress)
     finally:
         env.close()
+    print(json.dumps(summary, indent=2))
+    return 0
+
+
+def check_actor_options(args: argparse.Namespace) -> None:
+    """Refuse actor options that cannot work, and ``--actors`` without Ray, before anything is loaded.
+
+    Raises:
+        UserError: naming the option, or the extra that installs Ray.
+    """
+    if args.actors < 0:
+        raise UserError("--actors must be 0 (train in this process) or more")
+    if args.actors == 0:
+        if args.ray_address is not None:
+            raise UserError("--ray-address needs --actors N: the in-process loop runs no Ray")
+        return
+    if args.publish_every < 1 or args.epsilon_spread < 0:
+        raise UserError("--publish-every must be at least 1 and --epsilon-spread at least 0")
+    from adqn.distributed.engine import MissingRayError, import_ray
+
+    try:
+        import_ray("--actors")
+    except MissingRayError as err:
+        raise UserError(str(err)) from err
+
+
+def run_actors(args: argparse.Namespace, config: TrainConfig) -> int:
+    """Train with ``--actors`` cell actors on Ray (started here, or joined at ``--ray-address``)."""
+    from adqn.distributed.config import FleetConfig
+    from adqn.distributed.engine import ClusterLostError, ray_session
+    from adqn.distributed.learner import ActorLearner
+
+    fleet = FleetConfig(
+        actors=args.actors, publish_every=args.publish_every, epsilon_alpha=args.epsilon_spread
+    )
+    # Built before Ray starts: a wrong run folder or config answers at once.
+    trainer = ActorLearner(config, args.out, fleet, resume=args.resume)
+    try:
+        with ray_session("--actors", args.ray_address) as ray:
+            summary = trainer.run(args.max_actions, progress=not args.no_progress, ray=ray)
+    except ClusterLostError as err:
+        print(f"adqn train: {err}", file=sys.stderr)
+        return 1
     print(json.dumps(summary, indent=2))
     return 0
 

@@ -20,6 +20,7 @@ import torch
 from adqn.inference.model_card import ExportCheck, ModelCard, TensorInfo, card_path, sha256_of
 from adqn.inference.predictor import BasePredictor, Checkpoint, Predictor, TorchPredictor, load_checkpoint
 from adqn.model.network import INPUT_NAMES, OUTPUT_NAMES
+from adqn.model.qmaps import input_rotations
 from adqn.perception.grid import HeightmapSpec
 from adqn.perception.heightmap import Heightmaps, input_normalization
 
@@ -166,8 +167,9 @@ def synthetic_states(spec: HeightmapSpec, count: int, *, seed: int = 0) -> list[
 def _write_onnx(checkpoint: Checkpoint, out: Path) -> None:
     config = checkpoint.config
     size = config.input_size
-    color = torch.zeros(config.num_rotations, 4, size, size)
-    depth = torch.zeros(config.num_rotations, 1, size, size)
+    batch = len(input_rotations(config.rotate, config.num_rotations))
+    color = torch.zeros(batch, 4, size, size)
+    depth = torch.zeros(batch, 1, size, size)
     dynamic = {name: {0: "rotations"} for name in (*INPUT_NAMES, *OUTPUT_NAMES)}
     with warnings.catch_warnings():
         # The TorchScript exporter is deprecated in favour of torch.export, but it exports this network
@@ -190,9 +192,11 @@ def _card(checkpoint: Checkpoint, out: Path, *, evaluation: dict[str, Any] | Non
     config = checkpoint.config
     meta = checkpoint.meta
     size = config.input_size
+    # A network that rotates its features takes rotation 0 alone and still answers every rotation.
+    batch: int | str = 1 if config.rotate == "features" else "rotations"
     inputs = [
-        TensorInfo(name=INPUT_NAMES[0], shape=["rotations", 4, size, size]),
-        TensorInfo(name=INPUT_NAMES[1], shape=["rotations", 1, size, size]),
+        TensorInfo(name=INPUT_NAMES[0], shape=[batch, 4, size, size]),
+        TensorInfo(name=INPUT_NAMES[1], shape=[batch, 1, size, size]),
     ]
     outputs = [TensorInfo(name=name, shape=["rotations", 1, size, size]) for name in OUTPUT_NAMES]
     actions = meta.get("actions")

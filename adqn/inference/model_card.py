@@ -13,6 +13,7 @@ from typing import Any
 
 from pydantic import BaseModel, ConfigDict, Field
 
+from adqn.model.config import Rotate
 from adqn.perception.grid import HeightmapSpec
 
 CARD_VERSION = 1
@@ -94,6 +95,11 @@ class ModelCard(BaseModel):
     parity: ParityReport | None = Field(None, description="the parity gate, for variants")
     live_check: LiveCheck | None = None
     exported_at: str | None = None
+
+    @property
+    def rotate(self) -> Rotate:
+        """Where the network rotates: "input" (16 rotated inputs) or "features" (rotation 0 as input)."""
+        return "features" if self.architecture.get("rotate") == "features" else "input"
 
     @property
     def model_id(self) -> str:

@@ -24,7 +24,7 @@ from adqn.cpu import CpuInfo
 from adqn.inference.backends import Backend, OrtBackend, check_interface, make_backend, variant_path
 from adqn.inference.model_card import ModelCard, load_model_card, sha256_of
 from adqn.model.checkpoint import load_checkpoint as read_checkpoint
-from adqn.model.config import ModelConfig
+from adqn.model.config import ModelConfig, Rotate
 from adqn.model.network import build_network
 from adqn.model.qmaps import QMaps, compute_q_maps
 from adqn.perception.grid import HeightmapSpec
@@ -65,7 +65,9 @@ class Prediction:
 class BasePredictor(ABC):
     """The shared pipeline; subclasses provide only the forward pass."""
 
-    def __init__(self, spec: HeightmapSpec, *, num_rotations: int, padded_size: int) -> None:
+    def __init__(
+        self, spec: HeightmapSpec, *, num_rotations: int, padded_size: int, rotate: Rotate = "input"
+    ) -> None:
         rows, cols = spec.shape
         if padded_size < max(rows, cols):
             raise ModelMismatchError(
@@ -74,6 +76,7 @@ class BasePredictor(ABC):
         self._spec = spec
         self.num_rotations = num_rotations
         self.padded_size = padded_size
+        self.rotate: Rotate = rotate
 
     @property
     def spec(self) -> HeightmapSpec:
@@ -159,7 +162,11 @@ class BasePredictor(ABC):
                 f"{self._spec.model_dump()}: build heightmaps with Predictor.spec"
             )
         return compute_q_maps(
-            self._forward, heightmaps, num_rotations=self.num_rotations, padded_size=self.padded_size
+            self._forward,
+            heightmaps,
+            num_rotations=self.num_rotations,
+            padded_size=self.padded_size,
+            rotate=self.rotate,
         )
 
     def rank(
@@ -242,7 +249,10 @@ class Predictor(BasePredictor):
             )
         self.backend: Backend = make_backend(backend, path, threads=threads, cpu=cpu)
         super().__init__(
-            self.card.heightmap_spec, num_rotations=self.card.num_rotations, padded_size=self.card.padded_size
+            self.card.heightmap_spec,
+            num_rotations=self.card.num_rotations,
+            padded_size=self.card.padded_size,
+            rotate=self.card.rotate,
         )
         problem = check_interface(self.backend, self.padded_size)
         if problem is not None:
@@ -326,7 +336,9 @@ class TorchPredictor(BasePredictor):
 
     def __init__(self, network: torch.nn.Module, spec: HeightmapSpec, *, config: ModelConfig) -> None:
         """Wrap a network built from ``config`` for heightmaps on ``spec`` (puts it in eval mode)."""
-        super().__init__(spec, num_rotations=config.num_rotations, padded_size=config.input_size)
+        super().__init__(
+            spec, num_rotations=config.num_rotations, padded_size=config.input_size, rotate=config.rotate
+        )
         self.network = network.eval()
         self.config = config
 

@@ -52,7 +52,13 @@ def _rotated_inputs(heightmaps: Heightmaps, card: ModelCard) -> dict[str, np.nda
         zeros = torch.zeros(color.shape[0], 1, *color.shape[2:])
         return zeros, zeros
 
-    compute_q_maps(capture, heightmaps, num_rotations=card.num_rotations, padded_size=card.padded_size)
+    compute_q_maps(
+        capture,
+        heightmaps,
+        num_rotations=card.num_rotations,
+        padded_size=card.padded_size,
+        rotate=card.rotate,
+    )
     return captured
 
 

@@ -9,6 +9,9 @@ from pydantic import BaseModel, ConfigDict, Field, model_validator
 from adqn.actions import NUM_ROTATIONS
 from adqn.perception.grid import HeightmapSpec
 
+# Where the 16 rotations happen: on the input heightmap (the paper) or on the fused features.
+Rotate = Literal["input", "features"]
+
 # The trunks stop at stride 16, so every input side must be a multiple of it.
 FEATURE_STRIDE = 16
 
@@ -35,6 +38,10 @@ class ModelConfig(BaseModel):
         padded_size: side of the padded, rotated network input; defaults to the heightmap's diagonal
             rounded up to 32. A smaller value (down to heightmap_size) is allowed and cheaper, but then
             the heightmap's corners leave the frame at oblique rotations.
+        rotate: where the 16 rotations happen. "input" (the paper): the padded heightmap is rotated and
+            both trunks run once per rotation. "features": the trunks run once per state on the
+            unrotated heightmap and the heads rotate the fused features into each action frame
+            (adqn.model.feature_rotation), about a twentieth of the work per frame.
     """
 
     model_config = ConfigDict(extra="forbid", frozen=True)
@@ -49,6 +56,7 @@ class ModelConfig(BaseModel):
     num_rotations: int = Field(NUM_ROTATIONS, ge=1)
     heightmap_size: int = Field(224, ge=1)
     padded_size: int | None = None
+    rotate: Rotate = "input"
 
     @model_validator(mode="after")
     def _consistent(self) -> ModelConfig:
@@ -63,7 +71,20 @@ class ModelConfig(BaseModel):
             raise ValueError(
                 f"ResNet-50 bottlenecks expand 4x: trunk_channels ({self.trunk_channels}) must divide by 4"
             )
+        if self.rotate == "features":
+            self._check_feature_grid()
         return self
+
+    def _check_feature_grid(self) -> None:
+        """Feature rotation crops the heightmap out of the padded input and pads its features back: both
+        borders must fall on the trunks' stride-16 grid."""
+        margin = self.input_size - self.heightmap_size
+        if self.heightmap_size % FEATURE_STRIDE or margin % (2 * FEATURE_STRIDE):
+            raise ValueError(
+                f"rotate='features' needs heightmap_size ({self.heightmap_size}) to be a multiple of "
+                f"{FEATURE_STRIDE} and padded_size - heightmap_size ({margin}) a multiple of "
+                f"{2 * FEATURE_STRIDE}"
+            )
 
     @property
     def input_size(self) -> int:
@@ -84,6 +105,12 @@ MODEL_PRESETS: dict[str, ModelConfig] = {
     # Measured: benchmarks/train_speed.py.
     "cpu": ModelConfig(trunk_depth=18, trunk_width=32, trunk_channels=256, fused_channels=512),
     # The paper: CBAM-ResNet-50 trunks (2048 channels each at stride 16) fused to 512 x 14 x 14.
+    # The cpu preset's trunks, run once per state instead of once per rotation: the heads rotate the fused
+    # features into each of the 16 action frames (adqn.model.feature_rotation). Measured:
+    # benchmarks/serve_latency.py (FLOPs per frame and latency beside the cpu preset).
+    "fast": ModelConfig(
+        trunk_depth=18, trunk_width=32, trunk_channels=256, fused_channels=512, rotate="features"
+    ),
     "paper": ModelConfig(trunk_depth=50, trunk_width=64, trunk_channels=2048, fused_channels=512),
 }
 

@@ -70,7 +70,12 @@ class ADQNNet(nn.Module):
 
 
 def build_network(config: ModelConfig) -> ADQNNet:
-    """A randomly initialised network for ``config``."""
+    """A randomly initialised network for ``config`` (feature rotation for ``rotate="features"``)."""
+    if config.rotate == "features":
+        # Imported here: the feature-rotation network subclasses ADQNNet, so its module imports this one.
+        from adqn.model.feature_rotation import FeatureRotationNet
+
+        return FeatureRotationNet(config)
     return ADQNNet(config)
 
 

@@ -14,6 +14,7 @@ import numpy as np
 from numpy.typing import NDArray
 from torch import Tensor
 
+from adqn.model.config import Rotate
 from adqn.model.inputs import network_inputs
 from adqn.model.rotation import unrotate_maps
 from adqn.perception.heightmap import Heightmaps
@@ -44,25 +45,37 @@ def to_q_maps(shift: Tensor, grasp: Tensor, *, height: int, width: int, num_rota
     return QMaps(shift_q=back(shift), grasp_q=back(grasp))
 
 
+def input_rotations(rotate: Rotate, num_rotations: int) -> list[int]:
+    """The rotation indices a network takes as input: all of them, or only 0 when it rotates features."""
+    return [0] if rotate == "features" else list(range(num_rotations))
+
+
 def compute_q_maps(
     forward: Forward,
     heightmaps: Heightmaps,
     *,
     num_rotations: int,
     padded_size: int,
+    rotate: Rotate = "input",
     channels_last: bool = False,
 ) -> QMaps:
     """The all-rotation forward pass of one observation, maps rotated back to the heightmap grid.
 
     Args:
-        forward: the network (called once on the batch of all rotations).
+        forward: the network (called once: on the batch of all rotations, or for a network that rotates
+            its features, on rotation 0 alone; either way it returns the maps of all rotations).
         heightmaps: the observation.
         num_rotations: rotations per full turn.
         padded_size: the model's square input side.
+        rotate: where the network rotates (``ModelConfig.rotate``).
         channels_last: give the network NHWC inputs.
     """
     inputs = network_inputs(
-        heightmaps, num_rotations=num_rotations, padded_size=padded_size, channels_last=channels_last
+        heightmaps,
+        num_rotations=num_rotations,
+        padded_size=padded_size,
+        rotations=input_rotations(rotate, num_rotations),
+        channels_last=channels_last,
     )
     shift, grasp = forward(inputs.color, inputs.depth)
     rows, cols = heightmaps.depth.shape

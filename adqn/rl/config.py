@@ -4,7 +4,9 @@
 architecture family with ResNet-18 trunks, a small mini-batch, a replay sized for hours rather than days,
 more exploration early on (Table 1's epsilon of 0.01 is nearly greedy from the first action), and the
 bootstrap value max_a Q(s', a) stored when s' is first seen instead of recomputed for every replayed
-sample (that recomputation is a 16-rotation forward pass per sample). Every number here is configuration.
+sample (that recomputation is a 16-rotation forward pass per sample). ``fast`` is ``cpu`` with the fast
+network (adqn.model.feature_rotation): the trunks run once per state, not once per rotation. Every number
+here is configuration.
 """
 
 from __future__ import annotations
@@ -18,7 +20,7 @@ from adqn.perception.grid import HeightmapSpec
 from adqn.rl.reward import RewardConfig
 
 Method = Literal["adqn", "vpg", "grasp-only", "dqn", "q-learning"]
-PresetName = Literal["cpu", "paper"]
+PresetName = Literal["cpu", "fast", "paper"]
 METHODS: tuple[Method, ...] = ("adqn", "vpg", "grasp-only", "dqn", "q-learning")
 # Vanilla online Q-learning (the paper's baseline 3, first half): one TD step on each transition, alone, as
 # soon as its target is known; the target's max_a Q(s', a) comes from the online net when s' is seen (no
@@ -156,6 +158,8 @@ class TrainConfig(BaseModel):
 
 PRESETS: dict[str, dict[str, object]] = {
     "cpu": {},
+    # The cpu preset's learning with the fast network (trunks once per state, rotations on the features).
+    "fast": {"preset": "fast"},
     "paper": {
         "preset": "paper",
         "learning_rate": 1e-4,

@@ -15,6 +15,7 @@ from numpy.typing import NDArray
 
 from adqn.cpu import CpuInfo, Precision, auto_precision, native_bf16, read_cpu_info
 from adqn.model.config import ModelConfig
+from adqn.model.feature_rotation import FeatureRotationNet
 from adqn.model.inputs import network_inputs
 from adqn.model.network import ADQNNet, build_network
 from adqn.model.qmaps import QMaps, compute_q_maps
@@ -78,6 +79,7 @@ class _Executed:
     col: torch.Tensor
     grasp: torch.Tensor  # bool per entry: read the grasp map (else the shift map)
     sample: torch.Tensor  # the batch index each entry labels
+    rotation: torch.Tensor  # the rotation index of each entry
 
 
 class QLearner:
@@ -130,6 +132,7 @@ class QLearner:
                 heightmaps,
                 num_rotations=self.model_config.num_rotations,
                 padded_size=self.model_config.input_size,
+                rotate=self.model_config.rotate,
                 channels_last=self.compute.channels_last,
             )
         finally:
@@ -208,7 +211,9 @@ class QLearner:
 
     def _executed(self, batch: Batch, states: Sequence[Heightmaps], *, symmetry: bool) -> _Executed:
         rotations_of = self.model_config.num_rotations
-        colors, depths, rows, cols, heads, samples = [], [], [], [], [], []
+        # A feature-rotation network takes each state once, unrotated, and rotates inside (q_at).
+        rotate_features = self.model_config.rotate == "features"
+        colors, depths, rows, cols, heads, samples, turns = [], [], [], [], [], [], []
         for i, state in enumerate(states):
             rotations = [int(batch.rotation[i])]
             if symmetry and batch.primitive[i] == 1:
@@ -218,9 +223,12 @@ class QLearner:
                 state,
                 num_rotations=rotations_of,
                 padded_size=self.model_config.input_size,
-                rotations=rotations,
+                rotations=[0] if rotate_features else rotations,
                 channels_last=self.compute.channels_last,
             )
+            if rotate_features:
+                colors.append(color_rot)
+                depths.append(depth_rot)
             for j, rotation in enumerate(rotations):
                 pixel = rotated_pixel(
                     int(batch.row[i]),
@@ -231,12 +239,14 @@ class QLearner:
                     num_rotations=rotations_of,
                     padded_size=self.model_config.input_size,
                 )
-                colors.append(color_rot[j : j + 1])
-                depths.append(depth_rot[j : j + 1])
+                if not rotate_features:
+                    colors.append(color_rot[j : j + 1])
+                    depths.append(depth_rot[j : j + 1])
                 rows.append(pixel.row)
                 cols.append(pixel.col)
                 heads.append(int(batch.primitive[i]))
                 samples.append(i)
+                turns.append(rotation)
         return _Executed(
             color=torch.cat(colors),
             depth=torch.cat(depths),
@@ -244,11 +254,18 @@ class QLearner:
             col=torch.as_tensor(cols),
             grasp=torch.as_tensor(heads) == 1,
             sample=torch.as_tensor(samples),
+            rotation=torch.as_tensor(turns),
         )
 
     def _q_at(self, executed: _Executed) -> torch.Tensor:
         with self._autocast():
-            shift_q, grasp_q = self.online(executed.color, executed.depth)
+            if isinstance(self.online, FeatureRotationNet):
+                # Inputs are one per sample (sample i is row i), each rotated inside the heads.
+                shift_q, grasp_q = self.online.q_at(
+                    executed.color, executed.depth, source=executed.sample, rotation=executed.rotation
+                )
+            else:
+                shift_q, grasp_q = self.online(executed.color, executed.depth)
         idx = torch.arange(len(executed.row))
         # Only the executed pixel and rotation, in the rotated frame the net saw.
         q_shift = shift_q[idx, 0, executed.row, executed.col].float()
