@@ -9,12 +9,16 @@ board pose seen by the camera in view i (T_cam_board) and
 
 This module holds the vocabulary every submodule shares: the modes, and the exception hierarchy (defined
 in ``errors``, importable from here). Submodules: ``board`` (target description), ``detect`` (corners and
-board poses), ``samples`` (captures and board observations), ``poses`` (robot poses to visit), ``solvers``
-(OpenCV closed forms and motion screening), ``refine`` (joint nonlinear refinement), ``uncertainty``
-(leave-one-out and bootstrap), ``reports`` (per-view and per-method evidence), ``result`` (the
-calibration file), ``joint`` (the views a solve keeps), ``pipeline`` (the end-to-end solve),
-``recording`` (samples on disk for an offline solve), ``session`` (capturing samples on a cell), ``verify``
-(table plane and board reprojection checks), ``synthetic`` (rendered and projected test data).
+board poses), ``lens`` (distortion), ``samples`` (captures and board observations), ``poses`` (robot poses
+to visit), ``solvers`` (OpenCV closed forms and motion screening), ``measurements`` (views as target-pose
+measurements with covariances), ``pose_model`` and ``pose_fit`` (the error model with its per-view
+target-pose noise, and its fit), ``design`` (the error a set of motions can reach, before solving),
+``uncertainty`` (leave-one-out, bootstrap, the headline interval), ``reports`` (per-view and per-method
+evidence), ``result`` (the calibration file), ``ros`` (the easy_handeye / ROS layout), ``joint`` (the views
+a solve keeps), ``solve`` (the solve every input shares), ``pipeline`` (from images), ``pairs`` (from a
+pose-pair file), ``recording`` (samples on disk for an offline solve), ``session`` (capturing samples on a
+cell), ``verify`` (table plane and board reprojection checks), ``synthetic`` (rendered and projected test
+data).
 """
 
 from __future__ import annotations

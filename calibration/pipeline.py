@@ -1,62 +1,32 @@
-"""End-to-end hand-eye calibration: samples in, a checked ``HandEyeResult`` (and file) out.
+"""End-to-end hand-eye calibration from images: samples in, a checked ``HandEyeResult`` (and file) out.
 
-Pipeline: detect corners -> board pose and RMS per view (bad views rejected and reported) -> screen the
-robot motions (degenerate sets refused) -> every OpenCV closed form -> the one that reprojects best seeds
-the joint refinement -> views inconsistent with the solution are dropped once -> leave-one-out and
-bootstrap -> quality checks -> file (only if they pass).
+Pipeline: detect corners -> move them to ideal pinhole pixels (lens distortion) -> board pose, its RMS and
+its covariance per view (bad views rejected and reported) -> the shared solve of ``calibration.solve``
+(screening, closed forms, predicted error, robust fit, outliers, noise estimate, uncertainty) -> file
+(only if it passes). Pose pairs from the user's own detector enter the same solve through
+``calibration.pairs``.
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass, replace
+from dataclasses import replace
 from pathlib import Path
-from typing import Literal
-
-import numpy as np
-from pydantic import Field
 
 from calibration import HandEyeMode, check_mode
 from calibration.board import BoardSpec
 from calibration.detect import BoardView, pooled_corner_noise
 from calibration.errors import InvalidSampleError
-from calibration.joint import JointProblem, drop_outliers, usable_views
-from calibration.refine import Refinement, RobotPoseNoise
-from calibration.reports import MotionSummary, RejectedView, method_reports, view_reports
-from calibration.result import HandEyeResult, QualityLimits, quality_failures
+from calibration.joint import Corners, JointProblem, usable_views
+from calibration.lens import LensDistortion, undistort_observations
+from calibration.measurements import board_centre, image_pose_views
+from calibration.result import HandEyeResult
 from calibration.samples import BoardObservation, CalibrationSample, detect_samples, pose_problem
-from calibration.solvers import ClosedFormChoice, MotionScreen, best_closed_form
-from calibration.uncertainty import bootstrap, leave_one_out
-from hardware.config import StrictModel
+from calibration.settings import SolverSettings
+from calibration.solve import FileIdentity, Progress, ViewSource, solve_problem
 from hardware.types import CameraIntrinsics
 
-
-class SolverSettings(StrictModel):
-    """Thresholds and options of the solve."""
-
-    min_corners: int = Field(default=8, ge=4)
-    max_view_rms_px: float = Field(default=1.0, gt=0.0)
-    corner_noise_px: float | None = Field(
-        default=None, gt=0.0, description="None: estimate from the PnP residuals"
-    )
-    robot_noise: RobotPoseNoise = RobotPoseNoise()
-    loss: Literal["linear", "soft_l1", "huber"] = "linear"
-    reject_outliers: bool = True
-    outlier_factor: float = Field(default=3.0, gt=1.0)
-    bootstrap_resamples: int = Field(default=100, ge=0)
-    confidence_level: float = Field(default=0.95, gt=0.5, lt=1.0)
-    leave_one_out: bool = True
-    seed: int = 0
-    limits: QualityLimits = QualityLimits()
-
-
-@dataclass(frozen=True)
-class FileIdentity:
-    """What the calibration file records about the devices and frame names besides the transform."""
-
-    camera_serial: str = ""
-    robot_serial: str = ""
-    camera_frame: str = "camera"
+__all__ = ["FileIdentity", "SolverSettings", "calibrate", "solve_hand_eye"]
 
 
 def calibrate(
@@ -66,10 +36,12 @@ def calibrate(
     board: BoardSpec,
     intrinsics: CameraIntrinsics,
     settings: SolverSettings | None = None,
+    distortion: LensDistortion | None = None,
     camera_serial: str = "",
     robot_serial: str = "",
     camera_frame: str = "camera",
     output: str | Path | None = None,
+    progress: Progress | None = None,
 ) -> HandEyeResult:
     """Calibrate from images and flange poses; write ``output`` only if the result passes its checks.
 
@@ -79,10 +51,12 @@ def calibrate(
         board: the target.
         intrinsics: colour intrinsics the images were taken with.
         settings: thresholds and options.
+        distortion: the lens distortion of the images (None: a pinhole camera).
         camera_serial: recorded in the file.
         robot_serial: recorded in the file.
         camera_frame: name of the camera optical frame in the file.
         output: calibration file to write (``.yaml`` or ``.json``).
+        progress: receives a line per step (e.g. ``print``).
 
     Raises:
         InvalidSampleError: NaN / non-rigid poses, or images that do not match the intrinsics.
@@ -96,16 +70,20 @@ def calibrate(
                 f"sample {index}: image is {sample.image.shape[1]} x {sample.image.shape[0]} but the "
                 f"intrinsics are for {intrinsics.width} x {intrinsics.height}"
             )
+    if progress is not None:
+        progress(f"detecting the board in {len(samples)} images")
     return solve_hand_eye(
         detect_samples(samples, board),
         mode=mode,
         board=board,
         intrinsics=intrinsics,
         settings=settings,
+        distortion=distortion,
         camera_serial=camera_serial,
         robot_serial=robot_serial,
         camera_frame=camera_frame,
         output=output,
+        progress=progress,
     )
 
 
@@ -116,10 +94,12 @@ def solve_hand_eye(
     board: BoardSpec,
     intrinsics: CameraIntrinsics,
     settings: SolverSettings | None = None,
+    distortion: LensDistortion | None = None,
     camera_serial: str = "",
     robot_serial: str = "",
     camera_frame: str = "camera",
     output: str | Path | None = None,
+    progress: Progress | None = None,
 ) -> HandEyeResult:
     """Calibrate from detected corners (the part of ``calibrate`` after detection).
 
@@ -127,126 +107,69 @@ def solve_hand_eye(
         InvalidSampleError: if a flange pose is NaN or not rigid.
         BoardNotFoundError: if no observation has any corner.
         TooFewViewsError: if fewer than 3 views survive.
-        DegenerateMotionError: if the motions cannot determine the mount (the message says what to add).
-        SolverError: if no closed form is valid or the refinement fails.
+        DegenerateMotionError: if the motions cannot determine the mount, or are predicted to miss the
+            limits (the message says which rotations to add).
+        SolverError: if no closed form is valid or the fit fails.
         QualityCheckError: if ``output`` is given and the result fails its checks.
     """
     check_mode(mode)
     cfg = settings or SolverSettings()
     for index, obs in enumerate(observations):
         pose_problem(obs.T_base_flange, f"sample {index} (stamp {obs.stamp}): T_base_flange")
+    observations = undistort_observations(observations, intrinsics, distortion)
     used, views, rejected = usable_views(
         observations, intrinsics, min_corners=cfg.min_corners, max_view_rms_px=cfg.max_view_rms_px
     )
-    problem = _joint_problem(mode, [observations[i] for i in used], views, intrinsics, cfg)
-    everything = list(range(len(used)))
-    screen = problem.screen(everything)
-    initial = best_closed_form(mode, flange=problem.flange, views=views, screen=screen, K=problem.K)
-    active, fit, screen = drop_outliers(
-        problem,
-        problem.fit(everything, initial.X, initial.Y),
-        screen,
-        used=used,
-        observations=observations,
-        rejected=rejected,
-        max_view_rms_px=cfg.max_view_rms_px,
-        factor=cfg.outlier_factor if cfg.reject_outliers else None,
+    problem, source = _image_problem(
+        mode, [observations[i] for i in used], views, board=board, intrinsics=intrinsics, settings=cfg
     )
-    result = _result(
+    source = replace(source, indices=used, rejected=rejected)
+    result = solve_problem(
         problem,
-        fit,
+        source,
         settings=cfg,
-        initial=initial,
-        screen=screen,
-        used=used,
-        active=active,
-        observations=observations,
-        rejected=rejected,
-        board=board,
-        intrinsics=intrinsics,
         identity=FileIdentity(camera_serial, robot_serial, camera_frame),
+        progress=progress,
     )
     if output is not None:
         result.save(output)
     return result
 
 
-def _joint_problem(
+def _image_problem(
     mode: HandEyeMode,
     observations: Sequence[BoardObservation],
     views: Sequence[BoardView],
-    intrinsics: CameraIntrinsics,
-    cfg: SolverSettings,
-) -> JointProblem:
-    """The joint refinement problem of the usable ``views`` and their ``observations`` (same order)."""
-    return JointProblem(
-        mode=mode,
-        flange=[np.asarray(o.T_base_flange, dtype=np.float64) for o in observations],
-        detections=[v.detection for v in views],
-        K=intrinsics.matrix,
-        sigma_px=cfg.corner_noise_px if cfg.corner_noise_px is not None else pooled_corner_noise(views),
-        robot_noise=cfg.robot_noise,
-        loss=cfg.loss,
-    )
-
-
-def _result(
-    problem: JointProblem,
-    fit: Refinement,
     *,
-    settings: SolverSettings,
-    initial: ClosedFormChoice,
-    screen: MotionScreen,
-    used: Sequence[int],
-    active: Sequence[int],
-    observations: Sequence[BoardObservation],
-    rejected: Sequence[RejectedView],
     board: BoardSpec,
     intrinsics: CameraIntrinsics,
-    identity: FileIdentity,
-) -> HandEyeResult:
-    """The result of the final fit on the ``active`` views, with its uncertainty and quality checks.
-
-    ``used`` maps the usable views to observation indices; ``active`` indexes the usable views.
-    """
+    settings: SolverSettings,
+) -> tuple[JointProblem, ViewSource]:
+    """The joint problem of the accepted ``views`` and their ``observations`` (same order)."""
     cfg = settings
-    indices = [used[k] for k in active]
-    refit = problem.refit(active, fit)
-
-    result = HandEyeResult(
-        mode=problem.mode,
-        X=fit.X,
-        Y=fit.Y,
-        method=f"joint refinement of reprojection error with a robot pose prior, from {initial.best}",
-        initial_method=initial.best,
-        rms_px=fit.rms_px,
-        sigma_translation_mm=tuple(float(v) for v in fit.X_sigma[3:] * 1000.0),
-        sigma_rotation_deg=tuple(float(v) for v in np.degrees(fit.X_sigma[:3])),
-        views=view_reports(
-            fit,
-            indices=indices,
-            stamps=[observations[i].stamp for i in indices],
-            corners=[problem.detections[k].count for k in active],
-        ),
-        rejected=tuple(sorted(rejected, key=lambda r: r.index)),
-        closed_form=method_reports(initial.estimates, initial.median_rms, fit.X),
-        motion=MotionSummary.from_screen(screen),
-        intrinsics=intrinsics,
+    sigma_px = cfg.corner_noise_px if cfg.corner_noise_px is not None else pooled_corner_noise(views)
+    pose_views = image_pose_views(
+        mode=mode,
+        flange=[o.T_base_flange for o in observations],
+        views=views,
         board=board,
-        robot_noise=cfg.robot_noise,
-        corner_sigma_px=problem.sigma_px,
-        leave_one_out=leave_one_out(refit, len(active), fit.X) if cfg.leave_one_out else None,
-        confidence=bootstrap(
-            refit,
-            len(active),
-            fit.X,
-            resamples=cfg.bootstrap_resamples,
-            level=cfg.confidence_level,
-            seed=cfg.seed,
-        ),
-        camera_frame=identity.camera_frame,
-        camera_serial=identity.camera_serial,
-        robot_serial=identity.robot_serial,
-        limits=cfg.limits,
+        intrinsics=intrinsics,
+        sigma_px=sigma_px,
+        robot=cfg.robot_noise.sigma(),
     )
-    return replace(result, failures=quality_failures(result, cfg.limits))
+    corners = Corners(
+        detections=[v.detection for v in views],
+        object_points=[v.detection.object_points - board.center for v in views],
+        K=intrinsics.matrix,
+    )
+    source = ViewSource(
+        source="images",
+        indices=list(range(len(views))),
+        stamps=[o.stamp for o in observations],
+        corners=[v.detection.count for v in views],
+        rejected=[],
+        board=board,
+        intrinsics=intrinsics,
+        corner_sigma_px=sigma_px,
+    )
+    return JointProblem(views=pose_views, corners=corners, target_offset=board_centre(board)), source

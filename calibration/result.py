@@ -20,9 +20,9 @@ from pydantic import Field
 
 from calibration import CalibrationFileError, HandEyeMode, QualityCheckError, check_mode, mount_frames
 from calibration.board import BoardSpec
-from calibration.refine import RobotPoseNoise
+from calibration.noise import RobotPoseNoise
 from calibration.reports import MethodReport, MotionSummary, RejectedView, ViewReport
-from calibration.uncertainty import BootstrapInterval, LeaveOneOut
+from calibration.uncertainty import LeaveOneOut, MountConfidence
 from hardware.config import CameraMount, StrictModel
 from hardware.transforms import Matrix4, matrix_to_pose, pose_to_matrix, rigidity_error
 from hardware.types import CameraIntrinsics
@@ -73,6 +73,8 @@ class HandEyeResult:
 
     ``X`` is T_flange_cam (eye-in-hand) or T_base_cam (eye-to-hand); ``Y`` is T_base_board or
     T_flange_board. ``failures`` lists the quality checks it failed; a result with failures is not saved.
+    ``source`` is ``images`` (board corners: ``rms_px``, ``corner_sigma_px``, ``intrinsics`` and ``board``
+    are set) or ``pose pairs`` (the user's own target poses: those four are None).
     """
 
     mode: HandEyeMode
@@ -80,19 +82,22 @@ class HandEyeResult:
     Y: Matrix4
     method: str
     initial_method: str
-    rms_px: float
+    rms_px: float | None
     sigma_translation_mm: tuple[float, ...]
     sigma_rotation_deg: tuple[float, ...]
     views: tuple[ViewReport, ...]
     rejected: tuple[RejectedView, ...]
     closed_form: tuple[MethodReport, ...]
     motion: MotionSummary
-    intrinsics: CameraIntrinsics
-    board: BoardSpec
+    intrinsics: CameraIntrinsics | None
+    board: BoardSpec | None
     robot_noise: RobotPoseNoise
-    corner_sigma_px: float
+    corner_sigma_px: float | None
     leave_one_out: LeaveOneOut | None = None
-    confidence: BootstrapInterval | None = None
+    confidence: MountConfidence | None = None
+    target_noise_deg: float = 0.0
+    target_noise_mm: float = 0.0
+    source: str = "images"
     camera_frame: str = "camera"
     camera_serial: str = ""
     robot_serial: str = ""
@@ -136,6 +141,10 @@ class HandEyeResult:
             )
         position, quat = matrix_to_pose(self.X)
         k = self.intrinsics
+        if k is None:
+            raise ValueError(
+                "a calibration from pose pairs carries no intrinsics; configure them on the camera"
+            )
         return CameraMount.model_validate(
             {
                 **mount.model_dump(),
@@ -157,6 +166,9 @@ class HandEyeResult:
             "format": FORMAT,
             "mode": self.mode,
             "transform": _pose_block(self.X, frames.camera_parent, self.camera_frame),
+            # The mount under its own name, for readers that look for it (a fixed camera needs only this).
+            ("T_flange_cam" if self.mode == "eye_in_hand" else "T_base_cam"): np.asarray(self.X).tolist(),
+            "source": self.source,
             "board_pose": _pose_block(self.Y, frames.board_parent, "board"),
             "method": self.method,
             "initial_method": self.initial_method,
@@ -172,15 +184,19 @@ class HandEyeResult:
                 "sigma_rotation_deg": list(self.sigma_rotation_deg),
                 "leave_one_out": dataclasses.asdict(self.leave_one_out) if self.leave_one_out else None,
                 "confidence": dataclasses.asdict(self.confidence) if self.confidence else None,
+                "target_noise": {
+                    "rotation_deg": self.target_noise_deg,
+                    "translation_mm": self.target_noise_mm,
+                },
             },
             "closed_form": [dataclasses.asdict(m) for m in self.closed_form],
             "motion": dataclasses.asdict(self.motion),
             "camera": {
                 "serial": self.camera_serial,
-                "intrinsics": dataclasses.asdict(self.intrinsics),
+                "intrinsics": dataclasses.asdict(self.intrinsics) if self.intrinsics else None,
             },
             "robot": {"serial": self.robot_serial, "pose_noise": self.robot_noise.model_dump()},
-            "board": self.board.model_dump(),
+            "board": self.board.model_dump() if self.board else None,
             "checks": {
                 "passed": self.passed,
                 "failures": list(self.failures),
@@ -203,25 +219,31 @@ class HandEyeResult:
             mode = check_mode(data["mode"])
             residuals, uncertainty = data["residuals"], data["uncertainty"]
             loo, ci = uncertainty.get("leave_one_out"), uncertainty.get("confidence")
+            noise = uncertainty.get("target_noise") or {"rotation_deg": 0.0, "translation_mm": 0.0}
+            intrinsics, board = data["camera"]["intrinsics"], data["board"]
+            rms, sigma = residuals["rms_px"], residuals["corner_sigma_px"]
             return cls(
                 mode=mode,
                 X=_read_pose_block(data["transform"], "transform"),
                 Y=_read_pose_block(data["board_pose"], "board_pose"),
                 method=data["method"],
                 initial_method=data["initial_method"],
-                rms_px=float(residuals["rms_px"]),
-                corner_sigma_px=float(residuals["corner_sigma_px"]),
+                rms_px=None if rms is None else float(rms),
+                corner_sigma_px=None if sigma is None else float(sigma),
                 sigma_translation_mm=tuple(uncertainty["sigma_translation_mm"]),
                 sigma_rotation_deg=tuple(uncertainty["sigma_rotation_deg"]),
                 views=tuple(_build(ViewReport, v) for v in residuals["views"]),
                 rejected=tuple(_build(RejectedView, v) for v in residuals["rejected"]),
                 closed_form=tuple(_build(MethodReport, m) for m in data["closed_form"]),
                 motion=_build(MotionSummary, data["motion"]),
-                intrinsics=CameraIntrinsics(**data["camera"]["intrinsics"]),
-                board=BoardSpec.model_validate(data["board"]),
+                intrinsics=CameraIntrinsics(**intrinsics) if intrinsics else None,
+                board=BoardSpec.model_validate(board) if board else None,
                 robot_noise=RobotPoseNoise.model_validate(data["robot"]["pose_noise"]),
                 leave_one_out=_build(LeaveOneOut, loo) if loo else None,
-                confidence=_build(BootstrapInterval, ci) if ci else None,
+                confidence=_build(MountConfidence, ci) if ci else None,
+                target_noise_deg=float(noise["rotation_deg"]),
+                target_noise_mm=float(noise["translation_mm"]),
+                source=str(data.get("source", "images")),
                 camera_frame=data["transform"]["child_frame"],
                 camera_serial=data["camera"]["serial"],
                 robot_serial=data["robot"]["serial"],
@@ -275,7 +297,7 @@ class HandEyeResult:
 def quality_failures(result: HandEyeResult, limits: QualityLimits) -> tuple[str, ...]:
     """The checks ``result`` fails under ``limits``, each as a sentence that says what to do."""
     failures = []
-    if not np.isfinite(result.rms_px) or result.rms_px > limits.max_rms_px:
+    if result.rms_px is not None and (not np.isfinite(result.rms_px) or result.rms_px > limits.max_rms_px):
         failures.append(
             f"reprojection RMS {result.rms_px:.3f} px exceeds {limits.max_rms_px} px: check the intrinsics, "
             "the board dimensions and that each image was taken with the robot at rest"

@@ -17,9 +17,9 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation
 
-from calibration import DegenerateMotionError, HandEyeMode, SolverError, robot_side
-from calibration.detect import BoardView
-from calibration.refine import reprojection_rms
+from calibration import DegenerateMotionError, SolverError, robot_side
+from calibration.pose_fit import distances
+from calibration.pose_model import PoseViews
 from hardware.transforms import Matrix4, invert, make_transform, rigidity_error, rotation_angle
 
 HAND_EYE_METHODS: dict[str, int] = {
@@ -252,48 +252,41 @@ def closed_form_estimates(
 
 @dataclass(frozen=True)
 class ClosedFormChoice:
-    """Every closed-form estimate, each one's median per-view reprojection RMS, and the best one."""
+    """Every closed-form estimate, each one's median Mahalanobis distance over the views, and the best."""
 
     estimates: list[ClosedFormEstimate]
-    median_rms: dict[str, float]
+    median_distance: dict[str, float]
     best: str
     X: Matrix4
     Y: Matrix4
 
 
-def best_closed_form(
-    mode: HandEyeMode,
-    *,
-    flange: Sequence[Matrix4],
-    views: Sequence[BoardView],
-    screen: MotionScreen,
-    K: NDArray[np.float64],
-) -> ClosedFormChoice:
-    """Run every closed form and pick the one whose (X, Y) reprojects the board best.
+def best_closed_form(views: PoseViews, *, screen: MotionScreen, tau: NDArray[np.float64]) -> ClosedFormChoice:
+    """Run every closed form and pick the one whose (X, Y) fits the measured target poses best.
 
     Views in half-turn pairs (``screen.half_turn_views``) are left out of the closed forms, whose axis
-    estimates break down there, but every view counts in the score.
+    estimates break down there, but every view counts in the score (its distance under the error model
+    at target-pose noise ``tau``).
 
     Raises:
         SolverError: if no method produced a valid transform.
     """
-    keep = [k for k in range(len(views)) if k not in screen.half_turn_views]
-    keep = keep if len(keep) >= 3 else list(range(len(views)))
-    posed = [k for k in keep if views[k].T_cam_board is not None]
-    P = [robot_side(mode, flange[k]) for k in posed]
-    B = [T for T in (views[k].T_cam_board for k in posed) if T is not None]
+    keep = [k for k in range(views.n) if k not in screen.half_turn_views]
+    keep = keep if len(keep) >= 3 else list(range(views.n))
+    P = [robot_side(views.mode, views.flange[k]) for k in keep]
+    B = [views.measured[k] for k in keep]
     estimates = closed_form_estimates(P, B)
-    detections = [v.detection for v in views]
-    median_rms = {}
+    median_distance = {}
     for e in estimates:
         if e.X is not None and e.Y is not None:
-            rms = reprojection_rms(mode=mode, T_base_flange=flange, detections=detections, K=K, X=e.X, Y=e.Y)
-            median_rms[e.method] = float(np.median(rms))
-    valid = [e for e in estimates if e.valid and np.isfinite(median_rms.get(e.method, np.inf))]
+            median_distance[e.method] = float(np.median(distances(views, e.X, e.Y, tau=tau)))
+    valid = [e for e in estimates if e.valid and np.isfinite(median_distance.get(e.method, np.inf))]
     if not valid:
         problems = "; ".join(f"{e.method}: {e.problem}" for e in estimates)
         raise SolverError(f"no closed-form method produced a valid transform ({problems})")
-    best = min(valid, key=lambda e: median_rms[e.method])
+    best = min(valid, key=lambda e: median_distance[e.method])
     if best.X is None or best.Y is None:  # a valid estimate carries both; this keeps the types exact
         raise SolverError(f"{best.method} returned no transform")
-    return ClosedFormChoice(estimates=estimates, median_rms=median_rms, best=best.method, X=best.X, Y=best.Y)
+    return ClosedFormChoice(
+        estimates=estimates, median_distance=median_distance, best=best.method, X=best.X, Y=best.Y
+    )

@@ -115,6 +115,7 @@ def bootstrap(
     resamples: int,
     level: float = 0.95,
     seed: int = 0,
+    progress: Callable[[int, int], None] | None = None,
 ) -> BootstrapInterval | None:
     """Percentile bootstrap over views; None if ``resamples`` is 0 or every resample failed.
 
@@ -142,6 +143,8 @@ def bootstrap(
         except CalibrationError:
             failed += 1
             continue
+        if progress is not None:
+            progress(len(t_dev) + failed + 1, resamples)
         change = deviation(X, X_hat)
         translations.append(X[:3, 3] * 1000.0)
         t_dev.append(change.translation_mm)
@@ -159,4 +162,80 @@ def bootstrap(
         rotation_deg=float(np.quantile(r_dev, level)),
         translation_lower_mm=(float(lower[0]), float(lower[1]), float(lower[2])),
         translation_upper_mm=(float(upper[0]), float(upper[1]), float(upper[2])),
+    )
+
+
+@dataclass(frozen=True)
+class MountConfidence:
+    """The confidence radius a result reports, and the two estimates it is taken from.
+
+    The Gauss-Newton radius follows from the error model with the per-view target-pose noise estimated
+    from the views; the bootstrap radius from how far the answer moves when the views are resampled. The
+    headline (``translation_mm``, ``rotation_deg``) is the wider of the two, figure by figure: each is
+    honest under different failures (the model's, when its noise terms are wrong; the bootstrap's, when
+    a few views carry the design), and neither alone covered the truth under every noise kind simulated.
+
+    Attributes:
+        level: confidence level, e.g. 0.95.
+        translation_mm: headline translation radius.
+        rotation_deg: headline rotation radius.
+        basis: which estimate gave each headline figure.
+        gauss_newton_translation_mm: the model's radius.
+        gauss_newton_rotation_deg: likewise.
+        bootstrap_translation_mm: the bootstrap radius.
+        bootstrap_rotation_deg: likewise.
+        resamples: bootstrap resamples that produced a solution.
+        failed: resamples whose views could not determine the mount.
+        translation_lower_mm: per-axis bootstrap lower bound of the translation (mm, parent frame).
+        translation_upper_mm: per-axis upper bound.
+        target_noise_deg: the estimated per-view target-pose noise, rotation.
+        target_noise_mm: likewise, translation.
+    """
+
+    level: float
+    translation_mm: float
+    rotation_deg: float
+    basis: str
+    gauss_newton_translation_mm: float
+    gauss_newton_rotation_deg: float
+    bootstrap_translation_mm: float
+    bootstrap_rotation_deg: float
+    resamples: int
+    failed: int
+    translation_lower_mm: tuple[float, float, float]
+    translation_upper_mm: tuple[float, float, float]
+    target_noise_deg: float
+    target_noise_mm: float
+
+
+def combine(
+    boot: BootstrapInterval,
+    *,
+    gauss_newton_translation_mm: float,
+    gauss_newton_rotation_deg: float,
+    target_noise_deg: float,
+    target_noise_mm: float,
+) -> MountConfidence:
+    """The headline radius: the wider of the model's and the bootstrap's, figure by figure."""
+    t_boot = boot.translation_mm >= gauss_newton_translation_mm
+    r_boot = boot.rotation_deg >= gauss_newton_rotation_deg
+    basis = (
+        f"translation: {'bootstrap' if t_boot else 'Gauss-Newton'}, "
+        f"rotation: {'bootstrap' if r_boot else 'Gauss-Newton'} (the wider of the two)"
+    )
+    return MountConfidence(
+        level=boot.level,
+        translation_mm=max(boot.translation_mm, gauss_newton_translation_mm),
+        rotation_deg=max(boot.rotation_deg, gauss_newton_rotation_deg),
+        basis=basis,
+        gauss_newton_translation_mm=gauss_newton_translation_mm,
+        gauss_newton_rotation_deg=gauss_newton_rotation_deg,
+        bootstrap_translation_mm=boot.translation_mm,
+        bootstrap_rotation_deg=boot.rotation_deg,
+        resamples=boot.resamples,
+        failed=boot.failed,
+        translation_lower_mm=boot.translation_lower_mm,
+        translation_upper_mm=boot.translation_upper_mm,
+        target_noise_deg=target_noise_deg,
+        target_noise_mm=target_noise_mm,
     )

@@ -1,10 +1,11 @@
 """PASS or FAIL for a calibration run, against stated thresholds, each figure with its uncertainty.
 
 The accuracy of a mount is judged on the best evidence there is. In simulation the true mount is known:
-the error against it must be within the thresholds (its 95 % bootstrap radius is printed beside it). On a
-real cell there is no ground truth: the bootstrap radius itself (how far the answer moves when the views
-are resampled) must be within them. Reprojection RMS and the leave-one-out (held-out) change are judged
-on either, and every quality check of the solve (:func:`calibration.result.quality_failures`) must pass.
+the error against it must be within the thresholds (its 95 % radius is printed beside it). On a real
+cell there is no ground truth: the 95 % radius itself must be within them (the wider of the error
+model's radius and the bootstrap's: how far the answer moves when the views are resampled). Reprojection
+RMS and the leave-one-out (held-out) change are judged on either, and every quality check of the solve
+(:func:`calibration.result.quality_failures`) must pass.
 """
 
 from __future__ import annotations
@@ -86,10 +87,12 @@ def judge(result: HandEyeResult, thresholds: Thresholds, *, true_mount: Matrix4 
         The verdict, figure by figure.
     """
     ci = result.confidence
-    level = f"{ci.level:.0%} bootstrap" if ci is not None else "no bootstrap"
+    level = f"{ci.level:.0%} interval" if ci is not None else "no bootstrap"
     ci_mm = ci.translation_mm if ci is not None else math.inf
     ci_deg = ci.rotation_deg if ci is not None else math.inf
-    figures = [Figure("reprojection RMS", result.rms_px, thresholds.max_rms_px, "px")]
+    figures = []
+    if result.rms_px is not None:  # a pose-pair calibration has no corners to reproject
+        figures.append(Figure("reprojection RMS", result.rms_px, thresholds.max_rms_px, "px"))
     if true_mount is not None:
         error = deviation(result.X, true_mount)
         basis = f"vs the true mount, +/- the {level} radius"

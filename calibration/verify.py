@@ -158,9 +158,15 @@ def reproject_board(
     """Reproject the board into new captures using only the calibration and the recorded flange poses.
 
     Raises:
-        VerificationError: if the board is found in none of them.
+        VerificationError: if the board is found in none of them, or the calibration was made from pose
+            pairs (it names no board and no intrinsics).
     """
-    detector = BoardDetector(result.board)
+    board, intrinsics = result.board, result.intrinsics
+    if board is None or intrinsics is None:
+        raise VerificationError(
+            "a calibration from pose pairs names no board or intrinsics to reproject with"
+        )
+    detector = BoardDetector(board)
     observations = [
         d
         if isinstance(d, BoardObservation)
@@ -174,7 +180,7 @@ def reproject_board(
             continue
         B = invert(result.X) @ invert(robot_side(result.mode, obs.T_base_flange)) @ result.Y
         err = np.linalg.norm(
-            project_points(obs.detection.object_points, B, result.intrinsics) - obs.detection.image_points,
+            project_points(obs.detection.object_points, B, intrinsics) - obs.detection.image_points,
             axis=1,
         )
         view_rms.append(float(np.sqrt(np.mean(err**2))))

@@ -104,8 +104,8 @@ def test_result_does_not_depend_on_sample_order() -> None:
         intrinsics=scenario.intrinsics,
         settings=FAST,
     )
-    change = deviation(a.X, b.X)
-    assert change.translation_mm < 1e-4 and change.rotation_deg < 1e-6
+    # Compared element-wise: an angle from arccos cannot resolve differences below about 2e-6 deg.
+    np.testing.assert_allclose(a.X, b.X, atol=1e-9)
 
 
 def test_a_view_with_a_wrong_robot_pose_is_rejected_and_reported() -> None:
