@@ -1,26 +1,29 @@
-"""Grasp latency of every inference backend side by side: in process and through the HTTP server.
+"""Grasp latency of every model and inference backend side by side: in process and through the HTTP server.
 
-Every backend the predictor accepts (``adqn.inference.backends.BACKENDS``) answers the same RGB-D frames
-(two 640 x 480 views of a 10-object clutter scene rendered by the PyBullet cell) in this process, one
-request at a time and taking turns, so a change in the machine's load affects them alike; backends this
-machine cannot run are skipped with the reason. Ratios are against onnxruntime fp32 in the same run.
-The server path adds PNG/.npy encoding in the client, HTTP over loopback, decoding and JSON.
+Every model given, on every backend the predictor accepts (``adqn.inference.backends.BACKENDS``), answers
+the same RGB-D frames (two 640 x 480 views of a 10-object clutter scene rendered by the PyBullet cell) in
+this process, one request at a time and taking turns, so a change in the machine's load affects them
+alike; backends this machine cannot run are skipped with the reason. Ratios are against the first
+model's onnxruntime fp32 in the same run, in process and through the server. The server path adds
+PNG/.npy encoding in the client, HTTP over loopback, decoding and JSON.
 
-Also printed: the CPU (model, cores, ISA flags), the network's FLOPs per frame (counted with
-torch.utils.flop_counter on one batch of all rotations) and the fraction of the CPU's peak each
+Also printed: the CPU (model, cores, ISA flags), each network's FLOPs per frame (counted with
+torch.utils.flop_counter over all rotations of one state) and the fraction of the CPU's peak each
 backend reaches in its precision, with the peak's assumptions.
 
 Usage:
-    python benchmarks/serve_latency.py [--model models/adqn.onnx] [--preset cpu] [--requests 10]
+    python benchmarks/serve_latency.py [--model models/adqn.onnx ...] [--preset cpu --preset fast]
+        [--requests 10]
 
-Without --model, a randomly initialised network of --preset is exported to a temporary folder: timings
-do not depend on the weights.
+Each --preset adds a randomly initialised network of that preset, exported to a temporary folder (timings
+do not depend on the weights). Without --model or --preset: the cpu and fast presets.
 """
 
 from __future__ import annotations
 
 import argparse
 import contextlib
+import functools
 import os
 import statistics
 import tempfile
@@ -30,7 +33,6 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from torch.utils.flop_counter import FlopCounterMode
 
 from adqn.client import GraspClient
 from adqn.cpu import CpuInfo, read_cpu_info
@@ -38,7 +40,7 @@ from adqn.inference.backends import BACKENDS, BackendUnavailableError, OpenVinoB
 from adqn.inference.export import export_checkpoint
 from adqn.inference.predictor import Predictor
 from adqn.model.config import ModelConfig, model_preset
-from adqn.model.network import build_network
+from adqn.model.network import build_network, frame_flops
 from adqn.perception.grid import HeightmapSpec
 from adqn.sim.env import SimEnv
 from hardware.config import CellConfig
@@ -73,17 +75,6 @@ def random_model(preset: str, workdir: Path) -> Path:
     print(f"exporting a randomly initialised '{preset}' network to {model.name} ...")
     export_checkpoint(checkpoint, model, verify_states=2)
     return model
-
-
-def flops_per_frame(config: ModelConfig) -> int:
-    """Multiply-adds x 2 of one forward pass over all rotations (the weights do not matter)."""
-    network = build_network(config).eval()
-    size, rotations = config.input_size, config.num_rotations
-    color, depth = torch.zeros(rotations, 4, size, size), torch.zeros(rotations, 1, size, size)
-    counter = FlopCounterMode(display=False)
-    with torch.inference_mode(), counter:
-        network(color, depth)
-    return int(counter.get_total_flops())
 
 
 def peaks(cpu: CpuInfo, cores: int, ghz: float) -> dict[str, tuple[float | None, str]]:
@@ -121,22 +112,22 @@ def cpu_ghz() -> float:
     return 2.0
 
 
-def load_backends(model: Path, threads: int | None) -> dict[str, Predictor]:
-    """A predictor per backend that runs here; the others are reported and skipped."""
+def load_backends(label: str, model: Path, threads: int | None) -> dict[str, Predictor]:
+    """A predictor per backend that runs here, keyed "label backend"; the others are reported and skipped."""
     predictors: dict[str, Predictor] = {}
     for name in BACKENDS:
         try:
-            predictors[name] = Predictor(model, backend=name, threads=threads)
+            predictors[f"{label} {name}"] = Predictor(model, backend=name, threads=threads)
         except (BackendUnavailableError, FileNotFoundError) as why:
-            print(f"skipped {name}: {why}")
-    if "ort" not in predictors:
-        raise SystemExit("onnxruntime fp32 (ort), the baseline, did not load")
+            print(f"skipped {label} on {name}: {why}")
+    if f"{label} ort" not in predictors:
+        raise SystemExit(f"onnxruntime fp32 (ort), the baseline, did not load {model}")
     return predictors
 
 
-def precision(name: str, predictor: Predictor) -> str:
+def precision(predictor: Predictor) -> str:
     """fp32, bf16 or int8: what the backend computes in."""
-    if name == "int8":
+    if predictor.backend_name == "int8":
         return "int8"
     backend = predictor.backend
     return "bf16" if isinstance(backend, OpenVinoBackend) and backend.precision == "bf16" else "fp32"
@@ -164,36 +155,37 @@ def main() -> None:
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
-    parser.add_argument("--model", type=Path, default=None, help="exported .onnx (its card beside it)")
-    parser.add_argument("--preset", default="cpu", help="preset of the random network without --model")
+    parser.add_argument(
+        "--model", type=Path, action="append", default=[], help="exported .onnx (its card beside it)"
+    )
+    parser.add_argument("--preset", action="append", default=[], help="add a random network of a preset")
     parser.add_argument("--requests", type=int, default=10)
     parser.add_argument("--threads", type=int, default=None, help="intra-op threads (default: the runtime's)")
     args = parser.parse_args()
+    presets = args.preset or ([] if args.model else ["cpu", "fast"])
     cpu, cores, ghz = read_cpu_info(), len(os.sched_getaffinity(0)), cpu_ghz()
     with tempfile.TemporaryDirectory(prefix="adqn-serve-latency-") as tmp:
-        model = args.model or random_model(args.preset, Path(tmp))
-        predictors = load_backends(model, args.threads)
-        base = predictors["ort"]
-        frames = clutter_frames(base.spec)
-        serves_backends = "backend" in ServerSettings.model_fields
-        served = list(predictors) if serves_backends else ["ort"]
-        if not serves_backends:
-            print("served through ort only: this server takes no backend setting")
+        models = {path.stem: path for path in args.model}
+        for preset in presets:
+            models[f"{preset} (random)"] = random_model(preset, Path(tmp) / preset)
+        predictors: dict[str, Predictor] = {}
+        for label, model in models.items():
+            predictors.update(load_backends(label, model, args.threads))
+        first = next(iter(predictors.values()))
+        frames = clutter_frames(first.spec)
         with contextlib.ExitStack() as stack:
-            clients: dict[str, GraspClient] = {}
-            for name in served:
-                options = {"backend": name} if serves_backends else {}
-                settings = ServerSettings(model=model, threads=args.threads, **options)
-                server = stack.enter_context(BackgroundServer(create_app(settings)))
-                clients[name] = stack.enter_context(GraspClient(server.base_url))
             calls: dict[str, Callable[[], object]] = {}
-            for name, predictor in predictors.items():
-                calls[f"{name} in-process"] = lambda p=predictor: p.predict(frames)
-                if name in clients:
-                    calls[f"{name} HTTP server"] = lambda c=clients[name]: c.grasps(frames)
+            for key, predictor in predictors.items():
+                settings = ServerSettings(
+                    model=predictor.path, threads=args.threads, backend=predictor.backend_name
+                )
+                server = stack.enter_context(BackgroundServer(create_app(settings)))
+                client = stack.enter_context(GraspClient(server.base_url))
+                calls[f"{key}|in-process"] = functools.partial(predictor.predict, frames)
+                calls[f"{key}|HTTP server"] = functools.partial(client.grasps, frames)
             times = timed(calls, args.requests)
-        forward = {name: inference_s(p, frames, 3) for name, p in predictors.items()}
-    report(args, cpu, cores, ghz, base, predictors, times, forward)
+        forward = {key: inference_s(p, frames, 3) for key, p in predictors.items()}
+    report(args, cpu, cores, ghz, predictors, times, forward)
 
 
 def report(
@@ -201,38 +193,45 @@ def report(
     cpu: CpuInfo,
     cores: int,
     ghz: float,
-    base: Predictor,
     predictors: dict[str, Predictor],
     times: dict[str, list[float]],
     forward: dict[str, float],
 ) -> None:
     """Print the run's header and the side-by-side table (markdown)."""
-    card = base.card
-    flops = flops_per_frame(ModelConfig.model_validate(card.architecture))
     peak = peaks(cpu, cores, ghz)
     flags = " ".join(f for f in FLAGS_SHOWN if f in cpu.flags) or "none of " + ", ".join(FLAGS_SHOWN)
-    rows, cols = card.heightmap_spec.shape
     print(f"\nCPU: {cpu.model}, {cores} cores available at {ghz:.2f} GHz; flags: {flags}")
     stated = [f"{k} {'-' if v[0] is None else f'{v[0] / 1e9:.0f} G/s'}: {v[1]}" for k, v in peak.items()]
     print("peak = cores x GHz x op/cycle/core; " + "; ".join(stated))
-    print(
-        f"model: {card.name} ({card.preset}), {rows} x {cols} heightmap padded to {card.padded_size}, "
-        f"{card.num_rotations} rotations: {flops / 1e9:.1f} GFLOP per frame (multiply-add = 2)"
-    )
+    flops: dict[str, int] = {}
+    for key, predictor in predictors.items():
+        card = predictor.card
+        flops[key] = frame_flops(ModelConfig.model_validate(card.architecture))
+        rows, cols = card.heightmap_spec.shape
+        print(
+            f"{key}: {card.name} ({card.preset}, rotations on the {card.rotate}), {rows} x {cols} heightmap "
+            f"padded to {card.padded_size}, {card.num_rotations} rotations: {flops[key] / 1e9:.1f} GFLOP "
+            "per frame (multiply-add = 2)"
+        )
     print(f"{args.requests} requests per path, two 640 x 480 views, one request at a time\n")
-    baseline = statistics.median(times["ort in-process"])
-    print("| backend | precision | path | p50 s | p90 s | vs ORT fp32 in-process | inference s | % of peak |")
-    print("|---|---|---|---|---|---|---|---|")
+    first = next(iter(predictors))
+    baselines = {path: statistics.median(times[f"{first}|{path}"]) for path in ("in-process", "HTTP server")}
+    header = ["model", "backend", "precision", "path", "p50 s", "p90 s", f"vs {first} ort, same path"]
+    print("| " + " | ".join([*header, "inference s", "% of peak"]) + " |")
+    print("|---|---|---|---|---|---|---|---|---|")
     for label, samples in times.items():
-        name, path = label.split(" ", 1)
-        kind = precision(name, predictors[name])
+        key, path = label.split("|")
+        model, backend = key.rsplit(" ", 1)
+        predictor = predictors[key]
+        kind = precision(predictor)
         p50, p90 = statistics.median(samples), float(np.percentile(samples, 90))
         reach = "-"
         peak_ops = peak[kind][0]
         if path == "in-process" and peak_ops is not None:
-            reach = f"{100 * flops / forward[name] / peak_ops:.0f} %"
-        inference = f"{forward[name]:.3f}" if path == "in-process" else "-"
-        cells = [name, kind, path, f"{p50:.3f}", f"{p90:.3f}", f"{baseline / p50:.2f}x", inference, reach]
+            reach = f"{100 * flops[key] / forward[key] / peak_ops:.0f} %"
+        inference = f"{forward[key]:.3f}" if path == "in-process" else "-"
+        speed = f"{baselines[path] / p50:.2f}x"
+        cells = [model, backend, kind, path, f"{p50:.3f}", f"{p90:.3f}", speed, inference, reach]
         print("| " + " | ".join(cells) + " |")
 
 

@@ -79,6 +79,25 @@ def build_network(config: ModelConfig) -> ADQNNet:
     return ADQNNet(config)
 
 
+def frame_flops(config: ModelConfig) -> int:
+    """FLOPs (multiply-add = 2) of one decision: the network over all rotations of one state.
+
+    Counted by torch's FlopCounterMode on the meta device, so no arithmetic runs and weights do not matter.
+    """
+    from torch.utils.flop_counter import FlopCounterMode
+
+    network = build_network(config).eval().to("meta")
+    # A feature-rotation network takes rotation 0 alone and answers every rotation.
+    states = 1 if config.rotate == "features" else config.num_rotations
+    size = config.input_size
+    color = torch.zeros(states, COLOR_CHANNELS, size, size, device="meta")
+    depth = torch.zeros(states, DEPTH_CHANNELS, size, size, device="meta")
+    counter = FlopCounterMode(display=False)
+    with counter, torch.no_grad():
+        network(color, depth)
+    return int(counter.get_total_flops())
+
+
 def count_parameters(module: nn.Module) -> int:
     """Number of trainable parameters."""
     return sum(p.numel() for p in module.parameters() if p.requires_grad)

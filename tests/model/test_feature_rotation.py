@@ -9,13 +9,12 @@ import pydantic
 import pytest
 import torch
 import torch.nn.functional as F
-from torch.utils.flop_counter import FlopCounterMode
 
 from adqn.inference.export import export_checkpoint, synthetic_states, verify_export
 from adqn.inference.predictor import Predictor, TorchPredictor, load_checkpoint
 from adqn.model.config import ModelConfig, model_preset
 from adqn.model.feature_rotation import FeatureRotationNet
-from adqn.model.network import build_network
+from adqn.model.network import build_network, frame_flops
 from adqn.model.rotation import rotate_inputs
 from adqn.rl.config import make_train_config
 from adqn.rl.learner import QLearner
@@ -25,19 +24,6 @@ from tests.inference import TINY_CONFIG, TINY_SPEC, write_checkpoint
 torch.set_num_threads(1)
 
 TINY_FAST = TINY_CONFIG.model_copy(update={"rotate": "features"})
-
-
-def frame_flops(config: ModelConfig) -> int:
-    """FLOPs of one decision (all rotations of one state), counted on the meta device: no arithmetic runs."""
-    network = build_network(config).eval().to("meta")
-    states = 1 if config.rotate == "features" else config.num_rotations
-    size = config.input_size
-    color = torch.zeros(states, 4, size, size, device="meta")
-    depth = torch.zeros(states, 1, size, size, device="meta")
-    counter = FlopCounterMode(display=False)
-    with counter, torch.no_grad():
-        network(color, depth)
-    return int(counter.get_total_flops())
 
 
 def test_the_fast_preset_does_at_least_eight_times_less_work_per_frame() -> None:
