@@ -1,9 +1,11 @@
 """Who and what the server lets in: the API key, the content type and size of a grasp request, its load.
 
-Admission is layered so that refusing is cheap: :class:`AdmissionMiddleware` answers 415, 413 or 503 from
-the headers (and at most ``max_request_bytes`` of body) before anything is parsed; a route's
-:data:`ApiKeyDep` answers 401; past those, at most ``max_in_flight`` requests are held, of which
-``workers`` decode and infer at once (:func:`inference_limiter`) while the rest wait their turn.
+Admission is layered so that refusing is cheap, and all of it happens before the body is read or a slot is
+taken: :class:`AdmissionMiddleware` answers 401 (no or wrong key in the ``X-API-Key`` header), 415, 413 or
+503 from the headers alone. Admitted, a request holds one of ``max_in_flight`` slots while its body is
+read under two clocks (408 when it is too slow, :mod:`server.body`) and while it waits for one of
+``workers`` inference threads (:mod:`server.scheduling`); a request whose client has gone is dropped from
+that wait, and one still waiting at its deadline gets 503.
 """
 
 from __future__ import annotations
@@ -16,8 +18,17 @@ from fastapi import Depends, HTTPException, Security
 from fastapi.responses import JSONResponse
 from fastapi.security import APIKeyHeader
 from starlette.datastructures import Headers
-from starlette.types import ASGIApp, Message, Receive, Scope, Send
+from starlette.types import ASGIApp, Receive, Scope, Send
 
+from server.body import (
+    BodyTimeout,
+    BodyTooLarge,
+    ClientDisconnected,
+    drain,
+    read_body,
+    replay_then_wait,
+    watch_disconnect,
+)
 from server.deps import SettingsDep
 from server.errors import error_response
 from server.metrics import ServerMetrics
@@ -40,14 +51,21 @@ def require_api_key(
     Raises:
         HTTPException: 401 when the key is missing or wrong.
     """
-    expected = settings.api_key_value
+    problem = key_problem(settings.api_key_value, api_key)
+    if problem is not None:
+        raise HTTPException(401, problem)
+
+
+def key_problem(expected: str | None, given: str | None) -> str | None:
+    """What is wrong with the key a request sent (None: nothing, or the server has no key)."""
     if expected is None:
-        return
-    if api_key is None:
-        raise HTTPException(401, f"missing API key: send it in the {API_KEY_HEADER} header")
+        return None
+    if not given:
+        return f"missing API key: send it in the {API_KEY_HEADER} header"
     # Constant-time comparison so response timing reveals nothing about the key.
-    if not hmac.compare_digest(api_key.encode(), expected.encode()):
-        raise HTTPException(401, f"wrong API key in the {API_KEY_HEADER} header")
+    if not hmac.compare_digest(given.encode(), expected.encode()):
+        return f"wrong API key in the {API_KEY_HEADER} header"
+    return None
 
 
 # For a router's or route's ``dependencies=[...]``: it guards without handing the route a value.
@@ -60,10 +78,12 @@ def inference_limiter(settings: ServerSettings) -> anyio.CapacityLimiter:
 
 
 class AdmissionMiddleware:
-    """Admits a grasp request only if it is multipart, small enough and the server has room for it.
+    """Admits a grasp request only if its headers carry the key, it is multipart, small enough, and the
+    server has room for it; then reads its body under the body clocks and serves it while its client stays.
 
-    Checks run before the body is parsed, so a flood of oversized or excess requests costs little: beyond
-    ``max_in_flight`` requests a client gets 503 with Retry-After instead of joining a growing queue.
+    Beyond ``max_in_flight`` requests a client gets 503 with Retry-After instead of joining a growing
+    queue. The request's deadline (``request_deadline_s`` from its headers) is left in
+    ``scope["state"]`` under :data:`DEADLINE_KEY` for the queue.
     """
 
     def __init__(
@@ -80,34 +100,54 @@ class AdmissionMiddleware:
         if scope["type"] != "http" or scope["method"] != "POST" or scope["path"] not in self.paths:
             await self.app(scope, receive, send)
             return
-        limit = self.settings.max_request_bytes
+        deadline = anyio.current_time() + self.settings.request_deadline_s
         refusal = self._refusal(Headers(scope=scope))
         if refusal is not None:
-            await _drain(receive, budget=limit)
-            await refusal(scope, receive, send)
+            await self._refuse(refusal, scope, receive, send)
             return
         self.in_flight += 1
         self.metrics.in_flight.inc()
         try:
-            body = await _read_body(receive, limit=limit)
-            if body is None:
-                await _drain(receive, budget=limit)
-                await self._too_large()(scope, receive, send)
-            else:
-                await self.app(scope, _replay(body, receive), send)
-        except _ClientDisconnected:
+            settings = self.settings
+            try:
+                body = await read_body(
+                    receive,
+                    limit=settings.max_request_bytes,
+                    total_s=settings.body_timeout_s,
+                    idle_s=settings.idle_timeout_s,
+                )
+            except BodyTooLarge:
+                await self._refuse(self._too_large(), scope, receive, send)
+                return
+            except BodyTimeout as slow:
+                timeout = error_response(
+                    408, f"{slow}: send the whole request at once", headers={"Connection": "close"}
+                )
+                await timeout(scope, receive, send)
+                return
+            scope.setdefault("state", {})[DEADLINE_KEY] = deadline
+            await _serve_while_connected(self.app, body, scope, receive, send)
+        except ClientDisconnected:
             return
         finally:
             self.in_flight -= 1
             self.metrics.in_flight.dec()
 
+    async def _refuse(self, refusal: JSONResponse, scope: Scope, receive: Receive, send: Send) -> None:
+        if not await drain(receive, budget=self.settings.max_request_bytes):
+            refusal.headers["Connection"] = "close"
+        await refusal(scope, receive, send)
+
     def _refusal(self, headers: Headers) -> JSONResponse | None:
+        problem = key_problem(self.settings.api_key_value, headers.get(API_KEY_HEADER))
+        if problem is not None:
+            return error_response(401, problem)
         content_type = headers.get("content-type", "")
         if not content_type.lower().startswith("multipart/form-data"):
             return error_response(
                 415,
-                f"content type {content_type or 'none'!r} is not accepted: send multipart/form-data with the "
-                "parts color, depth and meta",
+                f"content type {content_type[:80] or 'none'!r} is not accepted: send multipart/form-data "
+                "with the parts color, depth and meta",
             )
         length = headers.get("content-length")
         if length is not None and (not length.isdigit() or int(length) > self.settings.max_request_bytes):
@@ -128,47 +168,20 @@ class AdmissionMiddleware:
         )
 
 
-class _ClientDisconnected(Exception):
-    """The client went away before its request body arrived."""
+# Where the admission middleware leaves a request's deadline (anyio clock) in ``scope["state"]``.
+DEADLINE_KEY = "adqn_deadline"
 
 
-async def _read_body(receive: Receive, *, limit: int) -> bytes | None:
-    """The whole body, or None once it exceeds ``limit`` bytes."""
-    chunks: list[bytes] = []
-    size = 0
-    while True:
-        message = await receive()
-        if message["type"] != "http.request":
-            raise _ClientDisconnected
-        chunk = message.get("body", b"")
-        size += len(chunk)
-        if size > limit:
-            return None
-        chunks.append(chunk)
-        if not message.get("more_body", False):
-            return b"".join(chunks)
+async def _serve_while_connected(
+    app: ASGIApp, body: bytes, scope: Scope, receive: Receive, send: Send
+) -> None:
+    """Run the app on the read body; if the client disconnects first, cancel what is left of its work.
 
-
-async def _drain(receive: Receive, *, budget: int) -> None:
-    # Read (and drop) what the client is still sending before answering: closing a connection with
-    # unread data makes the kernel reset it, and the client would see a reset instead of the answer.
-    size = 0
-    while size <= budget:
-        message = await receive()
-        if message["type"] != "http.request" or not message.get("more_body", False):
-            return
-        size += len(message.get("body", b""))
-
-
-def _replay(body: bytes, receive: Receive) -> Receive:
-    """A ``receive`` that hands the app the already-read body, then defers to the real one."""
-    sent = False
-
-    async def replay() -> Message:
-        nonlocal sent
-        if sent:
-            return await receive()
-        sent = True
-        return {"type": "http.request", "body": body, "more_body": False}
-
-    return replay
+    A request waiting for an inference thread is dropped from the queue at once; one already running
+    on a thread finishes that step (threads cannot be interrupted) and goes no further.
+    """
+    gone = anyio.Event()
+    async with anyio.create_task_group() as tasks:
+        tasks.start_soon(watch_disconnect(receive, gone, tasks.cancel_scope.cancel))
+        await app(scope, replay_then_wait(body, gone), send)
+        tasks.cancel_scope.cancel()

@@ -22,6 +22,8 @@ from server.admission import ADMITTED_PATHS, AdmissionMiddleware, inference_limi
 from server.deps import ServingState
 from server.docs import add_offline_docs
 from server.errors import add_error_handlers
+from server.guards import PublicBindGuard
+from server.identity import IdentityMiddleware, redact_access_log
 from server.metrics import MetricsMiddleware, ServerMetrics
 from server.routes import grasps, health, model
 from server.settings import ServerSettings, load_hand_eye
@@ -55,9 +57,15 @@ def create_app(settings: ServerSettings) -> FastAPI:
         app.include_router(router)
     add_offline_docs(app)
     add_error_handlers(app)
+    # Each add_middleware wraps the ones before: a request meets them from the last added to the first.
     app.add_middleware(AdmissionMiddleware, paths=ADMITTED_PATHS, settings=settings, metrics=metrics)
-    # Added last, so it is outermost and also counts the 413/415/503 answers of the admission check.
+    app.add_middleware(
+        PublicBindGuard, allowed_hosts=settings.host_allow_list(), api_key=settings.api_key_value
+    )
+    app.add_middleware(IdentityMiddleware)
+    # Added last, so it is outermost and also counts the 400/401/408/413/415/503 answers of the guards.
     app.add_middleware(MetricsMiddleware, metrics=metrics, known_paths=ADMITTED_PATHS)
+    redact_access_log()
     return app
 
 
@@ -85,6 +93,11 @@ async def _lifespan(app: FastAPI) -> AsyncIterator[None]:
         T_flange_cam=T_flange_cam,
         limiter=inference_limiter(settings),
     )
+    allowed = settings.host_allow_list()
+    if allowed is not None:
+        logger.info(
+            "off loopback: answering Host names %s only; /docs needs the key", ", ".join(sorted(allowed))
+        )
     logger.info(
         "ready in %.1f s (model loaded, %d warm-up inference%s)",
         time.perf_counter() - started,

@@ -89,19 +89,27 @@ def _frame(
     depth_image = decode_depth(
         depth, expected=(k.width, k.height), depth_scale=view.depth_scale, label=f"depth part {index}"
     )
-    if view.T_base_cam is not None:
-        T_base_cam = np.asarray(view.T_base_cam, dtype=np.float64)
-    else:
-        if T_flange_cam is None:
-            raise MissingCalibrationError(
-                f"view {index} gives T_base_flange, but this server has no hand-eye calibration "
-                "(start it with ADQN_CALIBRATION): send T_base_cam instead"
-            )
-        T_base_cam = np.asarray(view.T_base_flange, dtype=np.float64) @ T_flange_cam
+    T_base_cam = camera_pose(view, index=index, T_flange_cam=T_flange_cam)
     try:
         return RGBDFrame(color_image, depth_image, intrinsics, T_base_cam, camera=f"view{index}")
     except ValueError as error:
         raise InputError(f"view {index}: {error}") from error
+
+
+def camera_pose(view: ViewIn, *, index: int, T_flange_cam: Matrix4 | None) -> Matrix4:
+    """T_base_cam of a view: given directly, or from the flange pose and the hand-eye calibration.
+
+    Raises:
+        MissingCalibrationError: if the view gives only the flange pose and the server has no calibration.
+    """
+    if view.T_base_cam is not None:
+        return np.asarray(view.T_base_cam, dtype=np.float64)
+    if T_flange_cam is None:
+        raise MissingCalibrationError(
+            f"view {index} gives T_base_flange, but this server has no hand-eye calibration "
+            "(start it with ADQN_CALIBRATION): send T_base_cam instead"
+        )
+    return np.asarray(view.T_base_flange, dtype=np.float64) @ T_flange_cam
 
 
 def decode_color(part: UploadedPart, *, expected: tuple[int, int], label: str) -> NDArray[np.uint8]:
@@ -111,9 +119,12 @@ def decode_color(part: UploadedPart, *, expected: tuple[int, int], label: str) -
     it is decompressed.
     """
     kind = _media_type(part, COLOR_TYPES, label=label)
-    size = _png_size(part.data) if kind == "image/png" else _jpeg_size(part.data)
-    if size is None:
+    header = _png_header(part.data) if kind == "image/png" else _jpeg_header(part.data)
+    if header is None:
         raise InputError(f"{label} could not be decoded as {kind}: send an 8-bit RGB PNG or a JPEG")
+    size, layout = (header.width, header.height), header.color_layout()
+    if layout not in ("8-bit RGB", "8-bit RGBA"):
+        raise InputError(f"{label} is a {layout} {kind[6:].upper()}: colour must be 8-bit RGB or RGBA")
     if size != expected:
         raise InputError(
             f"{label} is {size[0]} x {size[1]} but the intrinsics say {expected[0]} x {expected[1]}: "
@@ -139,11 +150,16 @@ def decode_depth(
         "align depth to colour before sending"
     )
     if kind == "image/png":
-        size = _png_size(part.data)
-        if size is None:
+        header = _png_header(part.data)
+        if header is None:
             raise InputError(f"{label} could not be decoded as PNG: the header is damaged")
-        if size != expected:
-            raise InputError(mismatch.format(*size))
+        if (header.width, header.height) != expected:
+            raise InputError(mismatch.format(header.width, header.height))
+        if header.color_layout() != "16-bit grey":
+            raise InputError(
+                f"{label} must be a 16-bit single-channel PNG (got {header.color_layout()}): send raw sensor "
+                "units with depth_scale, or an .npy of float32 metres"
+            )
         raw = cv2.imdecode(np.frombuffer(part.data, dtype=np.uint8), cv2.IMREAD_UNCHANGED)
         if raw is None:
             raise InputError(f"{label} could not be decoded as PNG: the file is damaged or truncated")
@@ -171,7 +187,7 @@ def _read_npy(data: bytes, *, label: str, mismatch: str, expected: tuple[int, in
             shape, fortran, dtype = np.lib.format.read_array_header_2_0(stream)
     except (ValueError, OSError, EOFError) as error:
         raise InputError(f"{label} could not be read as .npy: {error}") from error
-    if len(shape) != 2 or dtype.kind != "f" or dtype.hasobject:
+    if len(shape) != 2 or dtype.kind != "f" or dtype.itemsize != 4:
         raise InputError(f"{label} must be a 2-D float32 array of metres, got {dtype} {shape}")
     if shape != (expected[1], expected[0]):
         raise InputError(mismatch.format(shape[1], shape[0]))
@@ -197,18 +213,38 @@ def _media_type(part: UploadedPart, accepted: tuple[str, ...], *, label: str) ->
     return sniffed
 
 
-def _png_size(data: bytes) -> tuple[int, int] | None:
-    # The IHDR chunk always comes first: 8-byte signature, 4-byte length, b"IHDR", width, height.
-    if len(data) < 24 or data[12:16] != b"IHDR":
+@dataclass(frozen=True)
+class ImageHeader:
+    """What an image file's header says, read before decoding: size, bits per sample, channels."""
+
+    width: int
+    height: int
+    bits: int
+    channels: int
+
+    def color_layout(self) -> str:
+        """E.g. ``8-bit RGB``, ``16-bit grey``, ``8-bit palette``."""
+        names = {1: "grey", 2: "grey + alpha", 3: "RGB", 4: "RGBA", 0: "palette"}
+        return f"{self.bits}-bit {names.get(self.channels, f'{self.channels}-channel')}"
+
+
+# PNG colour type -> channels (0: palette, whose samples are indices, not colours).
+_PNG_CHANNELS = {0: 1, 2: 3, 3: 0, 4: 2, 6: 4}
+
+
+def _png_header(data: bytes) -> ImageHeader | None:
+    # The IHDR chunk always comes first: 8-byte signature, 4-byte length, b"IHDR", width, height, bit
+    # depth, colour type.
+    if len(data) < 26 or data[12:16] != b"IHDR" or data[25] not in _PNG_CHANNELS:
         return None
     width, height = struct.unpack(">II", data[16:24])
-    return int(width), int(height)
+    return ImageHeader(int(width), int(height), bits=data[24], channels=_PNG_CHANNELS[data[25]])
 
 
-def _jpeg_size(data: bytes) -> tuple[int, int] | None:
-    # Walk the marker segments to the first start-of-frame, which holds height then width.
+def _jpeg_header(data: bytes) -> ImageHeader | None:
+    # Walk the marker segments to the first start-of-frame: precision, height, width, components.
     pos = 2
-    while pos + 9 <= len(data):
+    while pos + 10 <= len(data):
         if data[pos] != 0xFF:
             return None
         marker = data[pos + 1]
@@ -218,6 +254,6 @@ def _jpeg_size(data: bytes) -> tuple[int, int] | None:
         length = struct.unpack(">H", data[pos + 2 : pos + 4])[0]
         if 0xC0 <= marker <= 0xCF and marker not in (0xC4, 0xC8, 0xCC):
             height, width = struct.unpack(">HH", data[pos + 5 : pos + 9])
-            return int(width), int(height)
+            return ImageHeader(int(width), int(height), bits=data[pos + 4], channels=data[pos + 9])
         pos += 2 + length
     return None

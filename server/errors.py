@@ -8,6 +8,7 @@ maps each to a status and to the one error body every route and refusal shares,
 from __future__ import annotations
 
 import logging
+import re
 
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
@@ -17,11 +18,22 @@ from starlette.exceptions import HTTPException
 from adqn.inference.predictor import EmptyWorkspaceError
 from server.decode import InputError, UnsupportedMediaTypeError
 from server.deps import NotReadyError
+from server.scheduling import DeadlineExceededError
 
 logger = logging.getLogger(__name__)
 
 # How long a client should wait before asking again while the model is loading.
 NOT_READY_RETRY_AFTER_S = 1
+# Digit runs longer than this are cut in error messages: a client's 4,000-digit number is not echoed back.
+_LONG_DIGITS = re.compile(r"\d{13,}")
+MAX_DETAIL_CHARS = 600
+
+
+def shorten(text: str) -> str:
+    """``text`` with long digit runs cut to their first six digits and a count, and at most
+    :data:`MAX_DETAIL_CHARS` characters long."""
+    text = _LONG_DIGITS.sub(lambda run: f"{run[0][:6]}...({len(run[0])} digits)", text)
+    return text if len(text) <= MAX_DETAIL_CHARS else text[: MAX_DETAIL_CHARS - 3] + "..."
 
 
 def error_response(
@@ -38,7 +50,8 @@ def error_response(
     Returns:
         The JSON response.
     """
-    return JSONResponse({"detail": detail, "errors": errors or []}, status_code=status, headers=headers)
+    body = {"detail": shorten(detail), "errors": [shorten(line) for line in errors or []]}
+    return JSONResponse(body, status_code=status, headers=headers)
 
 
 def add_error_handlers(app: FastAPI) -> None:
@@ -53,6 +66,7 @@ def add_error_handlers(app: FastAPI) -> None:
     app.add_exception_handler(RequestValidationError, _validation_error)
     app.add_exception_handler(HTTPException, _http_error)
     app.add_exception_handler(NotReadyError, _not_ready)
+    app.add_exception_handler(DeadlineExceededError, _deadline_exceeded)
     app.add_exception_handler(Exception, _internal_error)
 
 
@@ -74,6 +88,11 @@ async def _http_error(request: Request, exc: Exception) -> JSONResponse:
 
 async def _not_ready(request: Request, exc: Exception) -> JSONResponse:
     return error_response(503, str(exc), headers={"Retry-After": str(NOT_READY_RETRY_AFTER_S)})
+
+
+async def _deadline_exceeded(request: Request, exc: Exception) -> JSONResponse:
+    retry_after = request.app.state.settings.retry_after_s
+    return error_response(503, str(exc), headers={"Retry-After": str(retry_after)})
 
 
 async def _internal_error(request: Request, exc: Exception) -> JSONResponse:

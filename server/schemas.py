@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from typing import Annotated, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
@@ -10,6 +11,8 @@ from hardware.transforms import rigidity_error
 
 MAX_VIEWS = 8
 MAX_IMAGE_SIDE = 4096
+# The fields of view a real camera's intrinsics can give (a D435's colour camera: 69 x 42 deg).
+MIN_FOV_DEG, MAX_FOV_DEG = 1.0, 170.0
 
 Matrix4 = Annotated[
     list[list[float]],
@@ -36,9 +39,24 @@ class IntrinsicsIn(_Strict):
     def _principal_point_inside(self) -> IntrinsicsIn:
         if not (0.0 <= self.cx <= self.width and 0.0 <= self.cy <= self.height):
             raise ValueError(
-                f"the principal point ({self.cx}, {self.cy}) lies outside the {self.width} x {self.height} "
-                "image: check that the intrinsics belong to this image size"
+                f"the principal point ({self.cx:.6g}, {self.cy:.6g}) lies outside the {self.width} x "
+                f"{self.height} image: check that the intrinsics belong to this image size"
             )
+        return self
+
+    @model_validator(mode="after")
+    def _plausible_focal_lengths(self) -> IntrinsicsIn:
+        for name, focal, side, axis in (
+            ("fx", self.fx, self.width, "horizontal"),
+            ("fy", self.fy, self.height, "vertical"),
+        ):
+            fov = math.degrees(2.0 * math.atan(side / (2.0 * focal)))
+            if not MIN_FOV_DEG <= fov <= MAX_FOV_DEG:
+                raise ValueError(
+                    f"{name} = {focal:.4g} px gives a {axis} field of view of {fov:.3g} deg over {side} px; "
+                    f"a camera's lies within {MIN_FOV_DEG:g}-{MAX_FOV_DEG:g} deg: check the intrinsics "
+                    "belong to this image (fx, fy in pixels)"
+                )
         return self
 
 
@@ -164,10 +182,11 @@ class TimingsOut(BaseModel):
 
 
 class ModelRef(BaseModel):
-    """Which model answered."""
+    """Which model answered (the same values come in every answer's X-Model-* headers)."""
 
-    id: str
-    sha256: str
+    id: str = Field(description="the model card's name and the first 12 hex digits of the sha256")
+    sha256: str = Field(description="sha256 of the served ONNX file")
+    version: str = Field(description="the adqn version serving it")
 
 
 class HeightmapSpecOut(BaseModel):

@@ -3,21 +3,27 @@
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from functools import partial
-from typing import Annotated, Any
+from typing import Annotated, Any, TypeVar
 
 import anyio
-from fastapi import APIRouter, Depends, File, Form, UploadFile
+from fastapi import APIRouter, Depends, File, Form, Request, UploadFile
 from fastapi.responses import Response
 from pydantic import Json
 
+from adqn import __version__
 from adqn.actions import Action, Primitive
 from adqn.inference.predictor import Prediction, Predictor
+from adqn.perception.heightmap import make_heightmaps
 from hardware.transforms import Matrix4
-from server.admission import ApiKeyDep
-from server.decode import InputError, UploadedPart, build_frames
+from server.admission import DEADLINE_KEY, ApiKeyDep
+from server.decode import InputError, UploadedPart, build_frames, camera_pose
 from server.deps import HandEyeDep, InferenceLimiterDep, MetricsDep, PredictorDep, SettingsDep
+from server.errors import shorten
+from server.plausibility import check_camera_sees_workspace, check_coverage, check_pixel_budget
+from server.scheduling import run_in_turn
 from server.schemas import (
     ActionOut,
     ErrorResponse,
@@ -28,21 +34,27 @@ from server.schemas import (
     PoseOut,
     TimingsOut,
 )
+from server.settings import ServerSettings
 from server.visualize import encode_png, render_prediction
+
+T = TypeVar("T")
 
 ERROR_RESPONSES: dict[int | str, dict[str, Any]] = {
     code: {"model": ErrorResponse, "description": text}
     for code, text in {
-        400: "the multipart body could not be parsed",
-        401: "missing or wrong X-API-Key (servers with an API key only)",
+        400: "the multipart body could not be parsed, or (off loopback) the Host is not an allowed name",
+        401: "missing or wrong X-API-Key (servers with an API key only), checked before the body is read",
+        408: "the body did not arrive within the server's body or idle timeout",
         413: "request larger than the server's limit",
         415: "not multipart/form-data, or a part of an unsupported type",
-        422: "the content is unusable; the message says what to fix",
-        503: "too many requests in flight (see Retry-After), or the model is not loaded",
+        422: "the content is unusable (too many pixels, implausible intrinsics or pose, too little of the "
+        "workspace covered...); the message says what to fix",
+        503: "too many requests in flight, or one waited past its deadline (see Retry-After), or the model "
+        "is not loaded",
     }.items()
 }
 
-COLOR_DOC = "colour image per view, 8-bit RGB PNG or JPEG; repeat the field for several views"
+COLOR_DOC = "colour image per view, 8-bit RGB(A) PNG or JPEG; repeat the field for several views"
 DEPTH_DOC = (
     "depth per view aligned to its colour image: 16-bit PNG (times depth_scale) or .npy float32 metres; "
     "0 or NaN marks invalid pixels; repeat in the same order as color"
@@ -68,51 +80,79 @@ class GraspInference:
         predictor: the served predictor (:data:`server.deps.PredictorDep`).
         T_flange_cam: the hand-eye calibration for views that give only the flange pose, or None.
         limiter: the worker threads every CPU-bound step runs on (:func:`server.admission.inference_limiter`).
-        max_top_k: the most actions one answer may hold.
+        settings: the server's limits (top_k, pixel budget, coverage, deadline).
+        deadline: when the request stops being worth starting (anyio's clock), or None.
     """
 
     predictor: Predictor
     T_flange_cam: Matrix4 | None
     limiter: anyio.CapacityLimiter
-    max_top_k: int
+    settings: ServerSettings
+    deadline: float | None
+
+    async def in_turn(self, job: Callable[[], T]) -> T:
+        """Run ``job`` on an inference thread when its turn in the queue comes, before the deadline."""
+        return await run_in_turn(
+            job, limiter=self.limiter, deadline=self.deadline, deadline_s=self.settings.request_deadline_s
+        )
 
     async def predict(
         self, meta: GraspRequestMeta, colors: list[UploadFile], depths: list[UploadFile]
     ) -> Prediction:
         """Decode the request's views and rank actions on them, on the worker threads.
 
+        The cheap checks (top_k, the pixel budget, each camera seeing the workspace) come first, on the
+        event loop, so a request they refuse never waits for or takes an inference thread.
+
         Raises:
-            InputError: if ``meta.top_k`` is over the server's limit or a part cannot be decoded.
+            InputError: if ``meta.top_k`` is over the server's limit, the request is over the pixel budget,
+                a camera does not see the workspace, a part cannot be decoded, or the views cover too
+                little of the heightmap.
+            DeadlineExceededError: if no inference thread came free before the request's deadline.
         """
-        if meta.top_k > self.max_top_k:
+        limits = self.settings
+        if meta.top_k > limits.max_top_k:
             raise InputError(
-                f"top_k is {meta.top_k} but this server returns at most {self.max_top_k} actions"
+                shorten(f"top_k is {meta.top_k} but this server returns at most {limits.max_top_k} actions")
             )
+        views = meta.view_list()
+        check_pixel_budget(views, budget=limits.max_request_pixels)
+        for index, view in enumerate(views):
+            pose = camera_pose(view, index=index, T_flange_cam=self.T_flange_cam)
+            check_camera_sees_workspace(index, view.intrinsics, pose, self.predictor.spec)
         color_parts = [await _read(f"color {i}", part) for i, part in enumerate(colors)]
         depth_parts = [await _read(f"depth {i}", part) for i, part in enumerate(depths)]
-        job = partial(self._decode_and_predict, meta, color_parts, depth_parts)
         # Decoding and inference are CPU-bound: run them on the bounded worker threads, not the event loop.
-        return await anyio.to_thread.run_sync(job, limiter=self.limiter)
+        return await self.in_turn(partial(self._decode_and_predict, meta, color_parts, depth_parts))
 
     def _decode_and_predict(
         self, meta: GraspRequestMeta, colors: list[UploadedPart], depths: list[UploadedPart]
     ) -> Prediction:
         start = time.perf_counter()
         frames = build_frames(meta, colors, depths, T_flange_cam=self.T_flange_cam)
-        decode_s = time.perf_counter() - start
-        prediction = self.predictor.predict(
-            frames, top_k=meta.top_k, primitives=tuple(meta.primitives), min_score=meta.min_score
+        decoded = time.perf_counter()
+        heightmaps = make_heightmaps(frames, self.predictor.spec)
+        check_coverage(heightmaps, views=len(frames), minimum=self.settings.min_coverage)
+        mapped = time.perf_counter()
+        prediction = self.predictor.predict_heightmaps(
+            heightmaps, top_k=meta.top_k, primitives=tuple(meta.primitives), min_score=meta.min_score
         )
-        prediction.timings["decode"] = decode_s
+        prediction.timings.update(decode=decoded - start, heightmap=mapped - decoded)
         return prediction
 
 
 def get_grasp_inference(
-    predictor: PredictorDep, hand_eye: HandEyeDep, limiter: InferenceLimiterDep, settings: SettingsDep
+    request: Request,
+    predictor: PredictorDep,
+    hand_eye: HandEyeDep,
+    limiter: InferenceLimiterDep,
+    settings: SettingsDep,
 ) -> GraspInference:
-    """The request's :class:`GraspInference`, from the predictor, calibration, limiter and settings."""
+    """The request's :class:`GraspInference`, from the predictor, calibration, limiter and settings, with
+    the deadline the admission middleware set."""
+    deadline = request.scope.get("state", {}).get(DEADLINE_KEY)
     return GraspInference(
-        predictor=predictor, T_flange_cam=hand_eye, limiter=limiter, max_top_k=settings.max_top_k
+        predictor=predictor, T_flange_cam=hand_eye, limiter=limiter, settings=settings, deadline=deadline
     )
 
 
@@ -131,7 +171,7 @@ async def post_grasps(
     spec = card.heightmap_spec
     timings = dict(prediction.timings, total=time.perf_counter() - start)
     return GraspResponse(
-        model=ModelRef(id=card.model_id, sha256=card.onnx_sha256),
+        model=ModelRef(id=card.model_id, sha256=card.onnx_sha256, version=__version__),
         timings=TimingsOut.model_validate(timings),
         actions=[
             _action_out(rank, action, table_height=spec.table_height)
@@ -153,9 +193,7 @@ async def post_visualize(
     """A PNG of the colour and depth heightmaps with the best Q map of each primitive and the top actions."""
     prediction = await inference.predict(meta, color, depth)
     metrics.observe_stages(prediction.timings)
-    png = await anyio.to_thread.run_sync(
-        lambda: encode_png(render_prediction(prediction)), limiter=inference.limiter
-    )
+    png = await inference.in_turn(lambda: encode_png(render_prediction(prediction)))
     return Response(content=png, media_type="image/png")
 
 

@@ -20,6 +20,7 @@ from schemathesis.specs.openapi.checks import (
 )
 
 from server.runner import BackgroundServer
+from tests.server.conftest import API_KEY
 
 CHECKS = [
     not_a_server_error,
@@ -53,3 +54,25 @@ def test_api_conforms_to_its_own_schema(server: BackgroundServer) -> None:
 
     call()
     assert seen == {op.label for op in operations}
+
+
+def test_200_generated_requests_with_the_key_get_no_5xx(keyed_server: BackgroundServer) -> None:
+    # A bounded run over the keyed server's /openapi.json: generated and invalid requests, all with the
+    # key, so they reach the routes behind admission.
+    schema = schemathesis.openapi.from_url(
+        f"{keyed_server.base_url}/openapi.json", headers={"X-API-Key": API_KEY}
+    )
+    cases = st.one_of(
+        schema.as_strategy(GenerationMode.POSITIVE), schema.as_strategy(GenerationMode.NEGATIVE)
+    )
+    statuses: list[int] = []
+
+    @given(case=cases)
+    @settings(max_examples=200, deadline=None, suppress_health_check=list(HealthCheck), derandomize=True)
+    def call(case: schemathesis.Case) -> None:
+        statuses.append(case.call(headers={"X-API-Key": API_KEY}, timeout=30).status_code)
+
+    call()
+    assert len(statuses) >= 150, len(statuses)
+    assert [status for status in statuses if status >= 500] == []
+    assert any(status == 200 for status in statuses)
