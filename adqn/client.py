@@ -28,6 +28,19 @@ class ServerUnavailableError(ConnectionError):
     """The server could not be reached, or stayed overloaded, through every retry."""
 
 
+class ModelChangedError(RuntimeError):
+    """The server answered with another model than the one this client started with.
+
+    Raised on that answer and on every later one: a cell must not act on grasps of a model it did not
+    choose. Make a new client (or agent) once the change is understood.
+    """
+
+
+# The headers every answer of the server carries once its model is loaded.
+MODEL_SHA256_HEADER = "X-Model-Sha256"
+MODEL_ID_HEADER = "X-Model-Id"
+
+
 class GraspRequestError(ValueError):
     """The server refused the request (4xx); ``detail`` says what to fix."""
 
@@ -57,7 +70,12 @@ class GraspResponse:
 
 
 class GraspClient:
-    """Talks to one grasp server; retries connection errors and 503 with exponential backoff."""
+    """Talks to one grasp server; retries connection errors and 503 with exponential backoff.
+
+    The model that answers first (or ``model_sha256``, when given) is the model of this client: every
+    answer's ``X-Model-Sha256`` header is checked against it, and a different one raises
+    :class:`ModelChangedError`.
+    """
 
     def __init__(
         self,
@@ -68,6 +86,7 @@ class GraspClient:
         retries: int = 3,
         backoff: float = 0.2,
         max_backoff: float = 5.0,
+        model_sha256: str | None = None,
     ) -> None:
         """Create a client.
 
@@ -79,6 +98,7 @@ class GraspClient:
             backoff: delay before the first retry; it doubles each time (a 503's Retry-After, if longer,
                 wins), capped at ``max_backoff``.
             max_backoff: the longest delay between attempts.
+            model_sha256: the model the server must be serving; None: whichever answers first.
         """
         if retries < 0 or backoff < 0 or timeout <= 0:
             raise ValueError("retries and backoff must be >= 0 and timeout > 0")
@@ -87,6 +107,13 @@ class GraspClient:
         self.retries = retries
         self.backoff = backoff
         self.max_backoff = max_backoff
+        self._model_sha256 = model_sha256
+        self._changed: str | None = None
+
+    @property
+    def model_sha256(self) -> str | None:
+        """The sha256 of the model this client accepts answers from (None until the first answer)."""
+        return self._model_sha256
 
     def grasps(
         self,
@@ -105,6 +132,7 @@ class GraspClient:
         body = self._request(
             "/v1/grasps", frames, top_k=top_k, primitives=primitives, min_score=min_score
         ).json()
+        self._check_model(str(body["model"]["sha256"]), str(body["model"]["id"]))
         return GraspResponse(
             model_id=body["model"]["id"],
             model_sha256=body["model"]["sha256"],
@@ -158,6 +186,23 @@ class GraspClient:
         data = {"meta": json.dumps(meta)}
         return self._send(lambda: self._http.post(path, files=files, data=data))
 
+    def _check_model(self, sha256: str | None, model_id: str | None) -> None:
+        """Pin the first model seen; raise if a later answer comes from another one."""
+        if self._changed is not None:
+            raise ModelChangedError(self._changed)
+        if not sha256:
+            return  # the server has not loaded a model yet (503 while starting)
+        if self._model_sha256 is None:
+            self._model_sha256 = sha256
+        elif sha256 != self._model_sha256:
+            self._changed = (
+                f"the grasp server {self._http.base_url} now serves model {model_id or sha256[:12]} "
+                f"(sha256 {sha256[:12]}...), not the model this client started with (sha256 "
+                f"{self._model_sha256[:12]}...): the model changed under it; stopping. Check which model "
+                "the cell should run, then connect again"
+            )
+            raise ModelChangedError(self._changed)
+
     def _send(self, call: Any) -> httpx.Response:
         problem = "no attempt made"
         for attempt in range(self.retries + 1):
@@ -167,6 +212,8 @@ class GraspClient:
             except httpx.TransportError as error:
                 problem = f"{type(error).__name__}: {error}"
             else:
+                headers = response.headers
+                self._check_model(headers.get(MODEL_SHA256_HEADER), headers.get(MODEL_ID_HEADER))
                 if response.status_code < 400:
                     return response
                 if response.status_code != 503:

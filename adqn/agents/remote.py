@@ -11,7 +11,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 from adqn.agents.base import Observation, RankedActions
-from adqn.client import GraspClient, ServerUnavailableError
+from adqn.client import GraspClient, ModelChangedError, ServerUnavailableError
 from adqn.perception.grid import HeightmapSpec
 
 
@@ -29,7 +29,8 @@ class RemoteAgent:
     """A grasp server over REST.
 
     Errors of the client (``ServerUnavailableError`` after its bounded retries, ``GraspRequestError``
-    when the server refuses the input) propagate to the caller; the pick loop stops safely on them.
+    when the server refuses the input, ``ModelChangedError`` when an answer comes from another model than
+    the one the agent connected to) propagate to the caller; the pick loop stops safely on them.
 
     Args:
         client: the connection to the server (closed by :meth:`close`).
@@ -73,6 +74,12 @@ class RemoteAgent:
         except ServerUnavailableError:
             client.close()
             raise
+        if client.model_sha256 != card.get("onnx_sha256"):
+            client.close()
+            raise ModelChangedError(
+                f"the grasp server at {url} named model {client.model_sha256} in its headers but its card is "
+                f"of {card.get('onnx_sha256')}: connect again"
+            )
         spec = HeightmapSpec.model_validate(card["heightmap_spec"])
         name = f"server:{card.get('name', 'model')}@{str(card.get('onnx_sha256', ''))[:12]}"
         return cls(client, primitives=primitives, spec=spec, name=name)

@@ -26,7 +26,14 @@ if TYPE_CHECKING:
 
 logger = logging.getLogger(__name__)
 
-FAULTS = ("server_unavailable", "server_refused", "hardware_fault", "motion_refused", "no_observation")
+FAULTS = (
+    "server_unavailable",
+    "server_refused",
+    "model_changed",
+    "hardware_fault",
+    "motion_refused",
+    "no_observation",
+)
 
 
 def register(subparsers: Any) -> None:

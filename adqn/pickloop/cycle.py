@@ -15,7 +15,7 @@ import numpy as np
 
 from adqn.actions import Primitive
 from adqn.agents import Agent, Observation, RankedActions
-from adqn.client import GraspRequestError, ServerUnavailableError
+from adqn.client import GraspRequestError, ModelChangedError, ServerUnavailableError
 from adqn.execution import ActionPlan, Refusal, execute_plan, plan_action
 from adqn.perception.grid import HeightmapSpec
 from adqn.perception.heightmap import make_heightmaps
@@ -159,6 +159,8 @@ def decide(agent: Agent, observation: Observation, cycle: CycleRecord, *, top_k:
         stop = Stop(StopReason.SERVER_UNAVAILABLE, str(err))
     except GraspRequestError as err:
         stop = Stop(StopReason.SERVER_REFUSED, str(err))
+    except ModelChangedError as err:
+        stop = Stop(StopReason.MODEL_CHANGED, str(err))
     cycle.phases.append(PhaseRecord("inference", PhaseKind.COMPUTE, time.perf_counter() - start))
     if stop is not None:
         return stop

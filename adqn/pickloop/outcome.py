@@ -19,6 +19,7 @@ class StopReason(str, Enum):
     INTERRUPTED = "interrupted"
     SERVER_UNAVAILABLE = "server_unavailable"
     SERVER_REFUSED = "server_refused"
+    MODEL_CHANGED = "model_changed"
     HARDWARE_FAULT = "hardware_fault"
     MOTION_REFUSED = "motion_refused"
     NO_OBSERVATION = "no_observation"
@@ -32,6 +33,7 @@ FAULTS = frozenset(
     {
         StopReason.SERVER_UNAVAILABLE,
         StopReason.SERVER_REFUSED,
+        StopReason.MODEL_CHANGED,
         StopReason.HARDWARE_FAULT,
         StopReason.MOTION_REFUSED,
         StopReason.INTERRUPTED,
