@@ -7,11 +7,17 @@ its card, the port), so a mistake costs one line and exit code 2, not a tracebac
 from __future__ import annotations
 
 import argparse
+import logging
 import os
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from adqn import SHIPPED_MODEL
+
+if TYPE_CHECKING:
+    from server.settings import ServerSettings
+
+logger = logging.getLogger(__name__)
 
 # Settings field -> the flag that sets it (the environment variable is ADQN_<FIELD>).
 FLAGS = {
@@ -19,8 +25,11 @@ FLAGS = {
     "host": "--host",
     "port": "--port",
     "api_key": "--api-key",
+    "api_key_file": "--api-key-file",
+    "allowed_hosts": "--allowed-host",
     "calibration": "--calibration",
     "threads": "--threads",
+    "processes": "--workers",
     "backend": "--backend",
 }
 
@@ -32,15 +41,43 @@ def register(subparsers: Any) -> None:
         help="serve ranked shift/grasp poses over HTTP",
         description="Serve an ONNX model: POST RGB-D frames to /v1/grasps and receive ranked shift and "
         "grasp poses in the robot base frame; interactive docs at /docs (served offline). Binds to "
-        "127.0.0.1 unless --host says otherwise; any other address needs an API key (--api-key or "
-        "ADQN_API_KEY). Settings may also come from ADQN_* environment variables.",
+        "127.0.0.1 unless --host says otherwise; any other address needs an API key (--api-key-file or "
+        "ADQN_API_KEY) and answers only its own Host names (--allowed-host). Settings may also come from "
+        "ADQN_* environment variables.",
     )
     parser.add_argument("--model", type=Path, default=None, help="ONNX model (default: models/adqn.onnx)")
     parser.add_argument("--host", default=None, help="bind address (default 127.0.0.1)")
     parser.add_argument("--port", type=int, default=None, help="TCP port, 1-65535 (default 8000)")
-    parser.add_argument("--api-key", default=None, help="shared secret expected in X-API-Key")
+    parser.add_argument(
+        "--api-key-file",
+        type=Path,
+        default=None,
+        help="file whose first line is the shared secret expected in X-API-Key (or set ADQN_API_KEY)",
+    )
+    parser.add_argument(
+        "--api-key",
+        default=None,
+        help="the secret itself; visible to anyone listing processes: prefer --api-key-file or ADQN_API_KEY",
+    )
+    parser.add_argument(
+        "--allowed-host",
+        dest="allowed_hosts",
+        action="append",
+        default=None,
+        metavar="NAME",
+        help="off loopback: a Host name clients use for this server (repeat; default: the bind address, "
+        "localhost and this machine's names)",
+    )
     parser.add_argument("--calibration", type=Path, default=None, help="hand-eye calibration file")
     parser.add_argument("--threads", type=int, default=None, help="inference threads (default: all cores)")
+    parser.add_argument(
+        "--workers",
+        dest="processes",
+        type=int,
+        default=None,
+        help="server processes on the one port, each with its own model and its own queue of "
+        "ADQN_MAX_IN_FLIGHT requests (default 1); --threads then defaults to the cores divided among them",
+    )
     parser.add_argument(
         "--backend",
         default=None,
@@ -60,20 +97,11 @@ def run(args: argparse.Namespace) -> int:
     Raises:
         UserError: for bad settings, an unusable model file or a port that cannot be bound.
     """
-    from pydantic import ValidationError
-
     from adqn.cli.main import UserError
     from server.preflight import ModelFileError, PortUnavailableError, bind_listening_socket, check_model_file
-    from server.settings import ServerSettings
 
-    given = {field: getattr(args, field) for field in FLAGS if getattr(args, field) is not None}
-    values = dict(given)
-    if "model" not in values and "ADQN_MODEL" not in os.environ:
-        values["model"] = SHIPPED_MODEL
-    try:
-        settings = ServerSettings(**values)
-    except ValidationError as err:
-        raise UserError("; ".join(_describe(error, given) for error in err.errors())) from err
+    settings = build_settings(args)
+    given = _given(args)
     # Cheap checks first, before torch and onnxruntime are even imported: a typo costs a second.
     try:
         check_model_file(settings.model)
@@ -102,6 +130,39 @@ def run(args: argparse.Namespace) -> int:
         sock.close()
         raise UserError(f"{_name('backend', given)} {settings.backend}: {err}") from err
     return 0 if run_server(settings, sock=sock) else 3
+
+
+def build_settings(args: argparse.Namespace) -> ServerSettings:
+    """The server's settings: flags over ``ADQN_*`` variables, the shipped model by default.
+
+    A key given with ``--api-key`` works but is warned about: any user of the machine can read it in
+    the process list.
+
+    Raises:
+        UserError: naming the flag or variable whose value is refused.
+    """
+    from pydantic import ValidationError
+
+    from adqn.cli.main import UserError
+    from server.settings import ServerSettings
+
+    given = _given(args)
+    values = dict(given)
+    if "model" not in values and "ADQN_MODEL" not in os.environ:
+        values["model"] = SHIPPED_MODEL
+    if "api_key" in given:
+        logger.warning(
+            "--api-key is visible in the process list to every user of this machine: give the key with "
+            "--api-key-file FILE or the ADQN_API_KEY environment variable instead"
+        )
+    try:
+        return ServerSettings(**values)
+    except ValidationError as err:
+        raise UserError("; ".join(_describe(error, given) for error in err.errors())) from err
+
+
+def _given(args: argparse.Namespace) -> dict[str, Any]:
+    return {field: getattr(args, field) for field in FLAGS if getattr(args, field, None) is not None}
 
 
 def _name(field: str, given: dict[str, object]) -> str:
