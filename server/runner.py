@@ -1,11 +1,17 @@
 """Serving an app with uvicorn: ``adqn serve``'s foreground server and a background one for tests.
 
 Both serve on a socket bound before uvicorn starts, so the port is checked and held while the model loads.
+With ``settings.processes`` above 1 the foreground server is that many processes sharing the socket
+(the kernel hands each new connection to one of them), each with its own model, threads and queue.
 """
 
 from __future__ import annotations
 
+import contextlib
 import logging
+import multiprocessing
+import os
+import signal
 import socket
 import threading
 import time
@@ -35,6 +41,8 @@ def run_server(settings: ServerSettings, *, sock: socket.socket | None = None) -
         PortUnavailableError: if ``sock`` is None and the address cannot be bound.
     """
     sock = sock or bind_listening_socket(settings.host, settings.port)
+    if settings.processes > 1:
+        return _run_processes(settings, sock)
     app = create_app(settings)
     host, port = sock.getsockname()[:2]
     app.state.base_url = f"http://{url_host(host)}:{port}"
@@ -49,6 +57,68 @@ def run_server(settings: ServerSettings, *, sock: socket.socket | None = None) -
     finally:
         sock.close()
     return True
+
+
+def _run_processes(settings: ServerSettings, sock: socket.socket) -> bool:
+    """Serve ``settings.processes`` worker processes on ``sock`` until interrupted; see :func:`run_server`."""
+    if settings.threads is None:
+        # Each process's runtime would otherwise take every core, and they would fight over them.
+        cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
+        settings = settings.model_copy(update={"threads": max(1, cores // settings.processes)})
+    logger = logging.getLogger(__name__)
+    level = logging.getLogger().getEffectiveLevel()
+    # spawn, not fork: every worker starts clean and loads its own model and runtime threads.
+    context = multiprocessing.get_context("spawn")
+    workers = [
+        context.Process(target=_serve_worker, args=(settings, sock, level), name=f"adqn-serve-{i}")
+        for i in range(settings.processes)
+    ]
+    for worker in workers:
+        worker.start()
+    # A service manager stops the server with SIGTERM: shut the workers down as on Ctrl-C.
+    previous = signal.signal(signal.SIGTERM, _interrupt)
+    logger.info("%d worker processes: %s", len(workers), ", ".join(str(w.pid) for w in workers))
+    try:
+        for worker in workers:
+            worker.join()
+    except KeyboardInterrupt:
+        pass
+    finally:
+        for worker in workers:
+            if worker.is_alive() and worker.pid is not None:
+                with contextlib.suppress(ProcessLookupError):
+                    os.kill(worker.pid, signal.SIGINT)  # uvicorn's graceful shutdown
+        for worker in workers:
+            worker.join(timeout=15.0)
+            if worker.is_alive():
+                worker.terminate()
+                worker.join()
+        sock.close()
+        signal.signal(signal.SIGTERM, previous)
+    return all(worker.exitcode == 0 for worker in workers)
+
+
+def _interrupt(signum: int, frame: object) -> None:
+    raise KeyboardInterrupt
+
+
+def _serve_worker(settings: ServerSettings, sock: socket.socket, level: int) -> None:
+    """One worker process: its own logging, app and model, serving the shared socket."""
+    logging.basicConfig(
+        level=level,
+        format="%(asctime)s %(levelname)-7s %(name)s[%(process)d]: %(message)s",
+        datefmt="%H:%M:%S",
+    )
+    app = create_app(settings)
+    host, port = sock.getsockname()[:2]
+    app.state.base_url = f"http://{url_host(host)}:{port}"
+    server = uvicorn.Server(uvicorn.Config(app, log_config=None, log_level=level))
+    try:
+        server.run(sockets=[sock])
+    except SystemExit as exit_:
+        raise SystemExit(exit_.code or 3) from None
+    except KeyboardInterrupt:
+        pass
 
 
 class BackgroundServer:
