@@ -22,6 +22,7 @@ from calibration.poses import PoseGenerationConfig, generate_poses
 from calibration.recording import record_samples
 from calibration.result import HandEyeResult
 from calibration.session import CaptureReport, capture_samples
+from calibration.solve import Progress
 from hardware.cell import Cell
 from hardware.errors import UnreachablePoseError
 from hardware.interfaces import RGBDCamera
@@ -76,6 +77,7 @@ def run_on_cell(
     output: Path | None = None,
     camera_serial: str = "",
     robot_serial: str = "",
+    progress: Progress | None = None,
 ) -> CellCalibration:
     """Move through calibration poses, capture, solve; write ``output`` only if the result passes.
 
@@ -93,6 +95,7 @@ def run_on_cell(
         output: calibration file to write.
         camera_serial: recorded in the file.
         robot_serial: recorded in the file.
+        progress: receives a line per step of the solve.
     """
     rig = _CellRig(cell=cell, camera=cell.cameras[camera], T_flange_tcp=cell.model.T_flange_tcp)
     if poses is None:
@@ -119,6 +122,7 @@ def run_on_cell(
         robot_serial=robot_serial,
         camera_frame=camera,
         output=output,
+        progress=progress,
     )
     return CellCalibration(result=result, capture=capture, poses=poses)
 

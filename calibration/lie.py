@@ -42,9 +42,26 @@ def exp_twist(twist: NDArray[np.float64]) -> NDArray[np.float64]:
     return exp_twists(np.asarray(twist, dtype=np.float64).reshape(1, 6))[0]
 
 
+def rotvecs(R: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Rotation vectors (N x 3) of rotation matrices (N x 3 x 3).
+
+    ``theta = atan2(|v|, (tr R - 1) / 2)`` with ``v`` the axial part of R is exact and fast up to near a
+    half turn, where ``v`` vanishes; those few are left to scipy's quaternion route.
+    """
+    v = 0.5 * np.stack([R[:, 2, 1] - R[:, 1, 2], R[:, 0, 2] - R[:, 2, 0], R[:, 1, 0] - R[:, 0, 1]], axis=1)
+    s = np.linalg.norm(v, axis=1)
+    theta = np.arctan2(s, 0.5 * (np.trace(R, axis1=1, axis2=2) - 1.0))
+    scale = np.where(s < 1e-12, 1.0, theta / np.where(s < 1e-12, 1.0, s))
+    out = v * scale[:, None]
+    near_half_turn = theta > 3.0
+    if near_half_turn.any():
+        out[near_half_turn] = Rotation.from_matrix(R[near_half_turn]).as_rotvec()
+    return np.asarray(out)
+
+
 def log_transforms(T: NDArray[np.float64]) -> NDArray[np.float64]:
     """Twists (N x 6) of transforms (N x 4 x 4); the inverse of ``exp_twists``."""
-    return np.column_stack([Rotation.from_matrix(T[:, :3, :3]).as_rotvec(), T[:, :3, 3]])
+    return np.column_stack([rotvecs(T[:, :3, :3]), T[:, :3, 3]])
 
 
 def batch_invert(T: NDArray[np.float64]) -> NDArray[np.float64]:

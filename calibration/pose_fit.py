@@ -123,11 +123,13 @@ def fit_poses(
         before = _cost(z, robust)
         for _ in range(10):  # step halving keeps every step downhill
             Xn, Yn = X @ exp_twist(delta[:6]), Y @ exp_twist(delta[6:])
-            if _cost(_white(views, Xn, Yn, W), robust) <= before * (1 + 1e-12):
+            after = _cost(_white(views, Xn, Yn, W), robust)
+            if after <= before * (1 + 1e-12):
                 break
             delta = delta / 2
         X, Y = Xn, Yn
-        if np.abs(delta).max() < 1e-11:
+        # Converged when the step is far below any noise (1e-9 rad or m) or the cost no longer falls.
+        if np.abs(delta).max() < 1e-9 or before - after <= 1e-10 * before:
             break
     return _finish(views, X, Y, tau=tau, robust=robust, covariance=covariance, iterations=iterations)
 

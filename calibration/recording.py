@@ -18,9 +18,11 @@ import numpy as np
 from calibration import HandEyeMode
 from calibration.board import BoardSpec
 from calibration.errors import InvalidSampleError
+from calibration.lens import LensDistortion
 from calibration.pipeline import SolverSettings, calibrate
 from calibration.result import HandEyeResult
 from calibration.samples import CalibrationSample, pose_problem
+from calibration.solve import Progress
 from hardware.transforms import matrix_to_pose
 from hardware.types import CameraIntrinsics
 
@@ -136,8 +138,10 @@ def calibrate_recording(
     board: BoardSpec,
     intrinsics: CameraIntrinsics | None = None,
     settings: SolverSettings | None = None,
+    distortion: LensDistortion | None = None,
     camera_frame: str = "camera",
     output: str | Path | None = None,
+    progress: Progress | None = None,
 ) -> HandEyeResult:
     """Solve a directory written by ``record_samples`` (offline calibration).
 
@@ -147,8 +151,10 @@ def calibrate_recording(
         board: the target.
         intrinsics: overrides the recorded ``intrinsics.json``.
         settings: thresholds and options.
+        distortion: lens distortion of the images (None: pinhole).
         camera_frame: name of the camera optical frame in the file.
         output: calibration file to write if the result passes its checks.
+        progress: receives a line per step.
 
     Raises:
         InvalidSampleError: if the recording is malformed or has no intrinsics and none are given.
@@ -166,6 +172,8 @@ def calibrate_recording(
         settings=settings,
         camera_serial=recorded.camera_serial,
         robot_serial=recorded.robot_serial,
+        distortion=distortion,
         camera_frame=camera_frame,
         output=output,
+        progress=progress,
     )

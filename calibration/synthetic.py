@@ -17,6 +17,7 @@ from numpy.typing import NDArray
 from calibration import HandEyeMode, check_mode, robot_side
 from calibration.board import BoardImage, BoardSpec
 from calibration.detect import BoardDetection, project_points
+from calibration.lens import LensDistortion, distort
 from calibration.poses import PoseGenerationConfig, generate_poses
 from calibration.samples import BoardObservation, CalibrationSample
 from hardware.transforms import Matrix4, invert, make_transform
@@ -91,11 +92,18 @@ def rizon4_workspace_sphere(T_base_flange: Matrix4) -> bool:
     return bool(np.linalg.norm(np.asarray(T_base_flange)[:3, 3] - [0.0, 0.0, 0.365]) < 0.85)
 
 
-def scenario_poses(scenario: HandEyeScenario, *, n_poses: int = 20, seed: int = 0) -> list[Matrix4]:
+def scenario_poses(
+    scenario: HandEyeScenario, *, n_poses: int = 20, seed: int = 0, max_angle_deg: float | None = None
+) -> list[Matrix4]:
     """Generated flange poses for ``scenario``, planned from a nominal mount and board pose that are
-    off the truth by about 1 cm and 2 deg (as CAD values and a hand-placed board would be)."""
+    off the truth by about 1 cm and 2 deg (as CAD values and a hand-placed board would be).
+
+    ``max_angle_deg`` limits tilts and rolls (a narrow motion design); None keeps the generator's.
+    """
     offset = exp_se3(np.array([0.02, -0.015, 0.025, 0.008, -0.006, 0.005]))
     config = PoseGenerationConfig(n_poses=n_poses, seed=seed)
+    if max_angle_deg is not None:
+        config = config.model_copy(update={"max_tilt_deg": max_angle_deg, "max_roll_deg": max_angle_deg})
     return generate_poses(
         mode=scenario.mode,
         board=scenario.board,
@@ -105,6 +113,17 @@ def scenario_poses(scenario: HandEyeScenario, *, n_poses: int = 20, seed: int = 
         config=config,
         is_reachable=rizon4_workspace_sphere,
     )
+
+
+def target_pose_noise(
+    T_cam_board: Matrix4, board: BoardSpec, sigma: tuple[float, float], rng: np.random.Generator
+) -> Matrix4:
+    """``T_cam_board`` moved by Gaussian noise (rad, m per axis) about the board centre."""
+    if sigma == (0.0, 0.0):
+        return T_cam_board
+    centre = make_transform(translation=board.center)
+    twist = np.concatenate([rng.normal(0.0, sigma[0], 3), rng.normal(0.0, sigma[1], 3)])
+    return T_cam_board @ centre @ exp_se3(twist) @ invert(centre)
 
 
 def _rot_z(angle: float) -> NDArray[np.float64]:
@@ -119,11 +138,16 @@ def project_board(
     *,
     noise_px: float,
     rng: np.random.Generator,
+    distortion: LensDistortion | None = None,
 ) -> BoardDetection:
-    """The corners the camera sees (in front of it and inside the image) with Gaussian pixel noise."""
+    """The corners the camera sees (in front of it and inside the image) with Gaussian pixel noise,
+    through the lens ``distortion`` if given."""
     obj = board.object_points()
     depth = obj @ T_cam_board[2, :3] + T_cam_board[2, 3]
-    uv = project_points(obj, T_cam_board, intrinsics) + rng.normal(0.0, noise_px, (obj.shape[0], 2))
+    uv = project_points(obj, T_cam_board, intrinsics)
+    if distortion is not None:
+        uv = distort(uv, intrinsics, distortion)
+    uv = uv + rng.normal(0.0, noise_px, (obj.shape[0], 2))
     inside = (
         (depth > 0.05)
         & (uv[:, 0] >= 0)
@@ -196,16 +220,23 @@ def make_observations(
     translation_sigma: float,
     rotation_sigma: float,
     rng: np.random.Generator,
+    target_sigma: tuple[float, float] = (0.0, 0.0),
+    distortion: LensDistortion | None = None,
 ) -> list[BoardObservation]:
-    """Projected-corner observations at true flange ``poses``; the recorded flange poses carry noise."""
+    """Projected-corner observations at true flange ``poses``; the recorded flange poses carry noise.
+
+    ``target_sigma`` (rad, m per axis) moves the board each view sees as a whole, about its centre (a
+    detection at distance, blur, a slightly bent board: errors the corners of one view share).
+    """
     observations = []
     for index, T_true in enumerate(poses):
         detection = project_board(
             scenario.board,
-            scenario.T_cam_board(T_true),
+            target_pose_noise(scenario.T_cam_board(T_true), scenario.board, target_sigma, rng),
             scenario.intrinsics,
             noise_px=corner_noise_px,
             rng=rng,
+            distortion=distortion,
         )
         measured = perturb_pose(
             T_true, translation_sigma=translation_sigma, rotation_sigma=rotation_sigma, rng=rng

@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from adqn.cli.args import existing_dir, existing_file
+from adqn.cli.calibrate_solve import add_board_options, board_from_args
 from adqn.cli.main import UserError
 
 
@@ -48,14 +49,13 @@ def register(subparsers: Any) -> None:
     parser.add_argument("--n-poses", type=int, default=20, help="poses to generate")
     parser.add_argument("--record", type=Path, default=None, help="also save the samples for `solve`")
     _mount_error_option(parser)
+    add_board_options(parser)
     parser.set_defaults(func=run)
     actions = parser.add_subparsers(dest="calibrate_command", metavar="ACTION")
 
-    solve = actions.add_parser("solve", help="solve recorded samples", description="Solve a --record folder.")
-    solve.add_argument("samples", type=existing_dir, help="folder written by --record")
-    solve.add_argument("--out", type=Path, default=None, help="calibration file to write")
-    solve.add_argument("--mode", choices=["eye_in_hand", "eye_to_hand"], default="eye_in_hand")
-    solve.set_defaults(func=run_solve)
+    from adqn.cli.calibrate_solve import register_solve
+
+    register_solve(actions, _threshold_options)
 
     verify = actions.add_parser(
         "verify",
@@ -100,7 +100,8 @@ def _threshold_options(parser: argparse.ArgumentParser) -> None:
     )
 
 
-def _thresholds(args: argparse.Namespace) -> Any:
+def thresholds_from_args(args: argparse.Namespace) -> Any:
+    """The verdict thresholds of the options (each must be positive)."""
     from calibration.thresholds import Thresholds
 
     for name in ("max_rms_px", "max_translation_mm", "max_rotation_deg"):
@@ -143,7 +144,7 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(
             "the simulated cell calibrates the wrist camera (eye_in_hand); use --mode eye_in_hand"
         )
-    thresholds = _thresholds(args)
+    thresholds = thresholds_from_args(args)
     report_path = _report_path(args)
     config, cell, true_mount = _build(args, perturb=args.backend == "sim")
     X_guess = _nominal(args).camera(args.camera).T_mount_cam
@@ -173,14 +174,13 @@ def _calibrate_on_cell(
     args: argparse.Namespace, config: Any, cell: Any, X_guess: Any, thresholds: Any
 ) -> Any:
     """Connect, place (simulation) or guess (real cell) the board, run the poses and solve; disconnect."""
-    from calibration.board import BoardSpec
     from calibration.cell_run import place_sim_board, run_on_cell
     from calibration.pipeline import SolverSettings
     from calibration.poses import PoseGenerationConfig, load_poses
     from calibration.result import QualityLimits
     from hardware.transforms import make_transform
 
-    board = BoardSpec()
+    board = board_from_args(args)
     workspace = config.workspace
     center = (float(workspace.center[0]), float(workspace.center[1]))
     try:
@@ -205,6 +205,7 @@ def _calibrate_on_cell(
             settings=SolverSettings(limits=QualityLimits(max_rms_px=thresholds.max_rms_px)),
             record_dir=args.record,
             output=None,  # written by run(), on PASS only
+            progress=lambda line: print(line, flush=True),
         )
     finally:
         cell.disconnect()
@@ -267,16 +268,6 @@ def _print_verdict(
         print(f"calibration NOT written to {out}: it did not pass (a cell would use it)")
     if report is not None:
         print(f"report: {report} (the whole result and its verdict)")
-
-
-def run_solve(args: argparse.Namespace) -> int:
-    """Solve a recorded folder offline."""
-    from calibration.board import BoardSpec
-    from calibration.recording import calibrate_recording
-
-    result = calibrate_recording(args.samples, mode=args.mode, board=BoardSpec(), output=args.out)
-    print(json.dumps({"method": result.method, "rms_px": result.rms_px, "failures": list(result.failures)}))
-    return 0 if not result.failures else 1
 
 
 def run_verify(args: argparse.Namespace) -> int:
