@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import enum
 import os
 import shlex
 import sys
 import time
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -77,7 +79,7 @@ def register(subparsers: Any) -> None:
     )
     parser.add_argument("--out", type=Path, required=True, help="folder for the report, e.g. runs/eval")
     parser.add_argument("--runs", type=int, default=10, help="runs per case (default 10, as in the paper)")
-    parser.add_argument("--workers", type=int, default=2, help="processes running cases in parallel")
+    _add_parallel_arguments(parser)
     parser.add_argument(
         "--quick", action="store_true", help="a fixed subset for fast checks: 4 cases x 1 run"
     )
@@ -101,6 +103,23 @@ def register(subparsers: Any) -> None:
     parser.add_argument("--strip-cases", type=int, default=3, help="cases per method shown in strip.png")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.set_defaults(func=run)
+
+
+def _add_parallel_arguments(parser: argparse.ArgumentParser) -> None:
+    """``--workers`` and ``--ray-address``."""
+    parser.add_argument(
+        "--workers",
+        type=int,
+        default=2,
+        help="runs in parallel: local processes, or Ray tasks with --ray-address (same seeds, same tables)",
+    )
+    parser.add_argument(
+        "--ray-address",
+        default=None,
+        metavar="ADDR",
+        help="run the runs as Ray tasks on the cluster at ADDR (auto, HEAD:6379, or local for a Ray started "
+        "here; needs the distributed extra)",
+    )
 
 
 def _add_suite_arguments(parser: argparse.ArgumentParser) -> None:
@@ -177,6 +196,7 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(
             "--runs and --workers must be at least 1, --strip-cases and --timing-repeats at least 0"
         )
+    _check_ray(args.ray_address)
     args.vpg_cases = vpg_case_folder(args.vpg_cases)
     if args.vpg_only and args.vpg_cases is None:
         raise UserError("--vpg-only needs --vpg-cases (the shipped cases) or --vpg-cases DIR")
@@ -194,9 +214,16 @@ def run(args: argparse.Namespace) -> int:
     )
     inference, how = _time_inference(args, methods, cases, config, cell)
     start = time.perf_counter()
-    outcomes = evaluate(
-        methods, cases, config, cell=cell, workers=args.workers, progress=not args.no_progress
-    )
+    with _runner(args.ray_address) as runner:
+        outcomes = evaluate(
+            methods,
+            cases,
+            config,
+            cell=cell,
+            workers=args.workers,
+            progress=not args.no_progress,
+            runner=runner,
+        )
     wall = time.perf_counter() - start
     info = {**_run_info(args, config, methods, cases, wall), "inference_timing": how}
     figures = {name: t.seconds for name, t in inference.items()}
@@ -206,6 +233,31 @@ def run(args: argparse.Namespace) -> int:
     _print_tables(outcomes, figures)
     print(f"{len(outcomes)} runs in {wall:.0f} s; wrote {len(files)} files to {args.out}")
     return 0
+
+
+def _check_ray(address: str | None) -> None:
+    """Refuse ``--ray-address`` without Ray installed, naming the extra, before any run starts."""
+    if address is None:
+        return
+    from adqn.distributed.engine import MissingRayError, import_ray
+
+    try:
+        import_ray("--ray-address")
+    except MissingRayError as err:
+        raise UserError(str(err)) from err
+
+
+@contextlib.contextmanager
+def _runner(address: str | None) -> Iterator[Any]:
+    """Where the runs execute: None (the protocol's local processes), or Ray tasks at ``address``."""
+    if address is None:
+        yield None
+        return
+    from adqn.distributed.engine import ray_session
+    from adqn.distributed.evaluation import RayRuns
+
+    with ray_session("--ray-address", address) as ray:
+        yield RayRuns(ray)
 
 
 def selected_suites(args: argparse.Namespace) -> list[str]:

@@ -10,7 +10,7 @@ independent tasks spread over worker processes, each with its own PyBullet clien
 from __future__ import annotations
 
 import multiprocessing
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, replace
 
 import pybullet as p
@@ -131,6 +131,7 @@ def evaluate(
     cell: CellConfig | None = None,
     workers: int = 2,
     progress: bool = True,
+    runner: Callable[[Sequence[RunTask], int], Iterator[RunOutcome]] | None = None,
 ) -> list[RunOutcome]:
     """Run the protocol; outcomes come back ordered by method, suite, case and run.
 
@@ -141,6 +142,8 @@ def evaluate(
         cell: the simulated cell (the default cell if None).
         workers: processes running cases in parallel; 1 runs everything in this process.
         progress: show a progress bar.
+        runner: runs the tasks, ``workers`` at a time, yielding outcomes in any order (default: local
+            processes; :class:`adqn.distributed.evaluation.RayRuns` runs them on a Ray cluster).
     """
     if workers < 1:
         raise ValueError(f"workers must be at least 1, got {workers}")
@@ -148,7 +151,7 @@ def evaluate(
     bar = Progress(len(tasks), desc="eval", unit="run", enabled=progress)
     outcomes = []
     try:
-        for outcome in _execute_all(tasks, workers):
+        for outcome in (runner or _execute_all)(tasks, workers):
             outcomes.append(outcome)
             bar.update(1, last=f"{outcome.method}/{outcome.record.case}")
     finally:
