@@ -67,6 +67,27 @@ def state_value(
     return greedy(*restrict_to_objects(shift_q, grasp_q, depth), primitives=primitives).q
 
 
+def double_q_value(
+    online: tuple[NDArray[np.floating], NDArray[np.floating]],
+    target: tuple[NDArray[np.floating], NDArray[np.floating]],
+    depth: NDArray[np.floating],
+    *,
+    primitives: Sequence[Primitive | str] = ALL_PRIMITIVES,
+) -> float:
+    """Double DQN's bootstrap: the target net's Q at the online net's best action the policy can take.
+
+    Args:
+        online: the online net's (shift_q, grasp_q) maps of s'.
+        target: the target net's (shift_q, grasp_q) maps of s'.
+        depth: s' heightmap (which cells an action may use).
+        primitives: the method's primitives.
+    """
+    best = greedy(*restrict_to_objects(*online, depth), primitives=primitives)
+    shift_q, grasp_q = target
+    maps = grasp_q if best.primitive is Primitive.GRASP else shift_q
+    return float(maps[best.rotation, best.row, best.col])
+
+
 @dataclass(frozen=True)
 class QChoice:
     """One cell of the Q maps: which primitive, rotation and pixel, and its Q value."""

@@ -8,14 +8,15 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
-from typing import Protocol
+from typing import Protocol, runtime_checkable
 
 import numpy as np
+from numpy.typing import NDArray
 
 from adqn.actions import Action, Primitive
 from adqn.model.qmaps import QMaps
 from adqn.perception.heightmap import Heightmaps
-from adqn.policy import QChoice, epsilon_greedy, state_value, to_action
+from adqn.policy import QChoice, double_q_value, epsilon_greedy, state_value, to_action
 from adqn.rl.config import TrainConfig
 from adqn.rl.replay import StoredObservation
 from adqn.rl.reward import RewardModel
@@ -61,6 +62,35 @@ def reward_for(rewards: RewardModel, primitive: Primitive, outcome: StepOutcome)
     if primitive is Primitive.GRASP:
         return rewards.grasp(outcome.success)
     return rewards.shift(dx=outcome.dx, scene_changed=outcome.scene_changed)
+
+
+@runtime_checkable
+class TargetQSource(Protocol):
+    """A Q source that also keeps a target network (Double DQN's bootstrap needs both)."""
+
+    def q_maps(self, heightmaps: Heightmaps) -> QMaps: ...
+    def target_q_maps(self, heightmaps: Heightmaps) -> QMaps: ...
+
+
+@runtime_checkable
+class GraspCounting(Protocol):
+    """An environment that can say how many objects admit a grasp (privileged; for shaped rewards)."""
+
+    def graspable_count(self) -> int: ...
+
+
+# Packed training scenes are procedural blocks, the same for both object splits, so a seed of a packed
+# test or validation case (all below 100,000) would rebuild that case: training seeds start above.
+TRAINING_PACKED_SEED_FLOOR = 1_000_000
+SCENE_KINDS = ("clutter", "adhesive", "stack", "packed")
+
+
+def scene_weights(config: TrainConfig, actions: int) -> NDArray[np.float64]:
+    """The probability of each of SCENE_KINDS for an episode starting after ``actions`` actions."""
+    ep = config.episode
+    ramp = 1.0 if ep.packed_ramp_actions == 0 else min(1.0, actions / ep.packed_ramp_actions)
+    weights = np.array([ep.clutter_weight, ep.adhesive_weight, ep.stack_weight, ep.packed_weight * ramp])
+    return weights / weights.sum()
 
 
 class TrainingEnv(Protocol):
@@ -130,10 +160,22 @@ class Collector:
         q = learner.q_maps(heightmaps)
         obs_id = self.replay.add_observation(StoredObservation.of(heightmaps))
         if self._pending_slot is not None:
-            value = state_value(q.shift_q, q.grasp_q, heightmaps.depth, primitives=self.config.primitives)
+            value = self._bootstrap(learner, heightmaps, q)
             self.replay.complete(self._pending_slot, next_obs_id=obs_id, next_max_q=value)
             self._pending_slot = None
         return Seen(heightmaps=heightmaps, q=q, obs_id=obs_id)
+
+    def _bootstrap(self, learner: QSource, heightmaps: Heightmaps, q: QMaps) -> float:
+        """max_a Q(s', a) of the online net, or with ``double_q`` the target net's Q at its argmax."""
+        primitives = self.config.primitives
+        if not self.config.double_q:
+            return state_value(q.shift_q, q.grasp_q, heightmaps.depth, primitives=primitives)
+        if not isinstance(learner, TargetQSource):
+            raise TypeError("double_q needs a Q source with a target network (target_q_maps)")
+        target = learner.target_q_maps(heightmaps)
+        return double_q_value(
+            (q.shift_q, q.grasp_q), (target.shift_q, target.grasp_q), heightmaps.depth, primitives=primitives
+        )
 
     def episode_over(self) -> bool:
         """Whether the scene is cleared or the episode's action or failure budget is spent."""
@@ -162,8 +204,11 @@ class Collector:
             choice, seen.heightmaps.depth, cfg.heightmap, num_rotations=cfg.network.num_rotations
         )
         wall0 = time.monotonic()
-        outcome = self.env.step(action)
-        reward = reward_for(self.rewards, action.primitive, outcome)
+        if cfg.reward.shift_credit == "enables-grasp" and action.primitive is Primitive.SHIFT:
+            outcome, reward = self._credited_shift(action)
+        else:
+            outcome = self.env.step(action)
+            reward = reward_for(self.rewards, action.primitive, outcome)
         slot = self.replay.add(
             obs_id=seen.obs_id,
             primitive=1 if action.primitive is Primitive.GRASP else 0,
@@ -178,6 +223,20 @@ class Collector:
         else:
             self._pending_slot = slot
         return Step(action=action, outcome=outcome, reward=reward, started=wall0)
+
+    def _credited_shift(self, action: Action) -> tuple[StepOutcome, float]:
+        """Execute a shift and reward it by whether it made a grasp possible (privileged counts)."""
+        env = self.env
+        if not isinstance(env, GraspCounting):
+            raise TypeError("shift_credit 'enables-grasp' needs an environment that counts graspable objects")
+        before = env.graspable_count()
+        outcome = self.env.step(action)
+        reward = self.rewards.enabling_shift(
+            scene_changed=outcome.scene_changed,
+            graspable_before=before,
+            graspable_after=env.graspable_count(),
+        )
+        return outcome, reward
 
     def count(self, step: Step) -> None:
         """Advance the counters past ``step`` (a lost object ends the episode)."""
@@ -196,9 +255,9 @@ class Collector:
 
     def _new_episode(self) -> None:
         ep = self.config.episode
-        weights = np.array([ep.clutter_weight, ep.adhesive_weight, ep.stack_weight])
-        kind = str(self.rng.choice(["clutter", "adhesive", "stack"], p=weights / weights.sum()))
-        seed = int(self.rng.integers(0, 2**31 - 1))
+        kind = str(self.rng.choice(SCENE_KINDS, p=scene_weights(self.config, self.state.actions)))
+        floor = TRAINING_PACKED_SEED_FLOOR if kind == "packed" else 0
+        seed = int(self.rng.integers(floor, 2**31 - 1))
         self.env.reset(kind=kind, objects=ep.objects, seed=seed)
         self.end_episode()
         self.state.episodes += 1

@@ -46,6 +46,12 @@ class EpisodeConfig(BaseModel):
     clutter_weight: float = Field(0.6, ge=0.0)
     adhesive_weight: float = Field(0.2, ge=0.0)
     stack_weight: float = Field(0.2, ge=0.0)
+    # Packed tray scenes (adqn.sim.packed: blocks flush against each other and the walls, where most
+    # objects admit no grasp until something is shifted), drawn from seeds no test or validation case uses.
+    packed_weight: float = Field(0.0, ge=0.0, description="weight of packed tray scenes once ramped in")
+    packed_ramp_actions: int = Field(
+        0, ge=0, description="actions over which packed_weight grows linearly from 0 (0: from the start)"
+    )
     max_consecutive_failures: int = Field(
         10, ge=1, description="reset after this many failed actions in a row"
     )
@@ -76,6 +82,12 @@ class TrainConfig(BaseModel):
     # "stored": max_a Q(s', a) from the online net when s' is first seen; "target": recomputed by the target
     # net for every replayed sample (Algorithm 1 as written; a 16-rotation forward pass per sample).
     bootstrap: Literal["stored", "target"] = "stored"
+    # Double DQN (van Hasselt et al. 2016): the bootstrap is the target net's Q at the online net's best
+    # action instead of the max of one net, whose max over thousands of cells is biased upwards.
+    double_q: bool = False
+    # "outcome": mini-batches drawn evenly over grasp successes, grasp failures, rewarded shifts and the
+    # other shifts, so rare successful shifts are not drowned; "uniform": every ready transition alike.
+    replay_balance: Literal["uniform", "outcome"] = "uniform"
     epsilon_start: float = Field(0.5, ge=0.0, le=1.0)
     epsilon_discount: float = Field(0.98, gt=0.0, le=1.0, description="multiplied in once per episode")
     epsilon_min: float = Field(0.05, ge=0.0, le=1.0)
@@ -115,6 +127,8 @@ class TrainConfig(BaseModel):
             raise ValueError("epsilon_min must not exceed epsilon_start")
         if self.method == "q-learning":
             self._check_q_learning()
+            if self.double_q:
+                raise ValueError("double_q needs a target network, which method 'q-learning' does not keep")
         size = self.network.heightmap_size
         if self.heightmap.shape != (size, size):
             raise ValueError(

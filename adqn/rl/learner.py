@@ -138,6 +138,10 @@ class QLearner:
         finally:
             net.train(was_training)
 
+    def target_q_maps(self, heightmaps: Heightmaps) -> QMaps:
+        """The target network's Q maps of one observation (Double DQN's bootstrap reads them)."""
+        return self.q_maps(heightmaps, network="target")
+
     # -- learning -------------------------------------------------------------------------------
     def update(self, batch: Batch, states: Sequence[Heightmaps]) -> float:
         """One TD step on a mini-batch.

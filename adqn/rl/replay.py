@@ -159,12 +159,27 @@ class ReplayBuffer:
             return np.arange(self._size, dtype=np.int64)
         return np.concatenate([np.arange(self._head, self.capacity), np.arange(self._head)]).astype(np.int64)
 
-    def sample(self, batch_size: int, rng: np.random.Generator) -> Batch | None:
-        """A uniformly random mini-batch of ready transitions, or None if there are none."""
+    def sample(self, batch_size: int, rng: np.random.Generator, *, balance: str = "uniform") -> Batch | None:
+        """A random mini-batch of ready transitions, or None if there are none.
+
+        Args:
+            batch_size: transitions wanted (fewer if fewer are ready; never one twice).
+            rng: the run's generator.
+            balance: "uniform" (every ready transition alike) or "outcome" (each of grasp success, grasp
+                failure, rewarded shift and other shift equally likely, whatever their counts).
+        """
         ready = self.ready_slots()
         if len(ready) == 0:
             return None
-        return self.batch(rng.choice(ready, size=min(batch_size, len(ready)), replace=False))
+        size = min(batch_size, len(ready))
+        if balance == "uniform":
+            return self.batch(rng.choice(ready, size=size, replace=False))
+        if balance != "outcome":
+            raise ValueError(f"replay balance must be 'uniform' or 'outcome', got {balance!r}")
+        live = self._slots[ready]
+        group = live["primitive"].astype(np.int64) * 2 + (live["reward"] > 0)
+        weight = 1.0 / np.bincount(group, minlength=4)[group]
+        return self.batch(rng.choice(ready, size=size, replace=False, p=weight / weight.sum()))
 
     def batch(self, slots: NDArray[np.int64]) -> Batch:
         """The transitions in ``slots`` with their observations, as a mini-batch."""

@@ -33,6 +33,12 @@ class RewardConfig(BaseModel):
     dx_min: float = Field(0.01, gt=0.0, description="clamp of dx in Eq. 5 (m)")
     shift_clip: float = Field(0.5, gt=0.0, description="|shift reward| bound")
     vpg_shift_changed: float = 0.5
+    # "distance": the paper's Eq. 5 (closer to an object than the shifts before). "enables-grasp": a shift
+    # earns shift_enabled only if it moved something and more objects admit a grasp after it than before
+    # (privileged sim geometry: adqn.sim.graspable), otherwise it costs shift_useless.
+    shift_credit: Literal["distance", "enables-grasp"] = "distance"
+    shift_enabled: float = 0.5
+    shift_useless: float = -0.25
 
 
 @dataclass
@@ -58,6 +64,11 @@ class RewardModel:
     def grasp(self, success: bool) -> float:
         """Eq. 4, first two cases (same for the VPG reward)."""
         return self.config.grasp_success if success else self.config.grasp_failure
+
+    def enabling_shift(self, *, scene_changed: bool, graspable_before: int, graspable_after: int) -> float:
+        """Reward of a shift under ``shift_credit="enables-grasp"``: did it make a grasp possible?"""
+        enabled = scene_changed and graspable_after > graspable_before
+        return self.config.shift_enabled if enabled else self.config.shift_useless
 
     def shift(self, *, dx: float | None, scene_changed: bool) -> float:
         """Reward of a shift.

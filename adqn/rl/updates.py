@@ -52,7 +52,7 @@ class Updates:
             return []
         losses = []
         for _ in range(cfg.updates_per_action):
-            batch = self.replay.sample(cfg.batch_size, self.rng)
+            batch = self.replay.sample(cfg.batch_size, self.rng, balance=cfg.replay_balance)
             if batch is None:
                 break
             if cfg.bootstrap == "target":

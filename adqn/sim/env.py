@@ -20,6 +20,8 @@ from adqn.perception.grid import HeightmapSpec
 from adqn.perception.heightmap import Heightmaps, make_heightmaps
 from adqn.sim.arrangements import make_scene
 from adqn.sim.facts import held_object
+from adqn.sim.graspable import graspable_objects
+from adqn.sim.packed import make_packed_scene
 from adqn.sim.scene import Scene, load_scene
 from adqn.sim.tray import spawn_tray
 from hardware.config import CellConfig
@@ -110,7 +112,11 @@ class SimEnv:
     def reset(
         self, *, kind: str = "clutter", objects: int = 10, seed: int = 0, scene: Scene | None = None
     ) -> None:
-        """Clear the table and load ``scene``, or a freshly generated one of ``kind``."""
+        """Clear the table and load ``scene``, or a freshly generated one of ``kind`` (clutter, adhesive,
+        stack, or packed: a tray scene, whose object count is its own)."""
+        if scene is None and kind == "packed":
+            # A walled tray of 5-9 blocks flush against each other and the walls (adqn.sim.packed).
+            scene = make_packed_scene(seed, self.split, self.cell_config.workspace)  # type: ignore[arg-type]
         if scene is None:
             scene = make_scene(kind, objects, seed, self.split, self.cell_config.workspace)  # type: ignore[arg-type]
         for body in self.objects:
@@ -127,6 +133,15 @@ class SimEnv:
         self.scene = scene
         self.cell.world.step(SETTLE_STEPS)
         self._drop_lost()
+
+    def graspable_count(self) -> int:
+        """How many objects admit a collision-free top-down grasp now (privileged sim geometry).
+
+        For shaping training rewards only: a policy never sees it.
+        """
+        obstacles = [] if self.tray is None else [self.tray]
+        table = self.scene.table_height if self.scene is not None else 0.0
+        return len(graspable_objects(self.client, self.objects, obstacles=obstacles, table_height=table))
 
     # -- observation ----------------------------------------------------------------------------
     def capture(self) -> list[RGBDFrame]:
