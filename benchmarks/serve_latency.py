@@ -216,7 +216,7 @@ def report(
     print(f"{args.requests} requests per path, two 640 x 480 views, one request at a time\n")
     first = next(iter(predictors))
     baselines = {path: statistics.median(times[f"{first}|{path}"]) for path in ("in-process", "HTTP server")}
-    header = ["model", "backend", "precision", "path", "p50 s", "p90 s", f"vs {first} ort, same path"]
+    header = ["model", "backend", "precision", "path", "p50 s", "p90 s", f"vs {first}, same path"]
     print("| " + " | ".join([*header, "inference s", "% of peak"]) + " |")
     print("|---|---|---|---|---|---|---|---|---|")
     for label, samples in times.items():
