@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import logging
 import threading
+import time
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -25,9 +26,11 @@ from adqn.rl.config import TrainConfig
 
 logger = logging.getLogger(__name__)
 
-# Seconds between checks that the cluster is still there while no actor reports, and the longest a check
-# waits for an answer.
+# Seconds between checks that the cluster's head still answers, and the longest a check waits. Ray ends a
+# driver whose head has not answered for 60 s; actors keep answering the learner without the head, so
+# it is asked on its own, often enough to notice the loss (and write the checkpoint) well before that.
 HEALTH_CHECK_S = 10.0
+HEALTH_ANSWER_S = 20.0
 
 
 @dataclass(frozen=True)
@@ -83,6 +86,7 @@ class Fleet:
         self.next_serial = first_serial
         self.restarts = 0
         self._retired_acted = 0
+        self._checked = time.monotonic()
         self._remote = ray.remote(CellActor)
         self.seats = [self._seat(i) for i in range(fleet.actors)]
 
@@ -108,15 +112,13 @@ class Fleet:
         ready = self._wait(list(heads), num_returns=len(heads), timeout=0.0)
         waited = 0.0
         while block and not ready:
-            # In slices: a driver whose cluster is gone is ended by Ray after a minute, so the loss must
-            # be noticed (and the checkpoint written) well before that.
             ready = self._wait(list(heads), num_returns=1, timeout=HEALTH_CHECK_S)
             waited += HEALTH_CHECK_S
-            if not ready:
-                self._check_cluster()
+            self._check_cluster_when_due()
             if not ready and waited >= self.fleet.report_timeout_s:
                 logger.warning("no actor has reported for %.0f s; waiting on", waited)
                 waited = 0.0
+        self._check_cluster_when_due()
         events: list[Event] = []
         for ref in ready:
             events.extend(self._take(heads[ref]))
@@ -192,8 +194,13 @@ class Fleet:
             raise ClusterLostError(f"the Ray cluster stopped answering: {_first_line(err)}") from err
         return list(ready)
 
+    def _check_cluster_when_due(self) -> None:
+        if time.monotonic() - self._checked >= HEALTH_CHECK_S:
+            self._check_cluster()
+
     def _check_cluster(self) -> None:
-        """Raise ClusterLostError unless the cluster lists a live node within HEALTH_CHECK_S."""
+        """Raise ClusterLostError unless the cluster lists a live node within HEALTH_ANSWER_S."""
+        self._checked = time.monotonic()
         answer: list[Any] = []
 
         def ask() -> None:
@@ -205,9 +212,9 @@ class Fleet:
         # ray.nodes() blocks while Ray retries a lost head, so it is asked from a thread with a deadline.
         thread = threading.Thread(target=ask, daemon=True)
         thread.start()
-        thread.join(HEALTH_CHECK_S)
+        thread.join(HEALTH_ANSWER_S)
         if not answer:
-            raise ClusterLostError(f"the Ray cluster did not answer within {HEALTH_CHECK_S:.0f} s")
+            raise ClusterLostError(f"the Ray cluster's head did not answer within {HEALTH_ANSWER_S:.0f} s")
         if isinstance(answer[0], Exception):
             raise ClusterLostError(f"the Ray cluster does not answer: {_first_line(answer[0])}")
         if not answer[0]:
