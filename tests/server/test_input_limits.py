@@ -76,9 +76,18 @@ def test_a_request_over_the_pixel_budget_is_refused_before_decoding() -> None:
     assert "2 view(s) of 153,600 pixels" in detail and "budget of 100,000 pixels" in detail
 
 
-def test_the_default_pixel_budget_refuses_the_issue_request() -> None:
+def test_the_issue_request_is_refused_by_the_default_budget() -> None:
+    # The request of the finding itself: eight 4096 x 4096 uniform views, refused before any decoding.
+    server = serve(max_request_bytes=32 * 1024 * 1024)
+    try:
+        files, meta = _uniform_views(8, 4096, 4096)
+        assert sum(len(part[1][1]) for part in files) < 2_000_000  # cheap on the wire
+        with httpx.Client(base_url=server.base_url, timeout=60.0) as http:
+            detail = _detail(_post(http, files, meta), 422)
+    finally:
+        server.stop()
     budget = ServerSettings(model=tiny_model()).max_request_pixels
-    assert 1280 * 720 * 2 <= budget < 8 * 4096 * 4096 // 10
+    assert f"8 view(s) of {8 * 4096 * 4096:,} pixels" in detail and f"budget of {budget:,} pixels" in detail
 
 
 def test_16_bit_colour_and_float64_depth_get_422(http: httpx.Client, scene: list[RGBDFrame]) -> None:
