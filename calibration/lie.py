@@ -81,3 +81,13 @@ def adjoints(T: NDArray[np.float64]) -> NDArray[np.float64]:
     Ad[:, 3:, 3:] = R
     Ad[:, 3:, :3] = skew(t) @ R
     return Ad
+
+
+def right_jacobian_inverse(w: NDArray[np.float64]) -> NDArray[np.float64]:
+    """``J_r^-1(w)`` (N x 3 x 3): ``log(R(w) R(d)) = w + J_r^-1(w) d`` to first order in d."""
+    theta = np.linalg.norm(w, axis=1)
+    K = skew(w)
+    small = theta < 1e-6
+    t = np.where(small, 1.0, theta)
+    coef = np.where(small, 1.0 / 12.0, 1.0 / t**2 - (1 + np.cos(t)) / (2 * t * np.sin(t)))
+    return np.eye(3) + 0.5 * K + coef[:, None, None] * (K @ K)

@@ -7,13 +7,13 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
+from scipy import stats
 
 from calibration import SolverError
 from calibration.lie import exp_twist
 from calibration.pose_model import ROT, TRA, PoseViews
 from hardware.transforms import Matrix4
 
-_STEP = 1e-7  # rad or m: forward differences of residuals of order one after whitening
 _HUBER = 3.0  # Mahalanobis distance (6 dof) beyond which a view's weight falls off in the robust fit
 _CHI2_6_999 = 22.458  # 99.9 % quantile of chi-square with 6 degrees of freedom
 _CHI2_3_MEDIAN = 2.366  # median of chi-square with 3 degrees of freedom
@@ -67,18 +67,10 @@ def _white(views: PoseViews, X: Matrix4, Y: Matrix4, W: NDArray[np.float64]) -> 
     return np.einsum("nij,nj->ni", W, views.residuals(X, Y))
 
 
-def _jacobian(
-    views: PoseViews, X: Matrix4, Y: Matrix4, W: NDArray[np.float64] | None, base: NDArray[np.float64]
-) -> NDArray[np.float64]:
-    """d(residuals)/d(a, b) by forward differences (6N x 12); whitened by ``W`` unless it is None."""
-    J = np.empty((base.size, 12))
-    for j in range(12):
-        twist = np.zeros(12)
-        twist[j] = _STEP
-        Xj, Yj = X @ exp_twist(twist[:6]), Y @ exp_twist(twist[6:])
-        moved = views.residuals(Xj, Yj) if W is None else _white(views, Xj, Yj, W)
-        J[:, j] = (moved.ravel() - base) / _STEP
-    return J
+def _jacobian(views: PoseViews, X: Matrix4, Y: Matrix4, W: NDArray[np.float64] | None) -> NDArray[np.float64]:
+    """d(residuals)/d(a, b), 6N x 12; whitened by ``W`` unless it is None."""
+    J = views.jacobian(X, Y)
+    return (J if W is None else W @ J).reshape(views.n * 6, 12)
 
 
 def _cost(z: NDArray[np.float64], robust: bool) -> float:
@@ -110,7 +102,7 @@ def fit_poses(
         iterations += 1
         W = _whitener(views, Y, tau)
         z = _white(views, X, Y, W)
-        J = _jacobian(views, X, Y, W, z.ravel())
+        J = _jacobian(views, X, Y, W)
         d = np.linalg.norm(z, axis=1)
         weight = np.repeat(np.minimum(1.0, _HUBER / np.maximum(d, 1e-12)) if robust else np.ones(views.n), 6)
         A, g = J.T @ (weight[:, None] * J), J.T @ (weight * z.ravel())
@@ -153,7 +145,7 @@ def _finish(
     corrections = -np.einsum("j,nkj,nkl,nl->nj", views.robot_sigma**2, G, C_inv, r)
     cov = None
     if covariance:
-        J = _jacobian(views, X, Y, W, z.ravel())
+        J = _jacobian(views, X, Y, W)
         cov = np.asarray(np.linalg.pinv(J.T @ J), dtype=np.float64)
     return PoseFit(
         X=X,
@@ -175,7 +167,7 @@ def distances(views: PoseViews, X: Matrix4, Y: Matrix4, *, tau: NDArray[np.float
 def information(views: PoseViews, X: Matrix4, Y: Matrix4, *, tau: NDArray[np.float64]) -> NDArray[np.float64]:
     """The 12 x 12 information matrix (J^T C^-1 J) the views carry about (X, Y), without solving."""
     W = _whitener(views, Y, tau)
-    J = _jacobian(views, X, Y, W, _white(views, X, Y, W).ravel())
+    J = _jacobian(views, X, Y, W)
     return J.T @ J
 
 
@@ -201,7 +193,7 @@ def estimate_target_noise(views: PoseViews, fit: PoseFit) -> NDArray[np.float64]
         raise ValueError("estimating the target-pose noise needs a fit with its covariance")
     r = fit.residuals
     C0 = np.einsum("nii->ni", views.total_covariance(fit.Y, np.zeros(2)))
-    J = _jacobian(views, fit.X, fit.Y, None, r.ravel())
+    J = _jacobian(views, fit.X, fit.Y, None)
     leverage = np.einsum("ij,jk,ik->i", J, fit.covariance, J).reshape(views.n, 6)
     tau2 = []
     for block in (ROT, TRA):
@@ -238,3 +230,15 @@ def norm_quantile(cov: NDArray[np.float64], level: float) -> float:
     eigen = np.clip(np.linalg.eigvalsh(cov), 0.0, None)
     z = np.random.default_rng(0).standard_normal((20000, 3))
     return float(np.quantile(np.sqrt(z**2 @ eigen), level))
+
+
+def estimated_noise_factor(n_views: int, fraction: float, level: float) -> float:
+    """How much wider a radius must be when ``fraction`` of its variance comes from a noise estimated
+    on ``n_views`` views (3 n - 6 degrees of freedom per block).
+
+    With the scale known, ``|e|^2 / sigma^2`` is chi-square with 3 degrees of freedom; with it estimated,
+    ``|e|^2 / (3 sigma_hat^2)`` is F(3, nu): the radius grows by ``sqrt(3 F(level) / chi2(level))``.
+    """
+    nu = max(3 * n_views - 6, 1)
+    full = float(np.sqrt(3.0 * stats.f.ppf(level, 3, nu) / stats.chi2.ppf(level, 3)))
+    return 1.0 + float(np.clip(fraction, 0.0, 1.0)) * (full - 1.0)

@@ -26,7 +26,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from calibration import HandEyeMode
-from calibration.lie import adjoints, batch_invert, log_transforms
+from calibration.lie import adjoints, batch_invert, log_transforms, right_jacobian_inverse, rotvecs
 from hardware.transforms import Matrix4, invert
 
 ROT, TRA = slice(0, 3), slice(3, 6)
@@ -68,6 +68,22 @@ class PoseViews:
     def residuals(self, X: Matrix4, Y: Matrix4) -> NDArray[np.float64]:
         """``log(B_meas^-1 B_pred)`` per view, N x 6."""
         return log_transforms(batch_invert(self.measured) @ self.predicted(X, Y))
+
+    def jacobian(self, X: Matrix4, Y: Matrix4) -> NDArray[np.float64]:
+        """d(residuals)/d(a, b) for ``X exp(a)``, ``Y exp(b)``, N x 6 x 12 (exact to first order).
+
+        ``B_meas^-1 B_pred`` becomes ``D exp(xi)`` with ``xi = -Ad(B_pred^-1) a + b``; the residual of
+        ``D exp(xi)`` moves by ``J_r^-1(w) xi_w`` in rotation and ``R_D xi_v`` in translation.
+        """
+        B = self.predicted(X, Y)
+        D = batch_invert(self.measured) @ B
+        M = np.zeros((self.n, 6, 6))
+        M[:, ROT, ROT] = right_jacobian_inverse(rotvecs(D[:, :3, :3]))
+        M[:, TRA, TRA] = D[:, :3, :3]
+        J = np.empty((self.n, 6, 12))
+        J[:, :, :6] = -M @ adjoints(batch_invert(B))
+        J[:, :, 6:] = M
+        return J
 
     def robot_jacobian(self, Y: Matrix4) -> NDArray[np.float64]:
         """How a flange correction ``F_i exp(d_i)`` moves the predicted target pose: ``xi_i = G_i d_i``.

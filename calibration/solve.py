@@ -19,7 +19,16 @@ from calibration import DegenerateMotionError
 from calibration.board import BoardSpec
 from calibration.design import DesignPrediction, predict_design
 from calibration.joint import MIN_VIEWS, JointProblem, outlier_views
-from calibration.pose_fit import PoseFit, fit_poses, fit_with_noise, norm_quantile, robust_target_noise
+from calibration.pose_fit import (
+    PoseFit,
+    estimated_noise_factor,
+    fit_poses,
+    fit_with_noise,
+    information,
+    norm_quantile,
+    robust_target_noise,
+)
+from calibration.pose_model import ROT, TRA, PoseViews
 from calibration.reports import MotionSummary, RejectedView, method_reports, view_reports
 from calibration.result import HandEyeResult, quality_failures
 from calibration.settings import SolverSettings
@@ -214,16 +223,30 @@ def _with_uncertainty(
     )
     confidence = None
     if boot is not None:
-        rotation, translation = fit.mount_covariance()
+        t_mm, r_deg = _model_radius(problem.views.subset(active), fit, cfg.confidence_level)
         confidence = combine(
             boot,
-            gauss_newton_translation_mm=norm_quantile(translation, cfg.confidence_level) * 1000.0,
-            gauss_newton_rotation_deg=float(np.degrees(norm_quantile(rotation, cfg.confidence_level))),
+            gauss_newton_translation_mm=t_mm,
+            gauss_newton_rotation_deg=r_deg,
             target_noise_deg=result.target_noise_deg,
             target_noise_mm=result.target_noise_mm,
         )
     result = replace(result, leave_one_out=loo, confidence=confidence)
     return replace(result, failures=quality_failures(result, cfg.limits))
+
+
+def _model_radius(views: PoseViews, fit: PoseFit, level: float) -> tuple[float, float]:
+    """The error model's ``level`` radius (mm, deg), widened for the part of the variance that comes
+    from the estimated target-pose noise (see ``estimated_noise_factor``)."""
+    rotation, translation = fit.mount_covariance()
+    known = np.linalg.pinv(information(views, fit.X, fit.Y, tau=np.zeros(2)))
+    R = fit.X[:3, :3]
+    known_t, known_r = R @ known[TRA, TRA] @ R.T, known[ROT, ROT]
+    radii = []
+    for cov, part in ((translation, known_t), (rotation, known_r)):
+        fraction = 1.0 - float(np.trace(part)) / max(float(np.trace(cov)), 1e-30)
+        radii.append(norm_quantile(cov, level) * estimated_noise_factor(views.n, fraction, level))
+    return radii[0] * 1000.0, float(np.degrees(radii[1]))
 
 
 __all__ = ["DesignPrediction", "FileIdentity", "Progress", "ViewSource", "solve_problem"]

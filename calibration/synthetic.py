@@ -18,6 +18,8 @@ from calibration import HandEyeMode, check_mode, robot_side
 from calibration.board import BoardImage, BoardSpec
 from calibration.detect import BoardDetection, project_points
 from calibration.lens import LensDistortion, distort
+from calibration.lie import adjoints
+from calibration.pairs import PosePair
 from calibration.poses import PoseGenerationConfig, generate_poses
 from calibration.samples import BoardObservation, CalibrationSample
 from hardware.transforms import Matrix4, invert, make_transform
@@ -262,3 +264,31 @@ def make_samples(
         )
         samples.append(CalibrationSample(image=image, T_base_flange=measured, stamp=float(index)))
     return samples
+
+
+def make_pose_pairs(
+    scenario: HandEyeScenario,
+    poses: list[Matrix4],
+    *,
+    target_sigma: tuple[float, float],
+    translation_sigma: float,
+    rotation_sigma: float,
+    rng: np.random.Generator,
+    with_covariance: bool = True,
+) -> list[PosePair]:
+    """Pose pairs as a user's own detector would give them: T_cam_board with per-view noise about the
+    board centre (``target_sigma``, rad and m per axis) and, if asked, that noise's covariance."""
+    centre = make_transform(translation=scenario.board.center)
+    Ad = adjoints(centre[None])[0]  # B Tc exp(e) Tc^-1 = B exp(Ad(Tc) e)
+    sigma = np.repeat(np.asarray(target_sigma, dtype=np.float64), 3)
+    covariance = Ad @ np.diag(sigma**2) @ Ad.T if with_covariance else None
+    pairs = []
+    for index, T_true in enumerate(poses):
+        B = target_pose_noise(scenario.T_cam_board(T_true), scenario.board, target_sigma, rng)
+        measured = perturb_pose(
+            T_true, translation_sigma=translation_sigma, rotation_sigma=rotation_sigma, rng=rng
+        )
+        pairs.append(
+            PosePair(T_base_flange=measured, T_cam_target=B, covariance=covariance, stamp=float(index))
+        )
+    return pairs
