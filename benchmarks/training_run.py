@@ -13,6 +13,7 @@ import argparse
 from pathlib import Path
 
 from adqn.rl.curve import LearningBlock, learning_blocks, plot_training_curves, read_log
+from adqn.rl.q_scale import plot_q_scale
 
 
 def _pct(value: float | None) -> str:
@@ -28,15 +29,16 @@ def markdown(name: str, blocks: list[LearningBlock]) -> str:
     lines = [
         f"**{name}**",
         "",
-        "| actions | grasps | success (all) | greedy grasps | success (greedy) | shifts | Q AUC | mean Q "
-        "| epsilon |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "| actions | grasps | success (all) | greedy grasps | success (greedy) | shifts | rewarded shifts "
+        "| packed scenes | Q AUC | mean Q | epsilon |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for b in blocks:
         greedy = "–" if b.greedy_grasps is None else str(b.greedy_grasps)
         lines.append(
             f"| {b.first}-{b.last} | {b.grasps} | {_pct(b.grasp_success)} | {greedy} "
-            f"| {_pct(b.greedy_success)} | {b.shifts} | {_num(b.q_auc)} | {_num(b.mean_q)} "
+            f"| {_pct(b.greedy_success)} | {b.shifts} | {b.rewarded_shifts} | {_pct(b.packed)} "
+            f"| {_num(b.q_auc)} | {_num(b.mean_q)} "
             f"| {b.epsilon:.2f} |"
         )
     return "\n".join(lines)
@@ -49,6 +51,9 @@ def main() -> None:
     parser.add_argument("runs", nargs="+", help="run folders, optionally NAME=FOLDER")
     parser.add_argument("--block", type=int, default=250, help="actions per block")
     parser.add_argument("--plot", type=Path, default=None, help="PNG of the rolling grasp success")
+    parser.add_argument(
+        "--q-scale", type=Path, default=None, help="PNG of both heads' best-Q histograms over each run"
+    )
     args = parser.parse_args()
     logs: dict[str, Path] = {}
     for item in args.runs:
@@ -64,6 +69,9 @@ def main() -> None:
     if args.plot is not None:
         plot_training_curves(logs, args.plot)
         print(f"wrote {args.plot}")
+    if args.q_scale is not None:
+        plot_q_scale({name: read_log(log) for name, log in logs.items()}, args.q_scale)
+        print(f"wrote {args.q_scale}")
 
 
 if __name__ == "__main__":

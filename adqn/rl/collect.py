@@ -112,6 +112,7 @@ class TrainState:
     episode_actions: int = 0
     consecutive_failures: int = 0
     needs_reset: bool = True
+    scene_kind: str = ""  # the current episode's scene kind (clutter, adhesive, stack, packed)
 
 
 @dataclass(frozen=True)
@@ -258,6 +259,7 @@ class Collector:
         kind = str(self.rng.choice(SCENE_KINDS, p=scene_weights(self.config, self.state.actions)))
         floor = TRAINING_PACKED_SEED_FLOOR if kind == "packed" else 0
         seed = int(self.rng.integers(floor, 2**31 - 1))
+        self.state.scene_kind = kind
         self.env.reset(kind=kind, objects=ep.objects, seed=seed)
         self.end_episode()
         self.state.episodes += 1

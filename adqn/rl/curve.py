@@ -113,6 +113,9 @@ class LearningBlock:
         greedy_grasps, greedy_success: the same for the greedy policy's grasps (None in logs that do
             not say which actions were explored).
         shifts: shift actions.
+        rewarded_shifts: shifts whose reward was positive (under the "enables-grasp" credit: shifts that
+            made a grasp possible).
+        packed: share of the block's actions taken in packed tray scenes (None in logs without scenes).
         q_auc: probability that a successful grasp had a higher Q than a failed one (0.5: Q says
             nothing about success; None without both outcomes).
         mean_q: mean Q of the executed grasps.
@@ -126,6 +129,8 @@ class LearningBlock:
     greedy_grasps: int | None
     greedy_success: float | None
     shifts: int
+    rewarded_shifts: int
+    packed: float | None
     q_auc: float | None
     mean_q: float | None
     epsilon: float
@@ -147,6 +152,7 @@ def learning_blocks(records: Sequence[dict[str, object]], block: int = 250) -> l
     for start in range(0, len(records), block):
         chunk = records[start : start + block]
         grasps = [r for r in chunk if r.get("primitive") == "grasp"]
+        shifts = [r for r in chunk if r.get("primitive") == "shift"]
         knows = all("explored" in r for r in chunk)
         greedy = [r for r in grasps if not r.get("explored", False)] if knows else None
         q_ok = [float(r["q"]) for r in grasps if r.get("success")]  # type: ignore[arg-type]
@@ -159,13 +165,24 @@ def learning_blocks(records: Sequence[dict[str, object]], block: int = 250) -> l
                 grasp_success=_rate(grasps),
                 greedy_grasps=None if greedy is None else len(greedy),
                 greedy_success=None if greedy is None else _rate(greedy),
-                shifts=sum(1 for r in chunk if r.get("primitive") == "shift"),
+                shifts=len(shifts),
+                rewarded_shifts=sum(1 for r in shifts if _reward(r) > 0),
+                packed=(
+                    sum(1 for r in chunk if r.get("scene") == "packed") / len(chunk)
+                    if all("scene" in r for r in chunk)
+                    else None
+                ),
                 q_auc=ranking_auc(q_ok, q_bad),
                 mean_q=float(np.mean(q_ok + q_bad)) if grasps else None,
                 epsilon=float(chunk[-1].get("epsilon", 0.0)),  # type: ignore[arg-type]
             )
         )
     return blocks
+
+
+def _reward(record: dict[str, object]) -> float:
+    value = record.get("reward", 0.0)
+    return float(value) if isinstance(value, int | float) else 0.0
 
 
 def _rate(grasps: Sequence[dict[str, object]]) -> float | None:

@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from adqn.actions import Primitive
+from adqn.policy import restrict_to_objects
 from adqn.rl.collect import Seen, Step, TrainState
 
 
@@ -42,6 +43,10 @@ class RunStats:
             "explored": explored,
             "max_shift_q": float(seen.q.shift_q.max()),
             "max_grasp_q": float(seen.q.grasp_q.max()),
+            # Each head's best Q over the cells the policy may choose: what the shift-or-grasp choice
+            # compares, so their histograms show whether the two heads share one scale.
+            **best_q_by_head(seen),
+            "scene": state.scene_kind,
             "reward": float(step.reward),
             "success": bool(outcome.success),
             "objects_left": int(outcome.objects_left),
@@ -65,3 +70,9 @@ class RunStats:
             if line.strip() and json.loads(line)["action"] <= actions
         ]
         self.log_path.write_text("".join(line + "\n" for line in kept))
+
+
+def best_q_by_head(seen: Seen) -> dict[str, float]:
+    """{"best_shift_q", "best_grasp_q"}: each head's largest Q over the cells the policy may choose."""
+    shift, grasp = restrict_to_objects(seen.q.shift_q, seen.q.grasp_q, seen.heightmaps.depth)
+    return {"best_shift_q": float(shift.max()), "best_grasp_q": float(grasp.max())}
