@@ -1,108 +1,206 @@
-"""Hand-eye accuracy against ground truth: the joint refinement versus every OpenCV closed form.
+"""Hand-eye accuracy against ground truth: our solve versus every OpenCV closed form on identical data,
+and how often our reported 95 % interval covers the true error.
 
 Synthetic cell (D435 640 x 480 intrinsics, the default ChArUco board, robot pose noise 0.1 mm / 0.01 deg
-per axis), projected corners with Gaussian noise, poses from ``calibration.poses.generate_poses``. Prints
-one markdown table: median translation error (mm) / median rotation error (deg) over the trials, versus
-the number of poses at 0.3 px corner noise and versus the corner noise at 20 poses.
+per axis), corners projected from poses of ``calibration.poses.generate_poses``. Two noise models:
 
-Run: ``python benchmarks/calibration_accuracy.py [--trials 10]`` (not part of the test suite).
+- ``corner``: 0.3 px Gaussian corner noise only;
+- ``target``: the same plus per-view target-pose noise of 0.15 deg / 1.0 mm per axis about the board
+  centre (a detection at distance, blur, a slightly bent board: an error all corners of a view share).
+
+Rows: 10 / 20 / 40 poses; 1 outlier in 10 and 2 in 20 (a view whose board pose is off by 5 deg about its
+centre); narrow motion (20 poses, tilts and rolls under 4 deg), which our solve refuses before solving
+(column ``refused``) and is then solved with the design screen off so its error can be compared. Each
+row: median translation / rotation error of ours and of the best OpenCV method for that figure (its raw
+answer, whatever our pipeline made of it), and the share of seeds in which our reported 95 % radius
+(``HandEyeResult.confidence``) covers the true error, in translation and rotation. A final line times one
+20-view solve with leave-one-out and 100 bootstrap resamples against all seven closed forms.
+
+Run: ``python benchmarks/calibration_accuracy.py [--seeds 20] [--jobs 2]`` (not part of the test suite).
 """
 
 from __future__ import annotations
 
 import argparse
+import time
+from concurrent.futures import ProcessPoolExecutor
 from typing import NamedTuple
 
 import numpy as np
 
+from calibration import DegenerateMotionError
 from calibration.pipeline import SolverSettings, solve_hand_eye
-from calibration.solvers import HAND_EYE_METHODS, ROBOT_WORLD_METHODS
+from calibration.samples import BoardObservation
+from calibration.solvers import closed_form_estimates
 from calibration.synthetic import (
     HandEyeScenario,
+    exp_se3,
     eye_in_hand_scenario,
     eye_to_hand_scenario,
     make_observations,
+    project_board,
     scenario_poses,
 )
 from calibration.uncertainty import deviation
 from hardware.transforms import pose_to_matrix
 
-
-class Trial(NamedTuple):
-    """One method's error in one noise draw."""
-
-    translation_mm: float
-    rotation_deg: float
-    flagged: bool
+NOISE = {"corner": (0.0, 0.0), "target": (float(np.radians(0.15)), 0.001)}
+SETTINGS = SolverSettings(bootstrap_resamples=100, leave_one_out=False)
 
 
-METHODS = ["ours", *HAND_EYE_METHODS, *ROBOT_WORLD_METHODS]
-# Views are kept whatever their RMS so that the noise sweep measures the solvers, not the view filter.
-SETTINGS = SolverSettings(
-    bootstrap_resamples=0, leave_one_out=False, reject_outliers=False, max_view_rms_px=10.0
-)
+class Row(NamedTuple):
+    """One condition of the table."""
+
+    mode: str
+    noise: str
+    poses: int
+    outliers: int = 0
+    narrow: bool = False
 
 
-def errors(scenario: HandEyeScenario, n_poses: int, noise_px: float, trials: int) -> dict[str, list[Trial]]:
-    """Per-method errors over ``trials`` noise draws."""
-    poses = scenario_poses(scenario, n_poses=n_poses)
-    out: dict[str, list[Trial]] = {m: [] for m in METHODS}
-    for trial in range(trials):
-        observations = make_observations(
-            scenario,
-            poses,
-            corner_noise_px=noise_px,
-            translation_sigma=1e-4,
-            rotation_sigma=np.radians(0.01),
-            rng=np.random.default_rng(1000 * n_poses + trial),
-        )
-        result = solve_hand_eye(
-            observations,
-            mode=scenario.mode,
-            board=scenario.board,
-            intrinsics=scenario.intrinsics,
-            settings=SETTINGS,
-        )
-        error = deviation(result.X, scenario.X)
-        out["ours"].append(Trial(error.translation_mm, error.rotation_deg, flagged=False))
-        for report in result.closed_form:
-            if report.position is None or report.quat_xyzw is None:
-                out[report.method].append(Trial(float("inf"), float("inf"), flagged=True))
-                continue
-            error = deviation(pose_to_matrix(report.position, report.quat_xyzw), scenario.X)
-            out[report.method].append(
-                Trial(error.translation_mm, error.rotation_deg, flagged=not report.valid)
-            )
+class Seed(NamedTuple):
+    """One seed of a row: our error and interval, every OpenCV method's error, whether we refused."""
+
+    ours: tuple[float, float]
+    radius: tuple[float, float]
+    opencv: dict[str, tuple[float, float]]
+    refused: bool
+
+
+def scenario_of(mode: str) -> HandEyeScenario:
+    return eye_in_hand_scenario() if mode == "eye_in_hand" else eye_to_hand_scenario()
+
+
+def observations(row: Row, scenario: HandEyeScenario, seed: int) -> list[BoardObservation]:
+    """The row's views for one seed; outlier views see the board 5 deg off about its centre."""
+    poses = scenario_poses(scenario, n_poses=row.poses, max_angle_deg=4.0 if row.narrow else None)
+    rng = np.random.default_rng(10_000 * row.poses + seed)
+    views = make_observations(
+        scenario,
+        poses,
+        corner_noise_px=0.3,
+        translation_sigma=1e-4,
+        rotation_sigma=float(np.radians(0.01)),
+        rng=rng,
+        target_sigma=NOISE[row.noise],
+    )
+    for k in rng.choice(row.poses, size=row.outliers, replace=False):
+        axis = rng.normal(size=3)
+        twist = np.concatenate([axis / np.linalg.norm(axis) * np.radians(5.0), np.zeros(3)])
+        centre = np.eye(4)
+        centre[:3, 3] = scenario.board.center
+        B = scenario.T_cam_board(poses[k]) @ centre @ exp_se3(twist) @ np.linalg.inv(centre)
+        detection = project_board(scenario.board, B, scenario.intrinsics, noise_px=0.3, rng=rng)
+        views[k] = BoardObservation(views[k].T_base_flange, detection, views[k].stamp)
+    return views
+
+
+def run_seed(row: Row, seed: int) -> Seed:
+    """Our solve (design screen on, then off if it refused) and the raw OpenCV answers on its views."""
+    scenario = scenario_of(row.mode)
+    views = observations(row, scenario, seed)
+    solve = {"mode": scenario.mode, "board": scenario.board, "intrinsics": scenario.intrinsics}
+    refused = False
+    try:
+        result = solve_hand_eye(views, settings=SETTINGS.model_copy(update={"seed": seed}), **solve)  # type: ignore[arg-type]
+    except DegenerateMotionError:
+        refused = True
+        unscreened = SETTINGS.model_copy(update={"seed": seed, "screen_design": False})
+        result = solve_hand_eye(views, settings=unscreened, **solve)  # type: ignore[arg-type]
+    error = deviation(result.X, scenario.X)
+    ci = result.confidence
+    radius = (ci.translation_mm, ci.rotation_deg) if ci is not None else (np.nan, np.nan)
+    opencv = {}
+    for report in result.closed_form:
+        if report.position is None or report.quat_xyzw is None:
+            opencv[report.method] = (np.inf, np.inf)
+            continue
+        e = deviation(pose_to_matrix(report.position, report.quat_xyzw), scenario.X)
+        opencv[report.method] = (e.translation_mm, e.rotation_deg)
+    return Seed((error.translation_mm, error.rotation_deg), radius, opencv, refused)
+
+
+def run_row(args: tuple[Row, int]) -> tuple[Row, list[Seed]]:
+    row, seeds = args
+    return row, [run_seed(row, seed) for seed in range(seeds)]
+
+
+def line(row: Row, seeds: list[Seed]) -> str:
+    """One markdown row of the table."""
+    ours = np.median([s.ours for s in seeds], axis=0)
+    methods = seeds[0].opencv.keys()
+    medians = {m: np.median([s.opencv[m] for s in seeds], axis=0) for m in methods}
+    best_t = min(methods, key=lambda m: medians[m][0])
+    best_r = min(methods, key=lambda m: medians[m][1])
+    covered = np.mean([np.asarray(s.ours) <= np.asarray(s.radius) for s in seeds], axis=0)
+    ok = "yes" if ours[0] <= medians[best_t][0] and ours[1] <= medians[best_r][1] else "**no**"
+    refused = sum(s.refused for s in seeds)
+    kind = "narrow (< 4 deg)" if row.narrow else (f"{row.outliers} outlier(s)" if row.outliers else "-")
+    return (
+        f"| {row.mode} | {row.noise} | {row.poses} | {kind} | {ours[0]:.3f} / {ours[1]:.4f} | "
+        f"{medians[best_t][0]:.3f} ({best_t}) | {medians[best_r][1]:.4f} ({best_r}) | {ok} | "
+        f"{covered[0]:.0%} / {covered[1]:.0%} | {refused}/{len(seeds)} |"
+    )
+
+
+def rows() -> list[Row]:
+    out = []
+    for mode in ("eye_in_hand", "eye_to_hand"):
+        for noise in NOISE:
+            out += [Row(mode, noise, n) for n in (10, 20, 40)]
+            out += [Row(mode, noise, 10, outliers=1), Row(mode, noise, 20, outliers=2)]
+            out.append(Row(mode, noise, 20, narrow=True))
     return out
 
 
-def cell(values: list[Trial]) -> str:
-    """Median translation / rotation error; a star counts the trials in which the pipeline flagged the
-    method's output as unusable (its raw OpenCV answer is still scored)."""
-    flagged = sum(v.flagged for v in values)
-    mark = f" *{flagged}" if flagged else ""
-    translation = np.median([v.translation_mm for v in values])
-    rotation = np.median([v.rotation_deg for v in values])
-    return f"{translation:.3f} / {rotation:.4f}{mark}"
+def speed() -> str:
+    """One 20-view solve with its uncertainty against all seven OpenCV closed forms, same views."""
+    row = Row("eye_in_hand", "target", 20)
+    scenario = scenario_of(row.mode)
+    views = observations(row, scenario, 0)
+    settings = SolverSettings(bootstrap_resamples=100, leave_one_out=True)
+    ours = []
+    for _ in range(3):
+        start = time.perf_counter()
+        result = solve_hand_eye(
+            views, mode="eye_in_hand", board=scenario.board, intrinsics=scenario.intrinsics, settings=settings
+        )
+        ours.append(time.perf_counter() - start)
+    P = [np.asarray(v.T_base_flange) for v in views]
+    B = [scenario.T_cam_board(T) for T in P]
+    closed = []
+    for _ in range(3):
+        start = time.perf_counter()
+        closed_form_estimates(P, B)
+        closed.append(time.perf_counter() - start)
+    assert result.confidence is not None
+    return (
+        f"One 20-view solve with leave-one-out and 100 bootstrap resamples: {min(ours):.2f} s (best of 3); "
+        f"all seven OpenCV closed forms on the same views: {min(closed) * 1000:.1f} ms "
+        f"(ratio {min(ours) / min(closed):.0f}x)."
+    )
 
 
 def main() -> None:
-    """Print the accuracy table."""
+    """Print the accuracy table and the speed line."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--trials", type=int, default=10)
+    parser.add_argument("--seeds", type=int, default=20)
+    parser.add_argument("--jobs", type=int, default=2)
     args = parser.parse_args()
-    conditions = [(n, 0.3) for n in (5, 10, 20, 40)] + [(20, s) for s in (0.1, 0.5, 1.0)]
     print(
-        f"Median error, translation mm / rotation deg, over {args.trials} trials per row "
-        "(*k: output flagged as inconsistent in k trials and not used by the pipeline).\n"
+        f"Median error (translation mm / rotation deg) over {args.seeds} seeds per row; best OpenCV "
+        "method per figure; coverage of our reported 95 % radius; designs refused before solving.\n"
     )
-    print("| mode | poses | corner noise (px) | " + " | ".join(METHODS) + " |")
-    print("|" + "---|" * (3 + len(METHODS)))
-    for scenario in (eye_in_hand_scenario(), eye_to_hand_scenario()):
-        for n_poses, noise in conditions:
-            results = errors(scenario, n_poses, noise, args.trials)
-            row = " | ".join(cell(results[m]) for m in METHODS)
-            print(f"| {scenario.mode} | {n_poses} | {noise} | {row} |", flush=True)
+    print(
+        "| mode | noise | poses | condition | ours mm / deg | best OpenCV mm | best OpenCV deg "
+        "| ours <= best | 95 % coverage t / r | refused |"
+    )
+    print("|---|---|---|---|---|---|---|---|---|---|")
+    with ProcessPoolExecutor(max_workers=args.jobs) as pool:
+        for row, seeds in pool.map(run_row, [(row, args.seeds) for row in rows()]):
+            print(line(row, seeds), flush=True)
+    print()
+    print(speed())
 
 
 if __name__ == "__main__":
