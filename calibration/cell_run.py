@@ -14,8 +14,9 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
-from calibration import HandEyeMode
+from calibration import DegenerateMotionError, HandEyeMode
 from calibration.board import BoardSpec
+from calibration.design import predict_planned
 from calibration.detect import BoardDetector
 from calibration.pipeline import SolverSettings, calibrate
 from calibration.poses import PoseGenerationConfig, generate_poses
@@ -27,6 +28,7 @@ from hardware.cell import Cell
 from hardware.errors import UnreachablePoseError
 from hardware.interfaces import RGBDCamera
 from hardware.transforms import Matrix4, invert, make_transform
+from hardware.types import CameraIntrinsics
 
 BOARD_PIXELS_PER_SQUARE = 120
 
@@ -102,7 +104,12 @@ def run_on_cell(
         poses = rig.generate_poses(
             mode=mode, board=board, X_guess=X_guess, Y_guess=Y_guess, config=pose_config
         )
-    capture = rig.capture(poses, board=board, min_corners=(settings or SolverSettings()).min_corners)
+    cfg = settings or SolverSettings()
+    if cfg.screen_design:
+        _screen_planned(
+            mode, poses, board=board, intrinsics=rig.camera.intrinsics, X=X_guess, Y=Y_guess, cfg=cfg
+        )
+    capture = rig.capture(poses, board=board, min_corners=cfg.min_corners)
     intrinsics = rig.camera.intrinsics
     if record_dir is not None:
         record_samples(
@@ -125,6 +132,39 @@ def run_on_cell(
         progress=progress,
     )
     return CellCalibration(result=result, capture=capture, poses=poses)
+
+
+def _screen_planned(
+    mode: HandEyeMode,
+    poses: list[Matrix4],
+    *,
+    board: BoardSpec,
+    intrinsics: CameraIntrinsics,
+    X: Matrix4,
+    Y: Matrix4,
+    cfg: SolverSettings,
+) -> None:
+    """Refuse planned poses predicted to miss the limits before the robot moves (see ``design``).
+
+    Raises:
+        DegenerateMotionError: naming the rotations to add.
+    """
+    design = predict_planned(
+        mode=mode,
+        poses=poses,
+        board=board,
+        intrinsics=intrinsics,
+        X_guess=X,
+        Y_guess=Y,
+        target_noise=cfg.target_noise.sigma(),
+        robot=cfg.robot_noise.sigma(),
+        level=cfg.confidence_level,
+    )
+    problem = design.problem(
+        max_translation_mm=cfg.limits.max_ci_translation_mm, max_rotation_deg=cfg.limits.max_ci_rotation_deg
+    )
+    if problem is not None:
+        raise DegenerateMotionError(f"the planned poses were not visited: {problem}")
 
 
 @dataclass(frozen=True)

@@ -10,15 +10,20 @@ of the mount along an axis is fixed only by rotations about axes across it, and 
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation
 
+from calibration import HandEyeMode, robot_side
+from calibration.board import BoardSpec
+from calibration.measurements import pnp_covariance
 from calibration.pose_fit import information, norm_quantile
 from calibration.pose_model import ROT, TRA, PoseViews
-from hardware.transforms import Matrix4
+from hardware.transforms import Matrix4, invert, make_transform
+from hardware.types import CameraIntrinsics
 
 
 @dataclass(frozen=True)
@@ -103,3 +108,31 @@ def predict_design(
         largest_rotation_deg=largest,
         frame="flange" if views.mode == "eye_in_hand" else "base",
     )
+
+
+def predict_planned(
+    *,
+    mode: HandEyeMode,
+    poses: Sequence[Matrix4],
+    board: BoardSpec,
+    intrinsics: CameraIntrinsics,
+    X_guess: Matrix4,
+    Y_guess: Matrix4,
+    target_noise: NDArray[np.float64],
+    robot: NDArray[np.float64],
+    corner_noise_px: float = 0.3,
+    level: float = 0.95,
+) -> DesignPrediction:
+    """What planned flange ``poses`` can reach, before the robot moves: the board poses the nominal mount
+    and board pose predict, each with the PnP covariance of all its corners at ``corner_noise_px``."""
+    centre = make_transform(translation=board.center)
+    corners = board.object_points() - board.center
+    B = [invert(X_guess) @ invert(robot_side(mode, T)) @ Y_guess @ centre for T in poses]
+    views = PoseViews(
+        mode=mode,
+        flange=np.stack([np.asarray(T, dtype=np.float64) for T in poses]),
+        measured=np.stack(B),
+        covariance=np.stack([pnp_covariance(corners, T, intrinsics.matrix, corner_noise_px) for T in B]),
+        robot_sigma=robot,
+    )
+    return predict_design(views, X_guess, Y_guess @ centre, tau=target_noise, level=level)

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from calibration import DegenerateMotionError
+from calibration.design import predict_planned
 from calibration.pipeline import SolverSettings, solve_hand_eye
 from calibration.samples import BoardObservation
 from calibration.synthetic import (
@@ -98,3 +99,25 @@ def test_narrow_motion_is_refused_before_solving_with_the_rotations_to_add() -> 
     )
     assert narrow.motion.predicted_translation_mm > 2.0
     assert narrow.motion.largest_rotation_deg < 12.0
+
+
+@pytest.mark.parametrize("make_scenario", [eye_in_hand_scenario, eye_to_hand_scenario])
+def test_planned_poses_are_judged_before_the_robot_moves(make_scenario: object) -> None:
+    scenario = make_scenario()  # type: ignore[operator]
+    settings = SolverSettings()
+    plan = {
+        "mode": scenario.mode,
+        "board": scenario.board,
+        "intrinsics": scenario.intrinsics,
+        "X_guess": scenario.X,
+        "Y_guess": scenario.Y,
+        "target_noise": settings.target_noise.sigma(),
+        "robot": settings.robot_noise.sigma(),
+    }
+    limits = {"max_translation_mm": 2.0, "max_rotation_deg": 0.2}
+    good = predict_planned(poses=scenario_poses(scenario, n_poses=10), **plan)  # type: ignore[arg-type]
+    assert good.problem(**limits) is None and good.translation_mm < 1.0
+    narrow = predict_planned(poses=scenario_poses(scenario, n_poses=20, max_angle_deg=4.0), **plan)  # type: ignore[arg-type]
+    message = narrow.problem(**limits)
+    assert message is not None and "Add poses rotated by 15-30 deg about" in message
+    assert narrow.translation_mm > 3 * good.translation_mm
