@@ -23,14 +23,15 @@ from __future__ import annotations
 
 import argparse
 import time
+from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor
 from typing import NamedTuple
 
 import numpy as np
 
 from calibration import DegenerateMotionError
-from calibration.pipeline import SolverSettings, solve_hand_eye
-from calibration.samples import BoardObservation
+from calibration.pipeline import SolverSettings, calibrate, solve_hand_eye
+from calibration.samples import BoardObservation, detect_samples
 from calibration.solvers import closed_form_estimates
 from calibration.synthetic import (
     HandEyeScenario,
@@ -38,6 +39,7 @@ from calibration.synthetic import (
     eye_in_hand_scenario,
     eye_to_hand_scenario,
     make_observations,
+    make_samples,
     project_board,
     scenario_poses,
 )
@@ -153,31 +155,40 @@ def rows() -> list[Row]:
     return out
 
 
+def _best_of_3(run: Callable[[], object]) -> float:
+    times = []
+    for _ in range(3):
+        start = time.perf_counter()
+        run()
+        times.append(time.perf_counter() - start)
+    return min(times)
+
+
 def speed() -> str:
-    """One 20-view solve with its uncertainty against all seven OpenCV closed forms, same views."""
-    row = Row("eye_in_hand", "target", 20)
-    scenario = scenario_of(row.mode)
-    views = observations(row, scenario, 0)
+    """One 20-view solve with its uncertainty (from rendered images, and from their corners) against all
+    seven OpenCV closed forms on the same views."""
+    scenario = scenario_of("eye_in_hand")
+    poses = scenario_poses(scenario, n_poses=20)
+    samples = make_samples(
+        scenario,
+        poses,
+        translation_sigma=1e-4,
+        rotation_sigma=float(np.radians(0.01)),
+        rng=np.random.default_rng(0),
+    )
     settings = SolverSettings(bootstrap_resamples=100, leave_one_out=True)
-    ours = []
-    for _ in range(3):
-        start = time.perf_counter()
-        result = solve_hand_eye(
-            views, mode="eye_in_hand", board=scenario.board, intrinsics=scenario.intrinsics, settings=settings
-        )
-        ours.append(time.perf_counter() - start)
-    P = [np.asarray(v.T_base_flange) for v in views]
+    solve = {"mode": "eye_in_hand", "board": scenario.board, "intrinsics": scenario.intrinsics}
+    images = _best_of_3(lambda: calibrate(samples, settings=settings, **solve))  # type: ignore[arg-type]
+    observations = detect_samples(samples, scenario.board)
+    corners = _best_of_3(lambda: solve_hand_eye(observations, settings=settings, **solve))  # type: ignore[arg-type]
+    P = [np.asarray(s.T_base_flange) for s in samples]
     B = [scenario.T_cam_board(T) for T in P]
-    closed = []
-    for _ in range(3):
-        start = time.perf_counter()
-        closed_form_estimates(P, B)
-        closed.append(time.perf_counter() - start)
-    assert result.confidence is not None
+    closed = _best_of_3(lambda: closed_form_estimates(P, B))
     return (
-        f"One 20-view solve with leave-one-out and 100 bootstrap resamples: {min(ours):.2f} s (best of 3); "
-        f"all seven OpenCV closed forms on the same views: {min(closed) * 1000:.1f} ms "
-        f"(ratio {min(ours) / min(closed):.0f}x)."
+        f"One 20-view solve with leave-one-out and 100 bootstrap resamples (best of 3): {images:.2f} s from "
+        f"rendered 640 x 480 images (detection included), {corners:.2f} s from their corners; all seven "
+        f"OpenCV closed forms on the same views: {closed * 1000:.1f} ms (our corner solve takes "
+        f"{corners / closed:.0f}x as long)."
     )
 
 
@@ -186,7 +197,11 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", type=int, default=20)
     parser.add_argument("--jobs", type=int, default=2)
+    parser.add_argument("--speed-only", action="store_true", help="only the timing line")
     args = parser.parse_args()
+    if args.speed_only:
+        print(speed())
+        return
     print(
         f"Median error (translation mm / rotation deg) over {args.seeds} seeds per row; best OpenCV "
         "method per figure; coverage of our reported 95 % radius; designs refused before solving.\n"

@@ -30,6 +30,19 @@ class CalibrationRecord:
     mode: str | None = None
     date: datetime | None = None
 
+    def camera_pose(self, T_base_flange: Matrix4 | None = None) -> Matrix4:
+        """T_base_cam at capture time: the file's transform for a fixed (eye-to-hand) camera, the flange
+        pose times it for a flange-mounted one (a file that names no mode is taken as eye-in-hand).
+
+        Raises:
+            ValueError: if an eye-in-hand camera's pose is asked for without the flange pose.
+        """
+        if self.mode == "eye_to_hand":
+            return np.array(self.T, dtype=np.float64)
+        if T_base_flange is None:
+            raise ValueError("an eye-in-hand camera's base pose needs T_base_flange at capture time")
+        return np.asarray(T_base_flange, dtype=np.float64) @ self.T
+
 
 def read_calibration(path: str | Path) -> CalibrationRecord:
     """Read a JSON or YAML calibration file holding a finite rigid 4x4 transform.

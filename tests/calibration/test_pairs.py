@@ -103,6 +103,10 @@ def test_eye_to_hand_pairs_give_the_fixed_camera_pose_in_the_file(tmp_path: Path
     data = yaml.safe_load((tmp_path / "c.yaml").read_text())
     assert data["mode"] == "eye_to_hand" and data["transform"]["parent_frame"] == "base"
     np.testing.assert_allclose(np.asarray(data["T_base_cam"]), result.T_base_cam(), atol=1e-12)
+    # What a server needs for a fixed camera, read by the hardware layer's reader: mode and T_base_cam.
+    record = read_calibration(tmp_path / "c.yaml")
+    assert record.mode == "eye_to_hand"
+    np.testing.assert_allclose(record.camera_pose(), result.T_base_cam(), atol=1e-12)
     error = deviation(result.T_base_cam(), scenario.X)
     assert error.translation_mm < 1.0 and error.rotation_deg < 0.2, error
 
