@@ -57,9 +57,9 @@ def error_response(
 def add_error_handlers(app: FastAPI) -> None:
     """Map every exception a route can raise to its status code and the shared error body.
 
-    Bad content is 422 (415 for a part of an unsupported type), a model that is not loaded is 503 with
-    ``Retry-After``, HTTP exceptions keep their own status, and anything else is a logged 500 that leaks
-    no internals.
+    Bad content is 422 (415 for a part of an unsupported type), a model that is not loaded and a request
+    still queued at its deadline are 503 with ``Retry-After``, HTTP exceptions keep their own status, and
+    anything else is a logged 500 that leaks no internals. Every message goes through :func:`shorten`.
     """
     app.add_exception_handler(InputError, _input_error)
     app.add_exception_handler(EmptyWorkspaceError, _input_error)

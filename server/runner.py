@@ -10,11 +10,14 @@ from __future__ import annotations
 import contextlib
 import logging
 import multiprocessing
+import multiprocessing.connection
+import multiprocessing.process
 import os
 import signal
 import socket
 import threading
 import time
+from collections.abc import Sequence
 from types import TracebackType
 
 import uvicorn
@@ -78,24 +81,35 @@ def _run_processes(settings: ServerSettings, sock: socket.socket) -> bool:
     # A service manager stops the server with SIGTERM: shut the workers down as on Ctrl-C.
     previous = signal.signal(signal.SIGTERM, _interrupt)
     logger.info("%d worker processes: %s", len(workers), ", ".join(str(w.pid) for w in workers))
+    interrupted = False
     try:
-        for worker in workers:
-            worker.join()
+        # Until one ends: a worker that exits by itself (its model did not load, it crashed) ends the server.
+        multiprocessing.connection.wait([worker.sentinel for worker in workers])
     except KeyboardInterrupt:
-        pass
+        interrupted = True
     finally:
-        for worker in workers:
-            if worker.is_alive() and worker.pid is not None:
-                with contextlib.suppress(ProcessLookupError):
-                    os.kill(worker.pid, signal.SIGINT)  # uvicorn's graceful shutdown
-        for worker in workers:
-            worker.join(timeout=15.0)
-            if worker.is_alive():
-                worker.terminate()
-                worker.join()
+        _stop_workers(workers)
         sock.close()
         signal.signal(signal.SIGTERM, previous)
-    return all(worker.exitcode == 0 for worker in workers)
+    if interrupted:
+        # Asked to stop: a worker interrupted while it was still starting is no failure.
+        return True
+    ended = ", ".join(f"{worker.pid} (exit code {worker.exitcode})" for worker in workers)
+    logger.error("a worker process ended by itself, so the server stopped: %s", ended)
+    return False
+
+
+def _stop_workers(workers: Sequence[multiprocessing.process.BaseProcess]) -> None:
+    """Ask every live worker to shut down as uvicorn does on Ctrl-C; terminate any still there after 15 s."""
+    for worker in workers:
+        if worker.is_alive() and worker.pid is not None:
+            with contextlib.suppress(ProcessLookupError):
+                os.kill(worker.pid, signal.SIGINT)
+    for worker in workers:
+        worker.join(timeout=15.0)
+        if worker.is_alive():
+            worker.terminate()
+            worker.join()
 
 
 def _interrupt(signum: int, frame: object) -> None:
