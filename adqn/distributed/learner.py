@@ -4,9 +4,10 @@ It is a :class:`~adqn.rl.trainer.Trainer` whose collection happens in cell actor
 (:mod:`adqn.distributed.fleet`): it stores each finished episode in the replay in the order the actor's
 collector wrote it (rewarding each action with the run's one reward model), runs one learning step per
 stored action as fast as it can, publishes its weights every ``publish_every`` updates, and checkpoints
-every ``checkpoint_every`` stored actions, in the same files as the in-process trainer (either can resume
-the other's run). Each log line says which actor acted, with which policy version, and its staleness: the
-updates the learner made between publishing that policy and storing the action.
+every ``checkpoint_every`` stored actions, in the same files as the in-process trainer (adqn eval and
+adqn export read them alike). Each log line says which actor acted, with which policy version, and its
+staleness: the updates the learner made between publishing that policy and storing the action. A run stops
+once its actions are stored: learning steps still owed to them carry over to a resumed run.
 """
 
 from __future__ import annotations

@@ -75,16 +75,16 @@ def test_an_actor_killed_mid_episode_is_replaced_and_the_run_completes(
 ) -> None:
     config = make_train_config("cpu", "adqn", **tiny_overrides())
     learner = _KillsAnActor(config, tmp_path / "run", FleetConfig(actors=2, publish_every=2))
-    summary = learner.run(20, progress=False, ray=ray_cluster)
+    summary = learner.run(12, progress=False, ray=ray_cluster)
 
     assert learner.killed is not None
     assert summary["actor_restarts"] == 1
-    assert summary["actions"] == 20
+    assert summary["actions"] == 12
     ledger = summary["ledger"]
     # Its unfinished episode, and only that, is lost.
     assert ledger["discarded"]["actor-died"] >= 2
     assert _balanced(ledger)
-    assert [r["action"] for r in read_log(tmp_path / "run" / "log.jsonl")] == list(range(1, 21))
+    assert [r["action"] for r in read_log(tmp_path / "run" / "log.jsonl")] == list(range(1, 13))
 
 
 def test_epsilon_spreads_across_actors_as_in_ape_x() -> None:

@@ -68,17 +68,19 @@ def _table_rows(out: Path, names: tuple[str, ...]) -> list[str]:
 
 
 @pytest.mark.slow
-def test_eval_on_two_ray_workers_gives_the_serial_table(ray_cluster: ModuleType, tmp_path: Path) -> None:
+def test_eval_on_two_workers_gives_the_serial_table(ray_cluster: ModuleType, tmp_path: Path) -> None:
     cases = _one_case_folder(tmp_path / "cases")
     argv = ["eval", "--suite", "paper", "--cases", str(cases), "--method", "random", "--method", "heuristic"]
     argv += ["--runs", "2", "--timing-repeats", "0", "--no-progress"]
     assert main([*argv, "--workers", "1", "--out", str(tmp_path / "serial")]) == 0
+    assert main([*argv, "--workers", "2", "--out", str(tmp_path / "processes")]) == 0
     assert main([*argv, "--workers", "2", "--ray-address", "local", "--out", str(tmp_path / "ray")]) == 0
 
     serial = _runs_without_wall_times(tmp_path / "serial")
     assert len(serial) == 4
-    assert _runs_without_wall_times(tmp_path / "ray") == serial
     # Every row of Table 2 that is not timed on the wall clock.
     rows = ("| Success rate", "| Completion", "| Actions", "| Objects", "| Shifts")
-    assert _table_rows(tmp_path / "ray", rows) == _table_rows(tmp_path / "serial", rows)
     assert len(_table_rows(tmp_path / "serial", rows)) >= 4
+    for parallel in ("processes", "ray"):
+        assert _runs_without_wall_times(tmp_path / parallel) == serial, parallel
+        assert _table_rows(tmp_path / parallel, rows) == _table_rows(tmp_path / "serial", rows), parallel
