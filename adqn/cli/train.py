@@ -175,11 +175,16 @@ def check_actor_options(args: argparse.Namespace) -> None:
 def run_actors(args: argparse.Namespace, config: TrainConfig) -> int:
     """Train with ``--actors`` cell actors on Ray (started here, or joined at ``--ray-address``)."""
     from adqn.distributed.config import FleetConfig
-    from adqn.distributed.engine import ClusterLostError, ray_session
+    from adqn.distributed.engine import LOCAL, ClusterLostError, local_cpus, ray_session
     from adqn.distributed.learner import ActorLearner
 
+    # On this machine alone, more actors than cores share them: each asks for its share, so all can start.
+    local = args.ray_address in (None, LOCAL)
     fleet = FleetConfig(
-        actors=args.actors, publish_every=args.publish_every, epsilon_alpha=args.epsilon_spread
+        actors=args.actors,
+        publish_every=args.publish_every,
+        epsilon_alpha=args.epsilon_spread,
+        actor_cpus=min(1.0, local_cpus() / args.actors) if local else 1.0,
     )
     # Built before Ray starts: a wrong run folder or config answers at once.
     trainer = ActorLearner(config, args.out, fleet, resume=args.resume)

@@ -88,6 +88,16 @@ class Fleet:
         self._retired_acted = 0
         self._checked = time.monotonic()
         self._remote = ray.remote(CellActor)
+        cpus = float(ray.cluster_resources().get("CPU", 0.0))
+        if fleet.actors * fleet.actor_cpus > cpus:
+            logger.warning(
+                "the cluster has %.0f CPUs: only %d of the %d actors (%.2g CPU each) can run at once, "
+                "the others wait for room",
+                cpus,
+                int(cpus // fleet.actor_cpus),
+                fleet.actors,
+                fleet.actor_cpus,
+            )
         self.seats = [self._seat(i) for i in range(fleet.actors)]
 
     def feed(self, epsilon_of: Callable[[int], float], weights: Any, version: int) -> None:
