@@ -202,7 +202,7 @@ def check_test_scene(scene: Scene, *, origin: str) -> None:
     if scene.split != "test":
         raise CaseError(f"{origin}: split is {scene.split!r}; benchmark cases must be test scenes")
     for i, obj in enumerate(scene.objects):
-        if obj.spec.kind == "urdf" and obj.spec.urdf_id not in TEST_IDS:
+        if obj.spec.kind == "urdf" and not obj.spec.file and obj.spec.urdf_id not in TEST_IDS:
             raise CaseError(f"{origin}: object {i} is training URDF {obj.spec.source}; test ids are 900-999")
         # The middle side bounds the narrower horizontal side in any resting pose.
         middle = sorted(spec_extents(obj.spec))[1]

@@ -1,8 +1,9 @@
-"""The object library: PyBullet's random URDFs, VPG's toy-block meshes and procedural blocks.
+"""The object library: PyBullet's random URDFs, VPG's toy-block meshes, procedural blocks, users' files.
 
-An :class:`ObjectSpec` says what an object is (kind, source, scale, size, colour, mass, friction);
-:func:`spawn` puts one into a PyBullet client. Random URDF ids 000-899 are for training, 900-999 for
-testing only. Every object is sized to fit the 85 mm gripper.
+An :class:`ObjectSpec` says what an object is (kind, source or file, scale, size, colour, mass,
+friction); :func:`spawn` puts one into a PyBullet client. Random URDF ids 000-899 are for training,
+900-999 for testing only. Every library object is sized to fit the 85 mm gripper. A user's own URDF or
+mesh is named by ``file`` (see :mod:`adqn.sim.object_files`).
 """
 
 from __future__ import annotations
@@ -11,16 +12,18 @@ import functools
 import math
 import re
 from pathlib import Path
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 import pybullet as p
 import pybullet_data
 from numpy.typing import NDArray
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import BaseModel, ConfigDict, Field, ValidationInfo, model_validator
 
+from adqn.sim.bodies import add_rolling_friction, make_shapes, override_urdf
 from adqn.sim.collision_meshes import CONVEX_SUFFIX, build_convex_cache
-from adqn.sim.shapes import arch_boxes, prism_mesh
+from adqn.sim.object_files import check_digest, load_urdf, resolve_object_file, urdf_file_geometry
+from adqn.sim.shapes import arch_boxes
 
 DATA_DIR = Path(__file__).parent / "data"
 VPG_BLOCKS = ("0", "1", "2", "3", "4", "6", "7", "8")
@@ -44,6 +47,11 @@ URDF_LARGEST_MIN = 0.030
 # stop round objects rolling for ever, too little to stop a push.
 SPINNING_FRICTION = 0.001
 ROLLING_FRICTION = 0.001
+# What an object without its own values gets; a user's URDF keeps the file's unless the scene sets them.
+DEFAULT_MASS = 0.1
+DEFAULT_FRICTION = 0.8
+DEFAULT_RGBA = (0.6, 0.6, 0.6, 1.0)
+RGBA = tuple[float, float, float, float]
 
 
 class SceneError(ValueError):
@@ -57,17 +65,44 @@ class ObjectSpec(BaseModel):
     width x, length y, apex height z) of an isosceles triangle in x-z extruded along y; arch (span x,
     depth y, height z). ``source``: a three-digit random-URDF id ("042") for ``urdf``, a mesh file
     relative to the package data folder ("vpg_blocks/4.obj") for ``mesh``, empty otherwise.
+    ``file``: instead of ``source``, a user's URDF or mesh (OBJ) file, relative to the scene file or
+    absolute (held absolute once read); ``sha256`` pins its content and is filled in when empty. A scene
+    may write ``{"urdf": "part.urdf"}`` or ``{"mesh": "part.obj"}`` for ``kind`` and ``file``. ``mass``,
+    ``lateral_friction`` and ``rgba`` left out (None) keep a user URDF's own values.
     """
 
     model_config = ConfigDict(extra="forbid", frozen=True)
 
     kind: ObjectKind
     source: str = ""
+    file: str = ""
+    sha256: str = ""
     scale: float = Field(default=1.0, gt=0.0, allow_inf_nan=False)
     dimensions: tuple[float, ...] = ()
-    rgba: tuple[float, float, float, float] = (0.6, 0.6, 0.6, 1.0)
-    mass: float = Field(default=0.1, gt=0.0, allow_inf_nan=False)
-    lateral_friction: float = Field(default=0.8, ge=0.0, le=2.0)
+    rgba: RGBA | None = None
+    mass: float | None = Field(default=None, gt=0.0, allow_inf_nan=False)
+    lateral_friction: float | None = Field(default=None, ge=0.0, le=2.0)
+
+    @model_validator(mode="before")
+    @classmethod
+    def _from_file(cls, data: Any, info: ValidationInfo) -> Any:
+        """Read the ``{"urdf": PATH}`` shorthand, resolve and pin a file, fill the library defaults."""
+        if not isinstance(data, dict):
+            return data
+        data = dict(data)
+        for kind in ("urdf", "mesh"):
+            if kind in data:
+                if "kind" in data or "file" in data:
+                    raise ValueError(f'give either "{kind}": PATH or "kind" and "file", not both')
+                data["kind"], data["file"] = kind, data.pop(kind)
+        if data.get("file"):
+            scene_dir = (info.context or {}).get("scene_dir")
+            path = resolve_object_file(str(data["file"]), scene_dir)
+            data["file"], data["sha256"] = str(path), check_digest(path, str(data.get("sha256") or ""))
+        if not (data.get("kind") == "urdf" and data.get("file")):
+            defaults = {"mass": DEFAULT_MASS, "lateral_friction": DEFAULT_FRICTION, "rgba": DEFAULT_RGBA}
+            data.update({k: v for k, v in defaults.items() if data.get(k) is None})
+        return data
 
     @model_validator(mode="after")
     def _consistent(self) -> ObjectSpec:
@@ -76,9 +111,15 @@ class ObjectSpec(BaseModel):
             raise ValueError(f"a {self.kind} needs {count} dimensions, got {list(self.dimensions)}")
         if any(not (math.isfinite(d) and d > 0) for d in self.dimensions):
             raise ValueError(f"dimensions must be positive finite metres, got {list(self.dimensions)}")
-        if any(not 0.0 <= c <= 1.0 for c in self.rgba):
+        if self.rgba is not None and any(not 0.0 <= c <= 1.0 for c in self.rgba):
             raise ValueError(f"rgba values must lie in [0, 1], got {list(self.rgba)}")
-        if self.kind == "urdf":
+        if self.file:
+            suffix = Path(self.file).suffix.lower()
+            if self.source:
+                raise ValueError("an object comes from a source or a file, not both")
+            if self.kind not in ("urdf", "mesh") or (suffix == ".urdf") != (self.kind == "urdf"):
+                raise ValueError(f"a {self.kind} object cannot come from file {self.file} (a .urdf is urdf)")
+        elif self.kind == "urdf":
             if not re.fullmatch(r"\d{3}", self.source):
                 raise ValueError(f"a urdf source is a three-digit id like '042', got {self.source!r}")
             if not urdf_path(int(self.source)).is_file():
@@ -94,8 +135,8 @@ class ObjectSpec(BaseModel):
     @property
     def urdf_id(self) -> int:
         """The random-URDF id of a ``urdf`` object."""
-        if self.kind != "urdf":
-            raise ValueError(f"a {self.kind} has no URDF id")
+        if self.kind != "urdf" or self.file:
+            raise ValueError(f"a {self.kind} object from {self.file or 'its dimensions'} has no URDF id")
         return int(self.source)
 
 
@@ -128,9 +169,13 @@ def mesh_path(source: str) -> Path:
     return DATA_DIR / relative
 
 
-def collision_mesh_path(source: str) -> Path:
-    """The collision mesh: the cached convex decomposition ``<stem>_convex.obj`` where one exists."""
-    visual = mesh_path(source)
+def collision_mesh_path(source: str | Path) -> Path:
+    """The collision mesh: the cached convex decomposition ``<stem>_convex.obj`` where one exists.
+
+    Args:
+        source: a package ``mesh`` source, or the absolute path of a user's mesh file.
+    """
+    visual = source if isinstance(source, Path) else mesh_path(source)
     decomposed = visual.with_name(f"{visual.stem}{CONVEX_SUFFIX}.obj")
     return decomposed if decomposed.is_file() else visual
 
@@ -235,12 +280,22 @@ def mass_for_size(sides: NDArray[np.float64]) -> float:
     return float(np.clip(0.5 * 600.0 * np.prod(sides), 0.02, 0.3))
 
 
+def visual_mesh(spec: ObjectSpec) -> Path:
+    """The mesh file of a ``mesh`` object: the user's file or the package's."""
+    return Path(spec.file) if spec.file else mesh_path(spec.source)
+
+
 def spec_extents(spec: ObjectSpec) -> NDArray[np.float64]:
-    """Bounding-box sides (m) of an object in its own frame, scale applied."""
-    if spec.kind == "urdf":
+    """Bounding-box sides (m) of an object in its own frame, scale applied.
+
+    A user's URDF is measured by PyBullet's collision bounding box, whatever its geometry.
+    """
+    if spec.kind == "urdf" and spec.file:
+        sides = urdf_file_geometry(spec.file, spec.sha256)[0]
+    elif spec.kind == "urdf":
         sides = urdf_extents(spec.urdf_id)
     elif spec.kind == "mesh":
-        vertices = obj_vertices(mesh_path(spec.source))
+        vertices = obj_vertices(visual_mesh(spec))
         sides = vertices.max(axis=0) - vertices.min(axis=0)
     elif spec.kind == "cylinder":
         radius, height = spec.dimensions
@@ -252,10 +307,12 @@ def spec_extents(spec: ObjectSpec) -> NDArray[np.float64]:
 
 def bottom_offset(spec: ObjectSpec) -> float:
     """Height of an object's base frame above its lowest point when it stands upright (m)."""
-    if spec.kind == "urdf":
+    if spec.kind == "urdf" and spec.file:
+        low = -urdf_file_geometry(spec.file, spec.sha256)[1]
+    elif spec.kind == "urdf":
         low = urdf_vertices(spec.urdf_id)[:, 2].min()
     elif spec.kind == "mesh":
-        low = obj_vertices(collision_mesh_path(spec.source))[:, 2].min()
+        low = obj_vertices(collision_mesh_path(visual_mesh(spec)))[:, 2].min()
     elif spec.kind == "prism":
         low = -spec.dimensions[2] / 3
     elif spec.kind == "arch":
@@ -280,23 +337,34 @@ def spawn(
     pos = [float(v) for v in position]
     quat = [float(v) for v in quat_xyzw]
     if spec.kind == "urdf":
-        body = p.loadURDF(
-            str(urdf_path(spec.urdf_id)), pos, quat, globalScaling=spec.scale, physicsClientId=client_id
+        path = Path(spec.file) if spec.file else urdf_path(spec.urdf_id)
+        body = load_urdf(client_id, path, pos, quat, scale=spec.scale)
+        override_urdf(
+            client_id,
+            body,
+            rgba=spec.rgba,
+            mass=spec.mass,
+            lateral_friction=spec.lateral_friction if spec.file else None,
         )
-        p.changeVisualShape(body, -1, rgbaColor=list(spec.rgba), physicsClientId=client_id)
-        # PyBullet computed the inertia for the file's mass; keep it consistent with ours.
-        file_mass, _, inertia = p.getDynamicsInfo(body, -1, physicsClientId=client_id)[:3]
-        inertia_diagonal = [v * spec.mass / file_mass for v in inertia]
-        p.changeDynamics(
-            body, -1, mass=spec.mass, localInertiaDiagonal=inertia_diagonal, physicsClientId=client_id
-        )
+        if spec.file:  # a user's file keeps its own spinning and rolling friction where it has any
+            add_rolling_friction(client_id, body, rolling=ROLLING_FRICTION, spinning=SPINNING_FRICTION)
+            return body
     else:
-        collision, visual = _shapes(client_id, spec)
-        body = p.createMultiBody(spec.mass, collision, visual, pos, quat, physicsClientId=client_id)
+        mesh = visual_mesh(spec) if spec.kind == "mesh" else None
+        collision, visual = make_shapes(
+            client_id,
+            spec.kind,
+            scale=spec.scale,
+            dimensions=spec.dimensions,
+            rgba=spec.rgba or DEFAULT_RGBA,
+            visual_file=mesh,
+            collision_file=collision_mesh_path(mesh) if mesh else None,
+        )
+        body = p.createMultiBody(_mass(spec), collision, visual, pos, quat, physicsClientId=client_id)
     p.changeDynamics(
         body,
         -1,
-        lateralFriction=spec.lateral_friction,
+        lateralFriction=_friction(spec),
         spinningFriction=SPINNING_FRICTION,
         rollingFriction=ROLLING_FRICTION,
         physicsClientId=client_id,
@@ -304,63 +372,12 @@ def spawn(
     return int(body)
 
 
-def _shapes(client_id: int, spec: ObjectSpec) -> tuple[int, int]:
-    """Collision and visual shape ids of a mesh or procedural object, centred on its centre of mass."""
-    s = spec.scale
-    rgba = list(spec.rgba)
-    if spec.kind == "mesh":
-        scale3 = [s, s, s]
-        collision = p.createCollisionShape(
-            p.GEOM_MESH,
-            fileName=str(collision_mesh_path(spec.source)),
-            meshScale=scale3,
-            physicsClientId=client_id,
-        )
-        visual = p.createVisualShape(
-            p.GEOM_MESH,
-            fileName=str(mesh_path(spec.source)),
-            meshScale=scale3,
-            rgbaColor=rgba,
-            physicsClientId=client_id,
-        )
-    elif spec.kind == "box":
-        half = [d * s / 2 for d in spec.dimensions]
-        collision = p.createCollisionShape(p.GEOM_BOX, halfExtents=half, physicsClientId=client_id)
-        visual = p.createVisualShape(p.GEOM_BOX, halfExtents=half, rgbaColor=rgba, physicsClientId=client_id)
-    elif spec.kind == "cylinder":
-        radius, height = (d * s for d in spec.dimensions)
-        # PyBullet names the cylinder's height ``height`` for collision shapes and ``length`` for visuals.
-        collision = p.createCollisionShape(
-            p.GEOM_CYLINDER, radius=radius, height=height, physicsClientId=client_id
-        )
-        visual = p.createVisualShape(
-            p.GEOM_CYLINDER, radius=radius, length=height, rgbaColor=rgba, physicsClientId=client_id
-        )
-    elif spec.kind == "prism":
-        vertices, indices, normals = prism_mesh(*(d * s for d in spec.dimensions))
-        collision = p.createCollisionShape(p.GEOM_MESH, vertices=vertices, physicsClientId=client_id)
-        visual = p.createVisualShape(
-            p.GEOM_MESH,
-            vertices=vertices,
-            indices=indices,
-            normals=normals,
-            rgbaColor=rgba,
-            physicsClientId=client_id,
-        )
-    else:
-        halves, centres = arch_boxes(*(d * s for d in spec.dimensions))
-        kinds = [p.GEOM_BOX] * len(halves)
-        collision = p.createCollisionShapeArray(
-            kinds, halfExtents=halves, collisionFramePositions=centres, physicsClientId=client_id
-        )
-        visual = p.createVisualShapeArray(
-            kinds,
-            halfExtents=halves,
-            visualFramePositions=centres,
-            rgbaColors=[rgba] * len(halves),
-            physicsClientId=client_id,
-        )
-    return int(collision), int(visual)
+def _mass(spec: ObjectSpec) -> float:
+    return DEFAULT_MASS if spec.mass is None else spec.mass
+
+
+def _friction(spec: ObjectSpec) -> float:
+    return DEFAULT_FRICTION if spec.lateral_friction is None else spec.lateral_friction
 
 
 def build_collision_cache() -> list[Path]:

@@ -1,7 +1,9 @@
 """Scenes: objects with their poses on the table, stored as JSON and loaded into a PyBullet client.
 
 A scene is validated as a whole before anything is spawned, so a bad file changes nothing. Poses are the
-objects' base frames (their centres of mass) in the robot base frame, quaternions (x, y, z, w).
+objects' base frames (their centres of mass) in the robot base frame, quaternions (x, y, z, w). Object
+files a scene names (``{"urdf": "parts/bolt.urdf"}``) are read relative to the scene file and written
+back relative to it when they lie in its folder, so a folder of scenes and parts can be moved as one.
 """
 
 from __future__ import annotations
@@ -81,7 +83,8 @@ class Scene(BaseModel):
         ws = self.workspace
         for index, obj in enumerate(self.objects):
             x, y, z = obj.position
-            where = f"object {index} ({' '.join(filter(None, (obj.spec.kind, obj.spec.source)))})"
+            named = (obj.spec.kind, obj.spec.source, Path(obj.spec.file).name if obj.spec.file else "")
+            where = f"object {index} ({' '.join(filter(None, named))})"
             if not ws.contains(np.array([x, y])):
                 raise ValueError(
                     f"{where} at x={x:.4f}, y={y:.4f} lies outside the table's workspace "
@@ -91,17 +94,35 @@ class Scene(BaseModel):
                 raise ValueError(f"{where} at z={z:.4f} lies below the table top z={self.table_height}")
             if z > ws.z_max:
                 raise ValueError(f"{where} at z={z:.4f} lies above the workspace ceiling z={ws.z_max}")
-            if self.split == "train" and obj.spec.kind == "urdf" and obj.spec.urdf_id in TEST_IDS:
+            if (
+                self.split == "train"
+                and obj.spec.kind == "urdf"
+                and not obj.spec.file
+                and obj.spec.urdf_id in TEST_IDS
+            ):
                 raise ValueError(f"{where} is a test object (ids 900-999) in a train scene")
         return self
 
-    def to_json(self) -> str:
-        """The scene as indented JSON; floats are written so that they read back exactly."""
-        return _format_json(self.model_dump(mode="json")) + "\n"
+    def to_json(self, *, folder: Path | None = None) -> str:
+        """The scene as indented JSON; floats are written so that they read back exactly.
+
+        Args:
+            folder: where the scene file goes; object files inside it are written relative to it.
+        """
+        data = self.model_dump(mode="json")
+        if folder is not None:
+            for obj in data["objects"]:
+                obj["spec"]["file"] = _relative(obj["spec"]["file"], folder)
+        return _format_json(data) + "\n"
 
     @classmethod
-    def from_json(cls, text: str, *, origin: str = "scene") -> Scene:
+    def from_json(cls, text: str, *, origin: str = "scene", folder: Path | None = None) -> Scene:
         """Parse and validate a scene from JSON text.
+
+        Args:
+            text: the JSON.
+            origin: named in error messages.
+            folder: what relative object file paths are relative to (the scene file's folder).
 
         Raises:
             SceneError: naming the line and column of a JSON syntax error, or the field that is wrong.
@@ -111,13 +132,13 @@ class Scene(BaseModel):
         except json.JSONDecodeError as err:
             where = f"line {err.lineno}, column {err.colno}"
             raise SceneError(f"{origin}: not valid JSON at {where}: {err.msg}") from err
-        return validated(data, origin=origin)
+        return validated(data, origin=origin, folder=folder)
 
     def save(self, path: str | Path) -> Path:
         """Write the scene to ``path`` (parent folders created); returns the path."""
         target = Path(path)
         target.parent.mkdir(parents=True, exist_ok=True)
-        target.write_text(self.to_json())
+        target.write_text(self.to_json(folder=target.parent.resolve()))
         return target
 
     @classmethod
@@ -130,7 +151,14 @@ class Scene(BaseModel):
         source = Path(path)
         if not source.is_file():
             raise SceneError(f"scene file not found: {source}")
-        return cls.from_json(source.read_text(), origin=str(source))
+        return cls.from_json(source.read_text(), origin=str(source), folder=source.parent.resolve())
+
+
+def _relative(file: str, folder: Path) -> str:
+    """An object file's path relative to ``folder`` when it lies inside it, else as given."""
+    if not file or not Path(file).is_relative_to(folder):
+        return file
+    return Path(file).relative_to(folder).as_posix()
 
 
 def _format_json(value: Any, indent: int = 0) -> str:
@@ -145,10 +173,16 @@ def _format_json(value: Any, indent: int = 0) -> str:
     return json.dumps(value)
 
 
-def validated(data: Any, *, origin: str = "scene") -> Scene:
-    """Build a Scene from plain data, turning validation errors into one readable SceneError."""
+def validated(data: Any, *, origin: str = "scene", folder: Path | None = None) -> Scene:
+    """Build a Scene from plain data, turning validation errors into one readable SceneError.
+
+    Args:
+        data: the scene as plain data.
+        origin: named in error messages.
+        folder: what relative object file paths are relative to (None: the working folder).
+    """
     try:
-        return Scene.model_validate(data)
+        return Scene.model_validate(data, context={"scene_dir": folder})
     except ValidationError as err:
         raise SceneError(f"{origin}: invalid scene: {describe_errors(err)}") from err
 
