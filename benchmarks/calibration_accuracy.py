@@ -29,7 +29,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from calibration import DegenerateMotionError
+from calibration import CalibrationError, DegenerateMotionError
 from calibration.pipeline import SolverSettings, calibrate, solve_hand_eye
 from calibration.samples import BoardObservation, detect_samples
 from calibration.solvers import closed_form_estimates
@@ -109,6 +109,8 @@ def run_seed(row: Row, seed: int) -> Seed:
         refused = True
         unscreened = SETTINGS.model_copy(update={"seed": seed, "screen_design": False})
         result = solve_hand_eye(views, settings=unscreened, **solve)  # type: ignore[arg-type]
+    except CalibrationError:  # any other refusal counts as an infinite error, never silently skipped
+        return Seed((np.inf, np.inf), (np.nan, np.nan), {}, refused=False)
     error = deviation(result.X, scenario.X)
     ci = result.confidence
     radius = (ci.translation_mm, ci.rotation_deg) if ci is not None else (np.nan, np.nan)
@@ -130,8 +132,8 @@ def run_row(args: tuple[Row, int]) -> tuple[Row, list[Seed]]:
 def line(row: Row, seeds: list[Seed]) -> str:
     """One markdown row of the table."""
     ours = np.median([s.ours for s in seeds], axis=0)
-    methods = seeds[0].opencv.keys()
-    medians = {m: np.median([s.opencv[m] for s in seeds], axis=0) for m in methods}
+    methods = sorted({m for s in seeds for m in s.opencv})
+    medians = {m: np.median([s.opencv.get(m, (np.inf, np.inf)) for s in seeds], axis=0) for m in methods}
     best_t = min(methods, key=lambda m: medians[m][0])
     best_r = min(methods, key=lambda m: medians[m][1])
     covered = np.mean([np.asarray(s.ours) <= np.asarray(s.radius) for s in seeds], axis=0)

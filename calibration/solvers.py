@@ -138,8 +138,8 @@ class ClosedFormEstimate:
         X: the mount, None when the output was not a rigid transform.
         Y: the board pose, None likewise.
         problem: why the answer is unusable, None when it is valid.
-        spread_mm: largest translation distance of a view's ``P_i X B_i`` from ``Y``.
-        spread_deg: largest rotation angle likewise (a wrong X scatters the views' board poses).
+        spread_mm: 75th percentile of the translation distance of the views' ``P_i X B_i`` from ``Y``.
+        spread_deg: the same of the rotation angle (a wrong X scatters the views' board poses).
     """
 
     method: str
@@ -196,14 +196,16 @@ def _checked(
         return ClosedFormEstimate(method, None, None, problem)
     board_poses = [Pi @ X @ Bi for Pi, Bi in zip(P, B, strict=True)]
     Y = mean_transform(board_poses) if Y is None else Y
-    spread_mm = max(float(np.linalg.norm(T[:3, 3] - Y[:3, 3])) * 1000.0 for T in board_poses)
-    spread_deg = max(float(np.degrees(rotation_angle(T, Y))) for T in board_poses)
+    # Judged on the 75th percentile, not the largest: a wrong X scatters every view's board pose, while
+    # one or two outlier views (which the refinement will drop) must not condemn every method.
+    spread_mm = float(np.percentile([np.linalg.norm(T[:3, 3] - Y[:3, 3]) * 1000.0 for T in board_poses], 75))
+    spread_deg = float(np.percentile([np.degrees(rotation_angle(T, Y)) for T in board_poses], 75))
     if spread_mm > max_spread_mm or spread_deg > max_spread_deg:
         # Tsai's parametrisation, for one, breaks down for mounts rotated by nearly 180 deg and then
         # returns a rigid but wrong transform; the views' board poses then disagree wildly.
         problem = (
-            f"inconsistent with the views: their board poses spread by {spread_mm:.1f} mm / "
-            f"{spread_deg:.2f} deg (limits {max_spread_mm} mm / {max_spread_deg} deg)"
+            f"inconsistent with the views: a quarter of their board poses lie more than {spread_mm:.1f} mm "
+            f"/ {spread_deg:.2f} deg from the mean (limits {max_spread_mm} mm / {max_spread_deg} deg)"
         )
     return ClosedFormEstimate(method, X, Y, problem, spread_mm, spread_deg)
 
