@@ -111,12 +111,16 @@ def test_eye_to_hand_pairs_give_the_fixed_camera_pose_in_the_file(tmp_path: Path
     assert error.translation_mm < 1.0 and error.rotation_deg < 0.2, error
 
 
-def test_outlier_pairs_are_rejected_with_the_reason() -> None:
+@pytest.mark.parametrize("degrees", [5.0, 8.0])
+def test_outlier_pairs_are_rejected_with_the_reason(degrees: float) -> None:
+    """Two views a few degrees off (a misdetected board, or a pose paired with the wrong image). At 8 deg
+    every closed form's largest board-pose spread exceeds its 5 deg limit: the closed forms are judged on
+    most views, so the solve still starts and drops the two."""
     scenario = eye_in_hand_scenario()
     pairs = pairs_of(scenario, 20, seed=3)
-    for k in (4, 13):  # 5 deg off: a misdetected board, or a pose paired with the wrong image
+    for k in (4, 13):
         bad = pairs[k]
-        turned = bad.T_cam_target @ exp_se3(np.array([np.radians(5.0), 0.0, 0.0, 0.0, 0.0, 0.0]))
+        turned = bad.T_cam_target @ exp_se3(np.array([np.radians(degrees), 0.0, 0.0, 0.0, 0.0, 0.0]))
         pairs[k] = dataclasses.replace(bad, T_cam_target=turned)
     result = solve_pose_pairs(pairs, mode="eye_in_hand", settings=SolverSettings(bootstrap_resamples=0))
     assert [r.index for r in result.rejected] == [4, 13]
