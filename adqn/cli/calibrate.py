@@ -15,7 +15,12 @@ from pathlib import Path
 from typing import Any
 
 from adqn.cli.args import existing_dir, existing_file
-from adqn.cli.calibrate_solve import add_board_options, board_from_args
+from adqn.cli.calibrate_solve import (
+    add_board_options,
+    add_threshold_options,
+    board_from_args,
+    thresholds_from_args,
+)
 from adqn.cli.main import UserError
 
 
@@ -43,7 +48,7 @@ def register(subparsers: Any) -> None:
         help="JSON report of the run, the whole result and its verdict, written on PASS and FAIL "
         "(default: OUT with .report.json beside --out)",
     )
-    _threshold_options(parser)
+    add_threshold_options(parser)
     parser.add_argument("--mode", choices=["eye_in_hand", "eye_to_hand"], default="eye_in_hand")
     parser.add_argument("--poses", type=existing_file, default=None, help="poses file (default: generated)")
     parser.add_argument("--n-poses", type=int, default=20, help="poses to generate")
@@ -55,7 +60,7 @@ def register(subparsers: Any) -> None:
 
     from adqn.cli.calibrate_solve import register_solve
 
-    register_solve(actions, _threshold_options)
+    register_solve(actions)
 
     verify = actions.add_parser(
         "verify",
@@ -71,48 +76,6 @@ def register(subparsers: Any) -> None:
     )
     _mount_error_option(verify)
     verify.set_defaults(func=run_verify)
-
-
-def _threshold_options(parser: argparse.ArgumentParser) -> None:
-    from calibration.thresholds import Thresholds
-
-    defaults = Thresholds()
-    verdict = parser.add_argument_group("verdict thresholds (PASS needs every one)")
-    verdict.add_argument(
-        "--max-rms-px",
-        type=float,
-        default=defaults.max_rms_px,
-        help="reprojection RMS over the used views, px (default: %(default)s)",
-    )
-    verdict.add_argument(
-        "--max-translation-mm",
-        type=float,
-        default=defaults.max_translation_mm,
-        help="translation error vs the true mount (sim) or 95 %% bootstrap radius (real), mm "
-        "(default: %(default)s)",
-    )
-    verdict.add_argument(
-        "--max-rotation-deg",
-        type=float,
-        default=defaults.max_rotation_deg,
-        help="rotation error vs the true mount (sim) or 95 %% bootstrap radius (real), deg "
-        "(default: %(default)s)",
-    )
-
-
-def thresholds_from_args(args: argparse.Namespace) -> Any:
-    """The verdict thresholds of the options (each must be positive)."""
-    from calibration.thresholds import Thresholds
-
-    for name in ("max_rms_px", "max_translation_mm", "max_rotation_deg"):
-        value = getattr(args, name)
-        if not value > 0:
-            raise UserError(f"--{name.replace('_', '-')} must be a positive threshold, got {value}")
-    return Thresholds(
-        max_rms_px=args.max_rms_px,
-        max_translation_mm=args.max_translation_mm,
-        max_rotation_deg=args.max_rotation_deg,
-    )
 
 
 def _mount_error_option(parser: argparse.ArgumentParser) -> None:

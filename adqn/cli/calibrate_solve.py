@@ -56,8 +56,51 @@ def board_from_args(args: argparse.Namespace) -> Any:
         raise UserError(f"board options: {problems}") from err
 
 
-def register_solve(actions: Any, add_thresholds: Any) -> None:
-    """Add the ``solve`` action (``add_thresholds`` adds the verdict options)."""
+def add_threshold_options(parser: argparse.ArgumentParser) -> None:
+    """The verdict thresholds (PASS needs every one)."""
+    from calibration.thresholds import Thresholds
+
+    defaults = Thresholds()
+    verdict = parser.add_argument_group("verdict thresholds (PASS needs every one)")
+    verdict.add_argument(
+        "--max-rms-px",
+        type=float,
+        default=defaults.max_rms_px,
+        help="reprojection RMS over the used views, px (default: %(default)s)",
+    )
+    verdict.add_argument(
+        "--max-translation-mm",
+        type=float,
+        default=defaults.max_translation_mm,
+        help="translation error vs the true mount (sim) or 95 %% bootstrap radius (real), mm "
+        "(default: %(default)s)",
+    )
+    verdict.add_argument(
+        "--max-rotation-deg",
+        type=float,
+        default=defaults.max_rotation_deg,
+        help="rotation error vs the true mount (sim) or 95 %% bootstrap radius (real), deg "
+        "(default: %(default)s)",
+    )
+
+
+def thresholds_from_args(args: argparse.Namespace) -> Any:
+    """The verdict thresholds of the options (each must be positive)."""
+    from calibration.thresholds import Thresholds
+
+    for name in ("max_rms_px", "max_translation_mm", "max_rotation_deg"):
+        value = getattr(args, name)
+        if not value > 0:
+            raise UserError(f"--{name.replace('_', '-')} must be a positive threshold, got {value}")
+    return Thresholds(
+        max_rms_px=args.max_rms_px,
+        max_translation_mm=args.max_translation_mm,
+        max_rotation_deg=args.max_rotation_deg,
+    )
+
+
+def register_solve(actions: Any) -> None:
+    """Add the ``solve`` action."""
     solve = actions.add_parser(
         "solve",
         help="solve recorded samples or a pose-pair file",
@@ -91,13 +134,12 @@ def register_solve(actions: Any, add_thresholds: Any) -> None:
     )
     solve.add_argument("--quiet", action="store_true", help="no progress lines")
     add_board_options(solve)
-    add_thresholds(solve)
+    add_threshold_options(solve)
     solve.set_defaults(func=run_solve)
 
 
 def run_solve(args: argparse.Namespace) -> int:
     """Solve offline, print the verdict, write the files on PASS."""
-    from adqn.cli.calibrate import thresholds_from_args
     from calibration import CalibrationError
     from calibration.verdict import judge
 
