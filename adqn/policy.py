@@ -16,10 +16,9 @@ from numpy.typing import NDArray
 
 from adqn.actions import Action, Primitive, make_action
 from adqn.perception.grid import HeightmapSpec
+from adqn.perception.heightmap import OBJECT_HEIGHT
 
 ALL_PRIMITIVES: tuple[Primitive, ...] = (Primitive.SHIFT, Primitive.GRASP)
-# Pixels higher than this above the table count as "something there" for random exploration.
-OBJECT_HEIGHT = 0.01
 # Where actions may go when an object is in view: a grasp on an object pixel, a shift within 10 px (2 cm)
 # of one, since it starts beside what it pushes. A grasp on bare table can never succeed and a push
 # through empty space changes nothing, so these cells are never chosen; this spares the learner thousands

@@ -15,11 +15,15 @@ import numpy as np
 from numpy.typing import NDArray
 
 from adqn.actions import Action, Primitive
+from adqn.perception.frame_check import FrameCheck
+from adqn.perception.grid import HeightmapSpec
 from adqn.perception.heightmap import Heightmaps
+from hardware.types import RGBDFrame
 
 DEPTH_SCALE = 0.001  # m per unit of a 16-bit depth PNG: millimetres, as a RealSense D435 reports them
 GRASP_COLOR = (40, 200, 60)
 SHIFT_COLOR = (240, 120, 20)
+OK_COLOR, FIX_COLOR = (40, 200, 40), (230, 40, 40)
 
 
 def write_png(path: Path, rgb: NDArray[np.uint8]) -> Path:
@@ -154,3 +158,55 @@ def draw_actions(
 
 def _pt(xy: NDArray[np.float64]) -> tuple[int, int]:
     return round(float(xy[0])), round(float(xy[1]))
+
+
+def project(frame: RGBDFrame, points_base: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Pixel (u, v) of each base-frame point in the frame's image (NaN behind the camera)."""
+    T_cam_base = np.linalg.inv(frame.T_base_cam)
+    cam = points_base @ T_cam_base[:3, :3].T + T_cam_base[:3, 3]
+    K = frame.intrinsics
+    with np.errstate(divide="ignore", invalid="ignore"):
+        u = K.fx * cam[:, 0] / cam[:, 2] + K.cx
+        v = K.fy * cam[:, 1] / cam[:, 2] + K.cy
+    behind = cam[:, 2] <= 0
+    return np.where(behind[:, None], np.nan, np.stack([u, v], axis=1))
+
+
+def draw_overlay(
+    frame: RGBDFrame, spec: HeightmapSpec, check: FrameCheck, actions: Sequence[Action]
+) -> NDArray[np.uint8]:
+    """The colour image with the workspace at the table's height (green if the check passed, red if
+    not), the top actions (grasps green, shifts orange, the best largest) and the verdict."""
+    image = np.ascontiguousarray(frame.color.copy())
+    z = spec.table_height
+    corners = np.array(
+        [
+            [spec.x_min, spec.y_min, z],
+            [spec.x_max, spec.y_min, z],
+            [spec.x_max, spec.y_max, z],
+            [spec.x_min, spec.y_max, z],
+        ]
+    )
+    pixels = project(frame, corners)
+    if np.isfinite(pixels).all():
+        cv2.polylines(image, [pixels.round().astype(np.int32)], True, OK_COLOR if check.ok else FIX_COLOR, 2)
+    for rank, action in enumerate(actions):
+        uv = project(frame, np.asarray(action.position, dtype=np.float64)[None])[0]
+        if not np.isfinite(uv).all():
+            continue
+        colour = GRASP_COLOR if action.primitive is Primitive.GRASP else SHIFT_COLOR
+        centre = (int(np.rint(uv[0])), int(np.rint(uv[1])))
+        cv2.circle(image, centre, max(3, 9 - 2 * rank), colour, 2)
+        cv2.putText(
+            image, str(rank + 1), (centre[0] + 8, centre[1] - 8), cv2.FONT_HERSHEY_SIMPLEX, 0.5, colour, 1
+        )
+    cv2.putText(
+        image,
+        check.verdict()[:90],
+        (8, 20),
+        cv2.FONT_HERSHEY_SIMPLEX,
+        0.45,
+        OK_COLOR if check.ok else FIX_COLOR,
+        1,
+    )
+    return image

@@ -26,6 +26,7 @@ SUBCOMMANDS = (
     "serve",
     "pick_loop",
     "calibrate",
+    "check_frame",
     "doctor",
 )
 

@@ -29,6 +29,8 @@ DEPTH_STD = 0.03
 # Points down to this far below the table top still count as table (depth noise); lower ones (the floor
 # seen past the table edge, outliers) are dropped.
 BELOW_TABLE_MARGIN = 0.01
+# A cell higher than this above the table shows something (an object), not the table.
+OBJECT_HEIGHT = 0.01
 
 
 def input_normalization() -> dict[str, object]:
