@@ -41,7 +41,7 @@ class ModelConfig(BaseModel):
         rotate: where the 16 rotations happen. "input" (the paper): the padded heightmap is rotated and
             both trunks run once per rotation. "features": the trunks run once per state on the
             unrotated heightmap and the heads rotate the fused features into each action frame
-            (adqn.model.feature_rotation), about a twentieth of the work per frame.
+            (adqn.model.network.FeatureRotationNet), about a twentieth of the work per frame.
     """
 
     model_config = ConfigDict(extra="forbid", frozen=True)
@@ -106,7 +106,7 @@ MODEL_PRESETS: dict[str, ModelConfig] = {
     "cpu": ModelConfig(trunk_depth=18, trunk_width=32, trunk_channels=256, fused_channels=512),
     # The paper: CBAM-ResNet-50 trunks (2048 channels each at stride 16) fused to 512 x 14 x 14.
     # The cpu preset's trunks, run once per state instead of once per rotation: the heads rotate the fused
-    # features into each of the 16 action frames (adqn.model.feature_rotation). Measured:
+    # features into each of the 16 action frames (adqn.model.network.FeatureRotationNet). Measured:
     # benchmarks/serve_latency.py (FLOPs per frame and latency beside the cpu preset).
     "fast": ModelConfig(
         trunk_depth=18, trunk_width=32, trunk_channels=256, fused_channels=512, rotate="features"

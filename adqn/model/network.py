@@ -1,16 +1,26 @@
 """ADQNNet: two CBAM-ResNet trunks (colour, depth), a 1x1 fusion and the ShiftNet and GraspNet heads.
 
-The module only maps an already-rotated batch to Q maps; rotation lives in ``adqn.model.rotation`` and
-training logic in ``adqn.rl``.
+``ADQNNet`` (the paper, ``rotate="input"``) maps an already-rotated batch to Q maps: the padded heightmap
+is rotated 16 times (``adqn.model.rotation``) and both trunks run on every copy. ``FeatureRotationNet``
+(the ``fast`` preset, ``rotate="features"``) runs the trunks once per state on the unrotated heightmap and
+rotates the fused stride-16 features into each action frame with the same sampling grids, about a
+twentieth of the work. Both output Q maps [R, 1, S, S] in the rotated frames, which ``unrotate_maps``
+turns back and ``rotated_pixel`` indexes, so inference, training and export treat them alike except for
+the input batch (rotation 0 alone for feature rotation, see ``adqn.model.qmaps.input_rotations``).
+Training logic lives in ``adqn.rl``.
 """
 
 from __future__ import annotations
 
+import math
+
 import torch
+import torch.nn.functional as F
 from torch import Tensor, nn
 
 from adqn.model.config import FEATURE_STRIDE, ModelConfig
-from adqn.model.heads import QHead
+from adqn.model.heads import QHead, RotatedQHead
+from adqn.model.rotation import rotation_grids
 from adqn.model.trunk import ResNetTrunk
 
 # Tensor names of the exported ONNX graph; the predictor and the model card use these.
@@ -69,14 +79,83 @@ class ADQNNet(nn.Module):
         return self.shift_head(features), self.grasp_head(features)
 
 
+class FeatureRotationNet(ADQNNet):
+    """ADQN with the rotations on the features (``ModelConfig.rotate == "features"``).
+
+    Args:
+        config: the architecture.
+    """
+
+    grids: Tensor  # [R, s, s, 2] buffer: the sampling grid of each rotation on the feature grid
+    yaw_codes: Tensor  # [R, 4] buffer: each rotation's yaw channels
+
+    def __init__(self, config: ModelConfig) -> None:
+        super().__init__(config)
+        self.shift_head = RotatedQHead(config.fused_channels, config.head_channels)  # type: ignore[assignment]
+        self.grasp_head = RotatedQHead(config.fused_channels, config.head_channels)  # type: ignore[assignment]
+        # Derived from the config, so not saved: a checkpoint holds weights only.
+        self.register_buffer(
+            "grids", rotation_grids(config.num_rotations, config.feature_size), persistent=False
+        )
+        yaws = torch.arange(config.num_rotations, dtype=torch.float32) * (
+            2.0 * math.pi / config.num_rotations
+        )
+        codes = torch.stack([yaws.cos(), yaws.sin(), (2 * yaws).cos(), (2 * yaws).sin()], dim=1)
+        self.register_buffer("yaw_codes", codes, persistent=False)
+        # Where the heightmap sits in the padded input, in pixels and in feature cells.
+        self.border = (config.input_size - config.heightmap_size) // 2
+        self.feature_border = self.border // FEATURE_STRIDE
+
+    def features(self, color: Tensor, depth: Tensor) -> Tensor:
+        """Fused features [B, fused_channels, S / 16, S / 16] of B unrotated, padded states.
+
+        The trunks see only the heightmap (the padding holds nothing); their features are padded back
+        with zeros to the padded frame, which the rotation grids expect.
+        """
+        inner = slice(self.border, self.border + self.config.heightmap_size)
+        fused = super().features(color[:, :, inner, inner], depth[:, :, inner, inner])
+        pad = self.feature_border
+        return F.pad(fused, (pad, pad, pad, pad))
+
+    def forward(self, color: Tensor, depth: Tensor) -> tuple[Tensor, Tensor]:
+        """Q maps of every rotation of each state.
+
+        Args:
+            color: [B, 4, S, S] unrotated (rotation 0) colour inputs of B states.
+            depth: [B, 1, S, S] their depth inputs.
+
+        Returns:
+            (shift_q, grasp_q), each [B R, 1, S, S]: state-major, rotation k of state b at row b R + k.
+        """
+        states = color.shape[0]
+        rotations = self.config.num_rotations
+        source = torch.arange(states).repeat_interleave(rotations)
+        rotation = torch.arange(rotations).repeat(states)
+        return self.q_at(color, depth, source=source, rotation=rotation)
+
+    def q_at(
+        self, color: Tensor, depth: Tensor, *, source: Tensor, rotation: Tensor
+    ) -> tuple[Tensor, Tensor]:
+        """Q maps [N, 1, S, S] of N (state, rotation) pairs: what a TD update needs of a mini-batch.
+
+        Args:
+            color: [B, 4, S, S] unrotated inputs of B states.
+            depth: [B, 1, S, S].
+            source: [N] state index of each pair.
+            rotation: [N] rotation index of each pair.
+        """
+        features = self.features(color, depth)
+        grids = self.grids[rotation]
+        codes = self.yaw_codes[rotation]
+        return (
+            self.shift_head(features, grids, codes, source),
+            self.grasp_head(features, grids, codes, source),
+        )
+
+
 def build_network(config: ModelConfig) -> ADQNNet:
     """A randomly initialised network for ``config`` (feature rotation for ``rotate="features"``)."""
-    if config.rotate == "features":
-        # Imported here: the feature-rotation network subclasses ADQNNet, so its module imports this one.
-        from adqn.model.feature_rotation import FeatureRotationNet
-
-        return FeatureRotationNet(config)
-    return ADQNNet(config)
+    return FeatureRotationNet(config) if config.rotate == "features" else ADQNNet(config)
 
 
 def frame_flops(config: ModelConfig) -> int:

@@ -241,7 +241,7 @@ def _full_grid(num_rotations: int, size: int, sign: float, dtype: torch.dtype, d
 def rotation_grids(num_rotations: int, size: int) -> Tensor:
     """The sampling grids [num_rotations, size, size, 2] that ``rotate_inputs`` uses on a size x size frame.
 
-    A network that rotates its feature maps (``adqn.model.feature_rotation``) samples them with these, on
-    the feature grid, so its action frames are the inputs' frames at a coarser resolution.
+    A network that rotates its feature maps (``adqn.model.network.FeatureRotationNet``) samples them with
+    these, on the feature grid, so its action frames are the inputs' frames at a coarser resolution.
     """
     return _full_grid(num_rotations, size, 1.0, torch.float32, "cpu").clone()

@@ -5,8 +5,8 @@ architecture family with ResNet-18 trunks, a small mini-batch, a replay sized fo
 more exploration early on (Table 1's epsilon of 0.01 is nearly greedy from the first action), and the
 bootstrap value max_a Q(s', a) stored when s' is first seen instead of recomputed for every replayed
 sample (that recomputation is a 16-rotation forward pass per sample). ``fast`` is ``cpu`` with the fast
-network (adqn.model.feature_rotation): the trunks run once per state, not once per rotation. Every number
-here is configuration.
+network (adqn.model.network.FeatureRotationNet): the trunks run once per state, not once per rotation.
+Every number here is configuration.
 """
 
 from __future__ import annotations

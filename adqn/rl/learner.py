@@ -15,9 +15,8 @@ from numpy.typing import NDArray
 
 from adqn.cpu import CpuInfo, Precision, auto_precision, native_bf16, read_cpu_info
 from adqn.model.config import ModelConfig
-from adqn.model.feature_rotation import FeatureRotationNet
 from adqn.model.inputs import network_inputs
-from adqn.model.network import ADQNNet, build_network
+from adqn.model.network import ADQNNet, FeatureRotationNet, build_network
 from adqn.model.qmaps import QMaps, compute_q_maps
 from adqn.model.rotation import rotated_pixel
 from adqn.perception.heightmap import Heightmaps

@@ -13,8 +13,7 @@ import torch.nn.functional as F
 from adqn.inference.export import export_checkpoint, synthetic_states, verify_export
 from adqn.inference.predictor import Predictor, TorchPredictor, load_checkpoint
 from adqn.model.config import ModelConfig, model_preset
-from adqn.model.feature_rotation import FeatureRotationNet
-from adqn.model.network import build_network, frame_flops
+from adqn.model.network import FeatureRotationNet, build_network, frame_flops
 from adqn.model.rotation import rotate_inputs
 from adqn.rl.config import make_train_config
 from adqn.rl.learner import QLearner
