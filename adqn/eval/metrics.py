@@ -52,6 +52,8 @@ class RunRecord:
     objects_lost: int = 0  # pushed out of the workspace or dropped outside the bin
     seed: int = 0
     run: int = 0  # index of the run within its case: run k of every case makes up one pass
+    # Failed grasps at a spot where two grasps had already failed in a row (adqn.agents.memory).
+    repeated_failures: int = 0
 
     @property
     def picks(self) -> int:
@@ -97,6 +99,8 @@ class MethodMetrics:
     shifts_changed_scene: float = 0.0  # share of the shifts; 0 without shifts
     mean_inference_time_in_runs: float = 0.0  # measured during the runs, under the benchmark's own load
     inference_timed_apart: bool = False  # mean_inference_time is a figure timed apart from the runs
+    repeated_failures: int = 0  # summed over the runs (see RunRecord.repeated_failures)
+    runs_with_repeated_failures: int = 0
 
     def to_dict(self) -> dict[str, float | int | str]:
         """Plain-JSON form."""
@@ -167,7 +171,16 @@ def compute_metrics(
         shifts_changed_scene=shift_share_changed(actions),
         mean_inference_time_in_runs=in_runs,
         inference_timed_apart=inference_time is not None,
+        **_repeats(runs),
     )
+
+
+def _repeats(runs: Sequence[RunRecord]) -> dict[str, int]:
+    """Repeated failed grasps at one spot: all of them, and the runs with any."""
+    return {
+        "repeated_failures": sum(r.repeated_failures for r in runs),
+        "runs_with_repeated_failures": sum(1 for r in runs if r.repeated_failures),
+    }
 
 
 def passes(runs: Sequence[RunRecord]) -> dict[int, list[RunRecord]]:

@@ -17,6 +17,7 @@ import pybullet as p
 
 from adqn.actions import Action
 from adqn.agents import Agent, AgentSpec, Observation, describe_model, load_predictor, make_agent
+from adqn.agents.memory import FailureMemory, RememberingAgent
 from adqn.agents.oracles import PrivilegedAgent
 from adqn.eval.cases import EvalCase, check_heightmap_spec
 from adqn.eval.metrics import ActionRecord, RunRecord
@@ -210,6 +211,7 @@ def run_episode(
     top_k: int = 10,
     failure_streak: int | None = None,
     frames: int = 0,
+    memory: FailureMemory | None = None,
 ) -> RunOutcome:
     """One run of one case: act until the table is clear, the action limit is reached, or the agent stalls.
 
@@ -222,10 +224,12 @@ def run_episode(
         top_k: actions the agent ranks per step.
         failure_streak: stop once more than this many actions in a row failed (VPG's cases); None never.
         frames: keep a picture of the first this-many steps (heightmaps with the chosen action).
+        memory: the run's failure memory (None: a fresh one that avoids); its repeats are recorded.
     """
     env.reset(scene=case.scene)
     if isinstance(agent, PrivilegedAgent):  # an oracle reads the simulator's object poses
         agent.bind(env)
+    remembering = RememberingAgent(agent, memory or FailureMemory())
     # Objects that roll out of the workspace while the case settles are lost, not quietly dropped from m.
     record = RunRecord(
         case.name, case.objects, seed=seed, run=run, objects_lost=case.objects - env.objects_left
@@ -240,12 +244,13 @@ def run_episode(
         # What env.observe() fuses, with the frames kept: a remote agent sends those to its server.
         views = env.capture()
         heightmaps = make_heightmaps(views, env.spec)
-        decision = agent.act(Observation(views, heightmaps), top_k=top_k)
+        decision = remembering.act(Observation(views, heightmaps), top_k=top_k)
         if not decision.actions:
             outcome.end = "no-action"
             break
         action = decision.actions[0]
-        result, sim_error = _step(env, action)
+        result, sim_error = _step(env, action, remembering)
+        record.repeated_failures = remembering.memory.repeated_failures
         record.actions.append(_action_record(action, result, decision.inference_time))
         record.objects_lost += result.objects_lost
         streak = 0 if result.success else streak + 1
@@ -272,15 +277,17 @@ def _end_before_acting(
     return None
 
 
-def _step(env: SimEnv, action: Action) -> tuple[StepResult, bool]:
+def _step(env: SimEnv, action: Action, agent: RememberingAgent) -> tuple[StepResult, bool]:
     """Execute an action; a simulator failure becomes a failed step (and True) instead of an exception.
+
+    The outcome is told to the agent's failure memory.
 
     The simulated cell may refuse to go on (e.g. a trajectory that no longer starts where contact has
     pushed the arm). That action counts as a failure and the run ends there; the report counts such runs.
     """
     started = env.cell.clock.now()
     try:
-        return env.step(action), False
+        result = env.step(action)
     except (ValueError, p.error) as err:
         failed = StepResult(
             primitive=action.primitive,
@@ -294,6 +301,8 @@ def _step(env: SimEnv, action: Action) -> tuple[StepResult, bool]:
             error=f"simulator error: {type(err).__name__}: {err}",
         )
         return failed, True
+    agent.record(action, result.success)
+    return result, False
 
 
 def _action_record(action: Action, result: StepResult, inference_time: float) -> ActionRecord:

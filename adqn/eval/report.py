@@ -233,6 +233,8 @@ def table2_markdown(results: Sequence[MethodResult], *, paper_column: bool = Tru
     add("Shifts per action", [f"{m.shifts_per_action:.2f}" for m in ms])
     add("Shifts that changed the scene (%)", [_changed(m) for m in ms])
     add("Objects lost (all runs)", [str(m.objects_lost) for m in ms])
+    repeats = [f"{m.repeated_failures} ({m.runs_with_repeated_failures})" for m in ms]
+    add("Repeated failures: 3rd+ failed grasp at a spot (runs with any)", repeats)
     add("Runs (cleared / ended by a simulator error)", [_runs(r) for r in results])
     return "\n".join(lines) + "\n"
 

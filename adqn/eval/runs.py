@@ -59,6 +59,7 @@ class RunOutcome:
             "picks": r.picks,
             "actions": len(r.actions),
             "objects_lost": r.objects_lost,
+            "repeated_failures": r.repeated_failures,
             "end": self.end,
             "error": self.error,
             "steps": [vars(s) | {"pixel": list(s.pixel)} for s in self.steps],
@@ -90,6 +91,7 @@ def read_run_records(path: Path) -> dict[tuple[str, str], list[RunRecord]]:
             objects_lost=int(run["objects_lost"]),
             seed=int(run["seed"]),
             run=int(run["run"]),
+            repeated_failures=int(run.get("repeated_failures", 0)),  # absent from older logs
         )
         grouped.setdefault((run["suite"], run["method"]), []).append(record)
     return grouped

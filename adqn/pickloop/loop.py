@@ -20,6 +20,7 @@ from types import FrameType
 from typing import Protocol
 
 from adqn.agents import Agent, Observation, RankedActions
+from adqn.agents.memory import RememberingAgent
 from adqn.perception.grid import HeightmapSpec
 from adqn.pickloop.config import D435_FRAME_TIME, LoopConfig
 from adqn.pickloop.cycle import Station, Streaks, act, decide, look, park, prepare_view, screen
@@ -71,7 +72,8 @@ class PickLoop:
 
     Args:
         cell: any connected cell (simulated or real).
-        agent: who proposes the ranked actions (scripted, a model in process, or the grasp server).
+        agent: who proposes the ranked actions (scripted, a model in process, or the grasp server); a
+            failure memory in front of it keeps a third failed grasp in a row off one spot.
         config: observation and stop settings.
         judge: simulator facts to record beside each cycle.
         recorder: where to save every cycle's frames, heightmaps and outcome.
@@ -95,7 +97,7 @@ class PickLoop:
         if missing:
             raise ValueError(f"the cell has no camera {missing}; it has {sorted(cell.cameras)}")
         self.station = Station.wrap(cell, config.cameras)
-        self.agent = agent
+        self.agent = agent if isinstance(agent, RememberingAgent) else RememberingAgent(agent)
         self.config = config
         self.judge = judge
         self.recorder = recorder
@@ -128,6 +130,7 @@ class PickLoop:
             wall_time=time.perf_counter() - wall,
             cell_clock_time=station.cell.clock.now() - clock,
             judge=None if self.judge is None else self.judge.summary(),
+            repeated_failures=self.agent.memory.repeated_failures,
         )
 
     def _run_cycles(self) -> Stop:
@@ -183,6 +186,10 @@ class PickLoop:
             cycle.detail = "stop requested before acting"
             return proposal, None
         stop = act(station, cycle, proposal)
+        if cycle.action is not None:  # a dropped object was held: not a failed grasp at its spot
+            self.agent.record(
+                cycle.action, cycle.outcome in (Outcome.PICKED, Outcome.DROPPED, Outcome.SHIFTED)
+            )
         if stop is not None:
             return proposal, stop
         if cycle.acted:

@@ -73,6 +73,7 @@ class LoopResult:
     cell_clock_time: float = 0.0
     judge: dict[str, object] | None = None
     extras: dict[str, object] = field(default_factory=dict)
+    repeated_failures: int = 0  # failed grasps at a spot where two had failed in a row (adqn.agents.memory)
 
 
 def limit_reached(config: LoopConfig, timeline: Timeline, stop_requested: bool) -> Stop | None:

@@ -86,6 +86,7 @@ def build_report(result: LoopResult, *, meta: dict[str, Any] | None = None) -> d
         "cameras": list(result.cameras),
         "meta": meta or {},
         "counts": n,
+        "repeated_failures": result.repeated_failures,
         "serial": _mode(picks, actions, serial),
         "pipelined": {**_mode(picks, actions, totals.pipelined), "hidden_s": totals.hidden},
         "bound": {
@@ -221,7 +222,8 @@ def markdown_summary(report: dict[str, Any]) -> str:
         f"- {n['picks']} picks in {n['grasps']} grasps "
         f"(success {_fmt(None if success is None else 100 * success)} %), "
         f"{n['drops']} dropped on the way, {n['shifts']} shifts, {n['actions']} actions, "
-        f"{n['cycles']} observations",
+        f"{n['cycles']} observations, {report.get('repeated_failures', 0)} repeated failures "
+        "(a 3rd failed grasp in a row at one spot)",
         f"- **picks per hour: {report['picks_per_hour']:.1f}** (serial, as executed, on the cell timeline)",
         f"- {time_line(report)}",
     ]
