@@ -84,7 +84,13 @@ def register(subparsers: Any) -> None:
         "--quick", action="store_true", help="a fixed subset for fast checks: 4 cases x 1 run"
     )
     parser.add_argument(
-        "--cases", type=existing_dir, default=None, help="case folder (default: the committed cases)"
+        "--cases",
+        type=existing_dir,
+        default=None,
+        help="case folder (default: the committed cases): DIR/index.json lists the cases (name, file, kind, "
+        "objects, seed, attempts; split test), one scene JSON per case beside it, and objects/ the object "
+        'files the scenes name ({"urdf": PATH} or {"mesh": PATH}, relative to the scene, pinned by '
+        "sha256); `adqn sim cases --objects DIR|FILE... --out DIR` builds one from your own objects",
     )
     parser.add_argument(
         "--vpg-cases",

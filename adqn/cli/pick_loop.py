@@ -63,7 +63,12 @@ def _cell_arguments(parser: argparse.ArgumentParser) -> None:
     )
     scene = parser.add_argument_group("scene (simulation)")
     scene.add_argument(
-        "--scene", type=existing_file, default=None, help="scene JSON (default: a random clutter)"
+        "--scene",
+        type=existing_file,
+        default=None,
+        help="scene JSON (default: a random clutter), e.g. DIR/case-00-clutter.json of a case folder built "
+        "by `adqn sim cases` (DIR/index.json, one scene per case, DIR/objects/ with the object files the "
+        "scenes name relative to themselves, pinned by sha256)",
     )
     scene.add_argument("--objects", type=int, default=10, help="objects of the random clutter (test split)")
     scene.add_argument("--kind", choices=["clutter", "adhesive", "stack"], default="clutter")

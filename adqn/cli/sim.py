@@ -1,4 +1,4 @@
-"""`adqn sim`: make scene files and look at them through the simulated cameras."""
+"""`adqn sim`: make scene files and case folders, and look at scenes through the simulated cameras."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ from adqn.cli.args import existing_file
 
 
 def register(subparsers: Any) -> None:
-    """Add the ``sim`` subcommand and its ``scene`` and ``render`` actions."""
+    """Add the ``sim`` subcommand and its ``scene``, ``cases`` and ``render`` actions."""
     parser: argparse.ArgumentParser = subparsers.add_parser(
         "sim", help="simulation scenes: generate and render", description="Simulation scenes."
     )
@@ -27,6 +27,7 @@ def register(subparsers: Any) -> None:
     scene.add_argument("--split", choices=["train", "test"], default="train", help="object split")
     scene.add_argument("--out", type=Path, required=True, help="scene JSON to write")
     scene.set_defaults(func=run_scene)
+    _register_cases(actions)
 
     render = actions.add_parser(
         "render",
@@ -43,6 +44,80 @@ def register(subparsers: Any) -> None:
         "--out", type=Path, default=None, help="folder for the files (default: beside the scene)"
     )
     render.set_defaults(func=run_render)
+
+
+CASE_FOLDER_HELP = (
+    'A case folder holds index.json (format_version 1, generator, split "test", total_objects, and per '
+    "case: name, file, kind, objects, seed, attempts), one scene JSON per case (objects with their "
+    "centre-of-mass poses; an object is a random-URDF id, a package mesh, a procedural block, or a "
+    'user\'s file {"urdf": PATH} / {"mesh": PATH} relative to the scene, pinned by "sha256") and '
+    "objects/ with copies of the object files."
+)
+
+
+def _register_cases(actions: Any) -> None:
+    cases = actions.add_parser(
+        "cases",
+        help="build a case folder from your own objects (for `adqn eval --cases DIR`)",
+        description="Drop your objects (URDFs or OBJ meshes) into the simulated workspace, let them settle, "
+        "keep only cases that hold every object asked for, fit the 85 mm jaws and where the heuristic "
+        "picks at least one object, and write the folder that `adqn eval --cases DIR` runs (each "
+        "DIR/case-*.json also loads with `adqn pick-loop --scene`). " + CASE_FOLDER_HELP,
+    )
+    cases.add_argument(
+        "--objects",
+        type=Path,
+        nargs="+",
+        required=True,
+        metavar="DIR|FILE",
+        help="object files (.urdf, .obj) or folders of them (a folder's URDFs, or its meshes if it has none)",
+    )
+    cases.add_argument(
+        "--kind",
+        choices=["clutter", "adhesive", "stack", "packed"],
+        default="clutter",
+        help="clutter: your objects dropped in a pile; adhesive/stack: rows or stacks of blocks, topped up "
+        "with your objects; packed is not built from files (its tray boxes are generated)",
+    )
+    cases.add_argument("--n", type=int, default=5, help="number of cases (default 5)")
+    cases.add_argument("--per-case", type=int, default=5, help="objects per case (default 5)")
+    cases.add_argument("--scale", type=float, default=1.0, help="scale applied to every object (default 1)")
+    cases.add_argument("--seed", type=int, default=50_000, help="first seed; case i tries seed + 1000 i + k")
+    cases.add_argument("--out", type=Path, required=True, help="the case folder to write")
+    cases.set_defaults(func=run_cases)
+
+
+def run_cases(args: argparse.Namespace) -> int:
+    """Build a case folder from the user's objects."""
+    from adqn.cli.main import UserError
+    from adqn.eval.cases import CaseError
+    from adqn.eval.object_cases import build_object_cases
+    from adqn.sim.objects import SceneError
+
+    if args.kind == "packed":
+        raise UserError(
+            "--kind packed builds its tray of generated boxes and does not take --objects: use clutter, "
+            "adhesive or stack (the packed suite is `adqn eval --suite packed`)"
+        )
+    if not args.scale > 0:
+        raise UserError(f"--scale must be positive, got {args.scale}")
+    command = f"adqn sim cases --kind {args.kind} --n {args.n} --per-case {args.per_case} --seed {args.seed}"
+    try:
+        index = build_object_cases(
+            args.objects,
+            args.out,
+            kind=args.kind,
+            cases=args.n,
+            objects=args.per_case,
+            scale=args.scale,
+            seed=args.seed,
+            command=command,
+        )
+    except (CaseError, SceneError) as err:
+        raise UserError(str(err)) from err
+    print(f"wrote {len(index.cases)} cases, {index.total_objects} objects, to {args.out}; run them with")
+    print(f"  adqn eval --cases {args.out} --method heuristic --out runs/eval-objects")
+    return 0
 
 
 def run_scene(args: argparse.Namespace) -> int:

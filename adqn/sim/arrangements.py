@@ -8,7 +8,7 @@ the same scene.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal
@@ -266,6 +266,7 @@ def make_scene(
     *,
     table_height: float = 0.0,
     library: Library = "mixed",
+    pool: Sequence[ObjectSpec] = (),
 ) -> Scene:
     """Build, settle and record a scene of ``n`` objects.
 
@@ -282,6 +283,7 @@ def make_scene(
         table_height: table-top height in the base frame.
         library: what clutter (and objects that found no room in a row or stack) is drawn from: random
             "urdf" objects, toy "blocks", or "mixed" (half and half).
+        pool: objects to draw from instead (uniformly, with replacement), e.g. a user's own files.
 
     Raises:
         ValueError: for an unknown kind or an object count outside 1..30.
@@ -297,7 +299,8 @@ def make_scene(
         add_table(client_id, height=table_height)
         builder = _Builder(client_id, rng, workspace, table_height)
         left = n if kind == "clutter" else n - builder.add_groups(kind, n)
-        _top_up(builder, left, n, lambda: random_object(rng, split=split, library=library))
+        draw = (lambda: pool[int(rng.integers(len(pool)))]) if pool else None
+        _top_up(builder, left, n, draw or (lambda: random_object(rng, split=split, library=library)))
         settle(client_id, FINAL_SETTLE)
         data = {
             "name": f"{kind}-{n}-seed{seed}",
@@ -306,7 +309,7 @@ def make_scene(
             "workspace": workspace,
             "table_height": table_height,
             "objects": [object_at(client_id, item.body, item.spec) for item in builder.kept()],
-            "metadata": {"kind": kind, "requested": n, "library": library},
+            "metadata": {"kind": kind, "requested": n, "library": "files" if pool else library},
         }
         return validated(data, origin=str(data["name"]))
     finally:
