@@ -7,11 +7,13 @@ from pathlib import Path
 
 import numpy as np
 import pybullet as p
+import pybullet_data
 import pytest
 
 from adqn.eval.cases import CaseError, check_test_scene
 from adqn.sim.objects import ObjectSpec, bottom_offset, spawn, spec_extents
-from adqn.sim.scene import Scene, SceneError, load_scene, settle, validated
+from adqn.sim.scene import Scene, SceneError, capture_scene, load_scene, settle, validated
+from hardware.pybullet.furniture import add_table, connect_direct
 
 
 def write_box_urdf(
@@ -72,7 +74,7 @@ def scene_with(spec: dict[str, object], position: tuple[float, float, float], sp
 
 
 def test_offset_inertial_origin_stays_at_its_stored_pose(client: int, tmp_path: Path) -> None:
-    """The stored pose is the centre of mass: the box rests where the scene puts it, not 5-21 mm off."""
+    """The stored pose is the centre of mass: the box rests where the scene puts it, not 23 mm off."""
     write_box_urdf(tmp_path / "offset.urdf", com=(0.02, 0.01, -0.005))
     stored = (0.55, 0.02, 0.015 - 0.005 + 1e-4)  # the box's bottom 0.1 mm above the table
     scene_file = tmp_path / "scene.json"
@@ -161,3 +163,31 @@ def test_bad_object_files_are_refused_with_the_fix(tmp_path: Path) -> None:
         validated(scene_with({"mesh": str(tmp_path / "widget.urdf")}, (0.55, 0.0, 0.05)))
     with pytest.raises(SceneError, match="not both"):
         validated(scene_with({"urdf": "widget.urdf", "kind": "urdf"}, (0.55, 0.0, 0.05)))
+
+
+def test_a_pybullet_model_with_an_offset_centre_of_mass_reloads_where_it_rested(tmp_path: Path) -> None:
+    """PyBullet's teddy (centre of mass 91 mm off its link origin at scale 1) reloads where it rested."""
+    teddy = ObjectSpec.model_validate(
+        {"urdf": str(Path(pybullet_data.getDataPath()) / "teddy_vhacd.urdf"), "scale": 0.7}
+    )
+    scene = Scene.model_validate(scene_with(teddy.model_dump(), (0.55, 0.0, 0.06)))
+    client_id = connect_direct()
+    try:
+        add_table(client_id)
+        bodies = load_scene(client_id, scene)
+        settle(client_id)
+        rested = capture_scene(client_id, bodies, scene)
+    finally:
+        p.disconnect(physicsClientId=client_id)
+    path = rested.save(tmp_path / "teddy.json")
+    client_id = connect_direct()
+    try:
+        add_table(client_id)
+        (body,) = load_scene(client_id, Scene.load(path))
+        start = p.getBasePositionAndOrientation(body, physicsClientId=client_id)[0]
+        settle(client_id, 240)
+        position = p.getBasePositionAndOrientation(body, physicsClientId=client_id)[0]
+    finally:
+        p.disconnect(physicsClientId=client_id)
+    assert np.allclose(start, rested.objects[0].position, atol=1e-9)  # not 64 mm off, as loadURDF puts it
+    assert np.linalg.norm(np.subtract(position, rested.objects[0].position)) < 0.005
