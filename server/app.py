@@ -19,13 +19,14 @@ from adqn import __version__
 from adqn.inference.predictor import Predictor
 from adqn.inference.selection import Selection, select_predictor
 from server.admission import ADMITTED_PATHS, AdmissionMiddleware, inference_limiter
+from server.decisions import DecisionRing
 from server.deps import ServingState
 from server.docs import add_offline_docs
 from server.errors import add_error_handlers
 from server.guards import PublicBindGuard
 from server.identity import IdentityMiddleware, redact_access_log
 from server.metrics import MetricsMiddleware, ServerMetrics
-from server.routes import grasps, health, model
+from server.routes import grasps, health, model, ui
 from server.settings import ServerSettings, load_hand_eye
 
 logger = logging.getLogger(__name__)
@@ -53,7 +54,8 @@ def create_app(settings: ServerSettings) -> FastAPI:
     app.state.base_url = None  # set by whoever binds the socket; the log names the real address
     app.state.metrics = metrics = ServerMetrics()
     app.state.serving = None  # the lifespan's ServingState once the model is loaded
-    for router in (grasps.router, model.router, health.router):
+    app.state.decisions = DecisionRing(settings.ui_decisions)  # what the operator page (/ui) shows
+    for router in (grasps.router, model.router, health.router, ui.router):
         app.include_router(router)
     add_offline_docs(app)
     add_error_handlers(app)

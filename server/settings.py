@@ -66,6 +66,8 @@ class ServerSettings(BaseSettings):
             gets 422 saying how much they covered.
         max_top_k: largest ``top_k`` a request may ask for.
         warmup_runs: forward passes run at start-up before the server reports ready.
+        ui_decisions: answered grasp requests the operator page (``/ui``) keeps and shows, newest first;
+            0 turns the recording off (the page then shows only the counters).
     """
 
     model_config = SettingsConfigDict(env_prefix="ADQN_", extra="ignore", protected_namespaces=())
@@ -91,6 +93,7 @@ class ServerSettings(BaseSettings):
     min_coverage: float = Field(0.05, ge=0.0, le=1.0)
     max_top_k: int = Field(100, ge=1)
     warmup_runs: int = Field(1, ge=0)
+    ui_decisions: int = Field(12, ge=0, le=1000)
 
     @field_validator("model")
     @classmethod

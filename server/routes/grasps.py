@@ -19,6 +19,7 @@ from adqn.inference.predictor import Prediction, Predictor
 from adqn.perception.heightmap import make_heightmaps
 from hardware.transforms import Matrix4
 from server.admission import DEADLINE_KEY, ApiKeyDep
+from server.decisions import DecisionRing, get_decisions
 from server.decode import InputError, UploadedPart, build_frames, camera_pose
 from server.deps import HandEyeDep, InferenceLimiterDep, MetricsDep, PredictorDep, SettingsDep
 from server.errors import shorten
@@ -157,11 +158,17 @@ def get_grasp_inference(
 
 
 GraspInferenceDep = Annotated[GraspInference, Depends(get_grasp_inference)]
+DecisionsDep = Annotated[DecisionRing, Depends(get_decisions)]
 
 
 @router.post("", response_model=GraspResponse, responses=ERROR_RESPONSES, summary="Rank grasps and shifts")
 async def post_grasps(
-    inference: GraspInferenceDep, metrics: MetricsDep, color: ColorParts, depth: DepthParts, meta: MetaPart
+    inference: GraspInferenceDep,
+    metrics: MetricsDep,
+    decisions: DecisionsDep,
+    color: ColorParts,
+    depth: DepthParts,
+    meta: MetaPart,
 ) -> GraspResponse:
     """Ranked shift and grasp actions with TCP poses in the base frame for one scene."""
     start = time.perf_counter()
@@ -170,7 +177,8 @@ async def post_grasps(
     card = inference.predictor.card
     spec = card.heightmap_spec
     timings = dict(prediction.timings, total=time.perf_counter() - start)
-    return GraspResponse(
+    encoding = time.perf_counter()
+    response = GraspResponse(
         model=ModelRef(id=card.model_id, sha256=card.onnx_sha256, version=__version__),
         timings=TimingsOut.model_validate(timings),
         actions=[
@@ -179,6 +187,14 @@ async def post_grasps(
         ],
         heightmap_spec=HeightmapSpecOut(**spec.model_dump(), rows=spec.height, cols=spec.width),
     )
+    # The operator page's copy: references to this request's arrays, no drawing here (server.decisions).
+    now = time.perf_counter()
+    decisions.record(
+        prediction,
+        model_id=card.model_id,
+        timings=dict(prediction.timings, encode=now - encoding, total=now - start),
+    )
+    return response
 
 
 @router.post(
