@@ -48,9 +48,9 @@ header h1 { font-size: 1.2em; margin: 0; }
 #status { margin-left: auto; font-size: 0.9em; }
 form, #recording { margin: 0.6em 1em; }
 main { display: flex; flex-wrap: wrap; gap: 1em; padding: 0 1em 1em; }
-.decision { background: #fff; border: 1px solid #ccc; padding: 0.5em; font-size: 0.85em; }
+.decision { background: #fff; border: 1px solid #ccc; padding: 0.5em; font-size: 0.85em; width: 480px; }
 .decision h2 { font-size: 1em; margin: 0 0 0.3em; }
-.decision img { display: block; width: 420px; image-rendering: pixelated; }
+.decision img { display: block; width: 480px; image-rendering: pixelated; }
 .decision table { border-collapse: collapse; margin-top: 0.3em; }
 .decision td, .decision th { padding: 0 0.6em 0 0; text-align: right; }
 .timings { color: #555; margin-top: 0.3em; }
