@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TypedDict
 
 import numpy as np
 from numpy.typing import NDArray
@@ -100,24 +101,15 @@ def run_on_cell(
         progress: receives a line per step of the solve.
     """
     rig = _CellRig(cell=cell, camera=cell.cameras[camera], T_flange_tcp=cell.model.T_flange_tcp)
-    if poses is None:
-        poses = rig.generate_poses(
-            mode=mode, board=board, X_guess=X_guess, Y_guess=Y_guess, config=pose_config
-        )
     cfg = settings or SolverSettings()
-    if cfg.screen_design:
-        _screen_planned(
-            mode, poses, board=board, intrinsics=rig.camera.intrinsics, X=X_guess, Y=Y_guess, cfg=cfg
-        )
+    poses = _plan(
+        rig, poses, mode=mode, board=board, X_guess=X_guess, Y_guess=Y_guess, config=pose_config, cfg=cfg
+    )
     capture = rig.capture(poses, board=board, min_corners=cfg.min_corners)
     intrinsics = rig.camera.intrinsics
     if record_dir is not None:
         record_samples(
-            record_dir,
-            capture.samples,
-            intrinsics=intrinsics,
-            camera_serial=camera_serial,
-            robot_serial=robot_serial,
+            record_dir, capture.samples, intrinsics=intrinsics, **_serials(camera_serial, robot_serial)
         )
     result = calibrate(
         capture.samples,
@@ -132,6 +124,36 @@ def run_on_cell(
         progress=progress,
     )
     return CellCalibration(result=result, capture=capture, poses=poses)
+
+
+class _Serials(TypedDict):
+    camera_serial: str
+    robot_serial: str
+
+
+def _serials(camera_serial: str, robot_serial: str) -> _Serials:
+    return {"camera_serial": camera_serial, "robot_serial": robot_serial}
+
+
+def _plan(
+    rig: _CellRig,
+    poses: list[Matrix4] | None,
+    *,
+    mode: HandEyeMode,
+    board: BoardSpec,
+    X_guess: Matrix4,
+    Y_guess: Matrix4,
+    config: PoseGenerationConfig | None,
+    cfg: SolverSettings,
+) -> list[Matrix4]:
+    """The poses to visit (generated when None), screened before the robot moves."""
+    if poses is None:
+        poses = rig.generate_poses(mode=mode, board=board, X_guess=X_guess, Y_guess=Y_guess, config=config)
+    if cfg.screen_design:
+        _screen_planned(
+            mode, poses, board=board, intrinsics=rig.camera.intrinsics, X=X_guess, Y=Y_guess, cfg=cfg
+        )
+    return poses
 
 
 def _screen_planned(
