@@ -12,9 +12,10 @@ import threading
 import time
 from collections import deque
 from dataclasses import dataclass, field
+from typing import Annotated
 
 import numpy as np
-from fastapi import Request
+from fastapi import Depends, Request
 from numpy.typing import NDArray
 
 from adqn.actions import Action
@@ -128,3 +129,7 @@ def get_decisions(request: Request) -> DecisionRing:
     """The app's decision ring."""
     ring: DecisionRing = request.app.state.decisions
     return ring
+
+
+# For routes: ``decisions: DecisionsDep`` (tests may swap get_decisions with dependency_overrides).
+DecisionsDep = Annotated[DecisionRing, Depends(get_decisions)]

@@ -19,7 +19,7 @@ from adqn.inference.predictor import Prediction, Predictor
 from adqn.perception.heightmap import make_heightmaps
 from hardware.transforms import Matrix4
 from server.admission import DEADLINE_KEY, ApiKeyDep
-from server.decisions import DecisionRing, get_decisions
+from server.decisions import DecisionsDep
 from server.decode import InputError, UploadedPart, build_frames, camera_pose
 from server.deps import HandEyeDep, InferenceLimiterDep, MetricsDep, PredictorDep, SettingsDep
 from server.errors import shorten
@@ -158,7 +158,6 @@ def get_grasp_inference(
 
 
 GraspInferenceDep = Annotated[GraspInference, Depends(get_grasp_inference)]
-DecisionsDep = Annotated[DecisionRing, Depends(get_decisions)]
 
 
 @router.post("", response_model=GraspResponse, responses=ERROR_RESPONSES, summary="Rank grasps and shifts")

@@ -9,15 +9,15 @@ own when the page asks, never on a grasp request's path. The routes are not part
 from __future__ import annotations
 
 from functools import partial
-from typing import Annotated, Any
+from typing import Any
 
 import anyio
-from fastapi import APIRouter, Depends, HTTPException
+from fastapi import APIRouter, HTTPException
 from fastapi.responses import Response
 
 from server.admission import ADMITTED_PATHS, ApiKeyDep
 from server.decision_picture import decision_png
-from server.decisions import Decision, DecisionRing, get_decisions
+from server.decisions import Decision, DecisionsDep
 from server.deps import MetricsDep, PredictorDep
 from server.metrics import ServerMetrics
 from server.ui_page import CONTENT_SECURITY_POLICY, PAGE_CSS, PAGE_HTML, PAGE_JS
@@ -31,7 +31,6 @@ PAGE_HEADERS = {
 }
 
 router = APIRouter(prefix="/ui", tags=["operator page"], include_in_schema=False)
-DecisionsDep = Annotated[DecisionRing, Depends(get_decisions)]
 
 
 @router.get("")
