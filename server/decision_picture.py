@@ -1,8 +1,9 @@
 """The operator page's picture of one decision, drawn from the arrays the ring kept (adqn.viz's drawing).
 
 Upper row: the colour heightmap with the top actions drawn as gripper footprints (grasps) and arrows
-(shifts), beside the depth heightmap. Lower row: the shift and the grasp Q map of the chosen rotation in
-false colour, laid over the colour heightmap, each with its own primitive's actions.
+(shifts), numbered by rank from 1 as the page's table lists them, beside the depth heightmap. Lower row:
+the shift and the grasp Q map of the chosen rotation in false colour, laid over the colour heightmap, each
+with its own primitive's actions.
 """
 
 from __future__ import annotations
@@ -47,8 +48,13 @@ def render_decision(decision: Decision, *, top_n: int) -> NDArray[np.uint8]:
         q_image = cv2.resize(colorize(q), None, fx=scale, fy=scale, interpolation=cv2.INTER_NEAREST)
         blended = cv2.addWeighted(q_image, Q_OPACITY, colour_panel, 1.0 - Q_OPACITY, 0.0)
         mine = [a for a in top if a.primitive is primitive]
+        # Unnumbered: draw_actions numbers by place in the list it is given, which here is not the rank.
         image = draw_actions(
-            np.ascontiguousarray(blended, np.uint8), mine, resolution=spec.resolution, scale=scale
+            np.ascontiguousarray(blended, np.uint8),
+            mine,
+            resolution=spec.resolution,
+            scale=scale,
+            label=False,
         )
         text = f"{primitive.value} Q, rotation {decision.rotation}: max {float(np.max(q)):.3f}"
         cv2.putText(image, text, (4, 12), cv2.FONT_HERSHEY_SIMPLEX, 0.35, (255, 255, 255), 1, cv2.LINE_AA)

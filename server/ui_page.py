@@ -91,10 +91,10 @@ function card(decision) {
   img.alt = "heightmaps, Q maps and top actions of decision " + decision.id;
   picture(decision, img);
   const table = document.createElement("table");
-  table.innerHTML = "<tr><th>rank</th><th>primitive</th><th>Q</th><th>rotation</th><th>pixel</th></tr>";
+  table.innerHTML = "<tr><th>#</th><th>primitive</th><th>Q</th><th>rotation</th><th>pixel</th></tr>";
   for (const action of decision.actions) {
     const row = table.insertRow();
-    for (const cell of [action.rank, action.primitive, action.q.toFixed(3), action.rotation,
+    for (const cell of [action.rank + 1, action.primitive, action.q.toFixed(3), action.rotation,
                         action.pixel.join(", ")]) {
       row.insertCell().textContent = cell;
     }
