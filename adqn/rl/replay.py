@@ -141,6 +141,23 @@ class ReplayBuffer:
         """Replace stored bootstrap values (e.g. recomputed by the target network)."""
         self._slots["next_max_q"][slots] = next_max_q
 
+    def rewind(self, actions: int) -> int:
+        """Drop the newest transitions stored at or after action ``actions``; how many were dropped.
+
+        The trainer writes this index just before its checkpoint, so a run killed between the two
+        resumes from a checkpoint older than its replay: the transitions of the actions it will act
+        again must go, or the resumed run would store them twice. The newest kept transition keeps its
+        s': the trainer checkpoints after observing, so that s' was already stored at the checkpoint.
+        """
+        dropped = 0
+        while self._size > 0:
+            last = (self._head - 1) % self.capacity
+            if int(self._slots[last]["step"]) < actions:
+                break
+            self._slots[last] = np.zeros((), dtype=TRANSITION_DTYPE)
+            self._head, self._size, dropped = last, self._size - 1, dropped + 1
+        return dropped
+
     def __len__(self) -> int:
         return self._size
 

@@ -14,6 +14,7 @@ fresh scene and carries on counting.
 
 from __future__ import annotations
 
+import logging
 import time
 from dataclasses import asdict
 from pathlib import Path
@@ -31,6 +32,8 @@ from adqn.rl.replay import ReplayBuffer
 from adqn.rl.reward import RewardModel, ShiftExpectation
 from adqn.rl.stats import RunStats
 from adqn.rl.updates import Updates
+
+logger = logging.getLogger(__name__)
 
 __all__ = ["COMPUTE_FIELDS", "StepOutcome", "TrainState", "Trainer", "TrainingEnv", "snapshot_name"]
 
@@ -161,6 +164,9 @@ class Trainer:
         self.commits = list(ckpt.get("commits", []))
         self.computes = list(ckpt.get("computes", []))
         self.stats.truncate(self.state.actions)
+        dropped = self.replay.rewind(self.state.actions)
+        if dropped:
+            logger.info("dropped %d replay transitions stored after the checkpoint", dropped)
         self.restore_extra_state(ckpt)
 
     def extra_resume_state(self) -> dict[str, Any]:
