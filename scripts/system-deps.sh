@@ -1,8 +1,10 @@
 #!/usr/bin/env bash
-# Install the system libraries the Python wheels need, only when they are missing (Debian/Ubuntu).
+# Install the system packages the project needs, only when they are missing (Debian/Ubuntu): the libraries
+# the Python wheels load, and Chromium, the real browser the operator page's test drives (Playwright runs
+# the system's Chromium; it downloads no browser).
 set -euo pipefail
 missing=()
-for pkg in libusb-1.0-0 libgl1 libgomp1; do
+for pkg in libusb-1.0-0 libgl1 libgomp1 chromium; do
   dpkg -s "$pkg" >/dev/null 2>&1 || missing+=("$pkg")
 done
 [ ${#missing[@]} -eq 0 ] && exit 0
