@@ -23,6 +23,11 @@ class Primitive(str, Enum):
     GRASP = "grasp"
 
 
+def trained_primitives(trained_method: str) -> tuple[str, ...]:
+    """The primitives a trained method may choose: grasp-only never shifts (its shift head is untrained)."""
+    return ("grasp",) if trained_method == "grasp-only" else ("shift", "grasp")
+
+
 def rotation_yaw(rotation: int, num_rotations: int = NUM_ROTATIONS) -> float:
     """Yaw (rad) of rotation index k: k * 360 / num_rotations degrees."""
     return rotation * 2.0 * math.pi / num_rotations

@@ -120,10 +120,11 @@ class GraspClient:
         frames: Sequence[RGBDFrame],
         *,
         top_k: int = 10,
-        primitives: Sequence[str | Primitive] = ("shift", "grasp"),
+        primitives: Sequence[str | Primitive] | None = None,
         min_score: float | None = None,
     ) -> GraspResponse:
-        """Ranked actions for the scene seen by ``frames``.
+        """Ranked actions for the scene seen by ``frames`` (``primitives`` None: those the model was
+        trained for, as the server says).
 
         Raises:
             GraspRequestError: if the server refuses the input.
@@ -145,9 +146,7 @@ class GraspClient:
 
     def visualize(self, frames: Sequence[RGBDFrame], *, top_k: int = 10) -> bytes:
         """PNG of the heightmaps, Q maps and top actions for ``frames``."""
-        return self._request(
-            "/v1/grasps/visualize", frames, top_k=top_k, primitives=("shift", "grasp")
-        ).content
+        return self._request("/v1/grasps/visualize", frames, top_k=top_k, primitives=None).content
 
     def model_card(self) -> dict[str, Any]:
         """The served model's card."""
@@ -178,11 +177,13 @@ class GraspClient:
         frames: Sequence[RGBDFrame],
         *,
         top_k: int,
-        primitives: Sequence[str | Primitive],
+        primitives: Sequence[str | Primitive] | None,
         min_score: float | None = None,
     ) -> httpx.Response:
         files, meta = encode_frames(frames)
-        meta.update(top_k=top_k, primitives=[Primitive(p).value for p in primitives], min_score=min_score)
+        meta.update(top_k=top_k, min_score=min_score)
+        if primitives is not None:
+            meta["primitives"] = [Primitive(p).value for p in primitives]
         data = {"meta": json.dumps(meta)}
         return self._send(lambda: self._http.post(path, files=files, data=data))
 

@@ -96,8 +96,10 @@ class GraspRequestMeta(_Strict):
     T_base_cam: Matrix4 | None = None
     T_base_flange: Matrix4 | None = None
     top_k: int = Field(10, ge=1, description="number of ranked actions to return")
-    primitives: list[PrimitiveName] = Field(
-        default_factory=lambda: list[PrimitiveName](["shift", "grasp"]), min_length=1
+    primitives: list[PrimitiveName] | None = Field(
+        None,
+        min_length=1,
+        description="primitives to rank; default: those the model was trained for (grasp-only: grasp)",
     )
     min_score: float | None = Field(None, allow_inf_nan=False, description="drop actions scoring below this")
 

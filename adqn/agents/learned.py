@@ -14,6 +14,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from adqn.actions import trained_primitives
 from adqn.agents.base import Observation, RankedActions
 from adqn.perception.grid import HeightmapSpec
 
@@ -119,11 +120,6 @@ def load_predictor(path: Path, *, threads: int | None = None) -> BasePredictor:
 
         torch.set_num_threads(threads)
     return predictor_module.TorchPredictor.from_checkpoint(path)  # type: ignore[no-any-return]
-
-
-def trained_primitives(trained_method: str) -> tuple[str, ...]:
-    """The primitives a trained method may choose: grasping-only never shifts."""
-    return ("grasp",) if trained_method == "grasp-only" else ("shift", "grasp")
 
 
 def make_model_agent(

@@ -96,9 +96,7 @@ def make_agent(
     if spec.kind == "server":
         if spec.url is None:
             raise ValueError(f"agent {spec.name!r} is a server but has no URL")
-        agent = RemoteAgent.connect(
-            spec.url, options=server, primitives=spec.primitives or ("shift", "grasp")
-        )
+        agent = RemoteAgent.connect(spec.url, options=server, primitives=spec.primitives)
         agent.name = spec.name or agent.name
         return agent
     return _model_agent(spec, seed=seed, threads=threads)

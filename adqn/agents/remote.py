@@ -34,7 +34,7 @@ class RemoteAgent:
 
     Args:
         client: the connection to the server (closed by :meth:`close`).
-        primitives: primitives the server may choose.
+        primitives: primitives the server may choose (None: those the served model was trained for).
         spec: the served model's grid, when known (for the caller's own clear-workspace check).
         name: the agent's name in reports.
     """
@@ -43,18 +43,18 @@ class RemoteAgent:
         self,
         client: GraspClient,
         *,
-        primitives: Sequence[str] = ("shift", "grasp"),
+        primitives: Sequence[str] | None = None,
         spec: HeightmapSpec | None = None,
         name: str = "server",
     ) -> None:
         self.client = client
-        self.primitives = tuple(primitives)
+        self.primitives = None if primitives is None else tuple(primitives)
         self._spec = spec
         self.name = name
 
     @classmethod
     def connect(
-        cls, url: str, *, options: ServerOptions | None = None, primitives: Sequence[str] = ("shift", "grasp")
+        cls, url: str, *, options: ServerOptions | None = None, primitives: Sequence[str] | None = None
     ) -> RemoteAgent:
         """The server at ``url``, its grid and name read from its model card.
 

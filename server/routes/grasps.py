@@ -14,7 +14,7 @@ from fastapi.responses import Response
 from pydantic import Json
 
 from adqn import __version__
-from adqn.actions import Action, Primitive
+from adqn.actions import Action, Primitive, trained_primitives
 from adqn.inference.predictor import Prediction, Predictor
 from adqn.perception.heightmap import make_heightmaps
 from hardware.transforms import Matrix4
@@ -116,6 +116,7 @@ class GraspInference:
             raise InputError(
                 shorten(f"top_k is {meta.top_k} but this server returns at most {limits.max_top_k} actions")
             )
+        served_primitives(meta, self.predictor.card.method)
         views = meta.view_list()
         check_pixel_budget(views, budget=limits.max_request_pixels)
         for index, view in enumerate(views):
@@ -135,11 +136,33 @@ class GraspInference:
         heightmaps = make_heightmaps(frames, self.predictor.spec)
         check_coverage(heightmaps, views=len(frames), minimum=self.settings.min_coverage)
         mapped = time.perf_counter()
+        primitives = served_primitives(meta, self.predictor.card.method)
         prediction = self.predictor.predict_heightmaps(
-            heightmaps, top_k=meta.top_k, primitives=tuple(meta.primitives), min_score=meta.min_score
+            heightmaps, top_k=meta.top_k, primitives=primitives, min_score=meta.min_score
         )
         prediction.timings.update(decode=decoded - start, heightmap=mapped - decoded)
         return prediction
+
+
+def served_primitives(meta: GraspRequestMeta, method: str) -> tuple[str, ...]:
+    """The primitives to rank: the request's, or the model's own; one the model never trained is refused.
+
+    A grasp-only model's shift head was never trained, so its scores mean nothing: asking for them is an
+    error, and by default only grasps are ranked.
+
+    Raises:
+        InputError: if the request asks for a primitive the model was not trained for.
+    """
+    trained = trained_primitives(method)
+    if meta.primitives is None:
+        return trained
+    untrained = [name for name in meta.primitives if name not in trained]
+    if untrained:
+        raise InputError(
+            f"this model ({method}) was trained for {', '.join(trained)} only; it cannot rank "
+            f"{', '.join(untrained)}: leave primitives out or ask for {list(trained)}"
+        )
+    return tuple(meta.primitives)
 
 
 def get_grasp_inference(
