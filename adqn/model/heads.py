@@ -33,12 +33,7 @@ class QHead(nn.Module):
             nn.ReLU(inplace=True),
             nn.Conv2d(hidden_channels, 1, kernel_size=1, bias=True),
         )
-        for m in self.modules():
-            if isinstance(m, nn.Conv2d):
-                nn.init.kaiming_normal_(m.weight, mode="fan_in", nonlinearity="relu")
-        last = self.layers[-1]
-        assert isinstance(last, nn.Conv2d) and last.bias is not None
-        nn.init.zeros_(last.bias)
+        init_head(self, self.layers[-1])
 
     def forward(self, features: Tensor) -> Tensor:
         """[B, C, S / 16, S / 16] features -> [B, 1, S, S] Q map."""
@@ -74,12 +69,7 @@ class RotatedQHead(nn.Module):
             nn.ReLU(inplace=True),
             nn.Conv2d(hidden_channels, 1, kernel_size=1, bias=True),
         )
-        for m in self.modules():
-            if isinstance(m, nn.Conv2d):
-                nn.init.kaiming_normal_(m.weight, mode="fan_in", nonlinearity="relu")
-        last = self.read[-1]
-        assert isinstance(last, nn.Conv2d) and last.bias is not None
-        nn.init.zeros_(last.bias)
+        init_head(self, self.read[-1])
 
     def forward(self, features: Tensor, grids: Tensor, yaw_codes: Tensor, source: Tensor) -> Tensor:
         """Q maps of N (state, rotation) pairs.
@@ -99,3 +89,13 @@ class RotatedQHead(nn.Module):
         yaw = yaw_codes[:, :, None, None].expand(-1, -1, size, size)
         q = self.read(torch.cat([rotated, yaw], dim=1))
         return F.interpolate(q, scale_factor=float(FEATURE_STRIDE), mode="bilinear", align_corners=False)
+
+
+def init_head(head: nn.Module, last: nn.Module) -> None:
+    """He-normal weights for every convolution of ``head`` (in module order) and a zero bias on ``last``,
+    its output layer, so an untrained head starts at Q = 0 plus noise rather than a learnt-looking bias."""
+    for m in head.modules():
+        if isinstance(m, nn.Conv2d):
+            nn.init.kaiming_normal_(m.weight, mode="fan_in", nonlinearity="relu")
+    assert isinstance(last, nn.Conv2d) and last.bias is not None
+    nn.init.zeros_(last.bias)
