@@ -1,4 +1,4 @@
-"""Held-out learning curve: a training run's snapshots evaluated on the 30 test cases, against actions.
+"""Held-out learning curve: a training run's snapshots evaluated on a case suite, against actions.
 
 The training log's rolling success mixes exploration, the training scenes and a moving network; this
 asks the question that matters - how well does the network of action N clear scenes it never saw? Name
@@ -7,7 +7,11 @@ each evaluated snapshot FAMILY@ACTIONS in `adqn eval` (the untrained network is 
     adqn eval --model adqn@0=runs/adqn-untrained \
         --model adqn@500=runs/adqn-cpu/checkpoints/actions-000500.pt ... --runs 1 --out runs/eval-snapshots
 
-Usage: python benchmarks/heldout_curve.py runs/eval-snapshots/results.json [...] [--plot curve.png]
+Choosing a checkpoint reads the validation cases (training-split objects, other seeds), never a test
+suite: `adqn eval --cases adqn/eval/validation_cases ...` (its results are filed under the paper suite).
+
+Usage: python benchmarks/heldout_curve.py runs/eval-snapshots/results.json [...] [--suite packed]
+       [--plot curve.png]
 """
 
 from __future__ import annotations
@@ -16,7 +20,8 @@ import argparse
 from dataclasses import dataclass
 from pathlib import Path
 
-from adqn.eval.report import MethodResult, read_paper_results
+from adqn.eval.cases import Suite
+from adqn.eval.report import MethodResult, read_results
 
 
 @dataclass(frozen=True)
@@ -36,12 +41,12 @@ def snapshot_name(name: str) -> tuple[str, int] | None:
     return family, int(actions)
 
 
-def read_points(paths: list[Path]) -> list[CurvePoint]:
-    """Every FAMILY@ACTIONS method on the paper's suite in these results.json files."""
+def read_points(paths: list[Path], suite: Suite = "paper") -> list[CurvePoint]:
+    """Every FAMILY@ACTIONS method on ``suite`` in these results.json files."""
     points = []
     for path in paths:
         try:
-            results = read_paper_results(path)
+            results = [r for r in read_results(path) if r.suite == suite]
         except FileNotFoundError as err:
             raise SystemExit(str(err)) from err
         for result in results:
@@ -54,9 +59,9 @@ def read_points(paths: list[Path]) -> list[CurvePoint]:
 def markdown(points: list[CurvePoint]) -> str:
     """The curve as a table: one row per snapshot."""
     lines = [
-        "| run | actions trained | runs/case | objects picked | success rate | grasp efficiency "
-        "| picks / h |",
-        "|---|---|---|---|---|---|---|",
+        "| run | actions trained | runs/case | objects picked | success rate | completion "
+        "| grasp efficiency | shifts / action | shifts that changed the scene | picks / h |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for p in points:
         m = p.result.metrics
@@ -64,19 +69,20 @@ def markdown(points: list[CurvePoint]) -> str:
         lines.append(
             f"| {p.family} | {p.actions} | {len(p.result.hourly_by_run)} "
             f"| {m.objects_picked_per_runset:.1f} / {m.objects_total} | {100 * m.success_rate:.1f}{spread} % "
-            f"| {100 * m.grasp_efficiency:.1f} % | {m.picks_per_hour:.0f} |"
+            f"| {100 * m.vpg_completion:.1f} % | {100 * m.grasp_efficiency:.1f} % "
+            f"| {m.shifts_per_action:.2f} | {100 * m.shifts_changed_scene:.0f} % | {m.picks_per_hour:.0f} |"
         )
     return "\n".join(lines)
 
 
-def plot(points: list[CurvePoint], out: Path) -> None:
-    """Success rate and grasp efficiency of each family's snapshots against actions trained."""
+def plot(points: list[CurvePoint], out: Path, suite: Suite = "paper") -> None:
+    """Success rate, grasp efficiency and shift use of each family's snapshots against actions trained."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(1, 2, figsize=(10, 4), sharex=True)
+    fig, axes = plt.subplots(1, 3, figsize=(14, 4), sharex=True)
     for family in sorted({p.family for p in points}):
         mine = [p for p in points if p.family == family]
         actions = [p.actions for p in mine]
@@ -85,8 +91,11 @@ def plot(points: list[CurvePoint], out: Path) -> None:
         axes[0].errorbar(actions, success, yerr=spread, marker="o", capsize=3, label=family)
         efficiency = [100 * p.result.metrics.grasp_efficiency for p in mine]
         axes[1].plot(actions, efficiency, marker="o", label=family)
-    axes[0].set_title("objects picked on the 30 test cases")
+        shifts = [100 * p.result.metrics.shifts_per_action for p in mine]
+        axes[2].plot(actions, shifts, marker="o", label=family)
+    axes[0].set_title(f"objects picked ({suite} cases)")
     axes[1].set_title("grasp efficiency (picks / actions)")
+    axes[2].set_title("shift use (shifts / actions)")
     for axis in axes:
         axis.set_xlabel("training actions")
         axis.set_ylabel("%")
@@ -104,13 +113,19 @@ def main() -> None:
     )
     parser.add_argument("results", nargs="+", type=Path, help="results.json files written by adqn eval")
     parser.add_argument("--plot", type=Path, default=None, help="write the curve to this PNG")
+    parser.add_argument(
+        "--suite",
+        choices=["paper", "vpg", "packed"],
+        default="paper",
+        help="the suite whose results to read (validation cases run with --cases are filed as paper)",
+    )
     args = parser.parse_args()
-    points = read_points(args.results)
+    points = read_points(args.results, args.suite)
     if not points:
-        raise SystemExit("no method named FAMILY@ACTIONS on the paper's test cases in these files")
+        raise SystemExit(f"no method named FAMILY@ACTIONS on the {args.suite} suite in these files")
     print(markdown(points))
     if args.plot is not None:
-        plot(points, args.plot)
+        plot(points, args.plot, args.suite)
         print(f"\ncurve: {args.plot}")
 
 
