@@ -11,6 +11,7 @@ from pathlib import Path
 import pybullet as p
 
 from adqn.sim.shapes import arch_boxes, prism_mesh
+from hardware.pybullet.boxes import box_compound_shapes
 
 RGBA = tuple[float, float, float, float]
 
@@ -94,18 +95,7 @@ def _mesh_shapes(
 
 def _arch_shapes(client_id: int, dimensions: list[float], rgba: RGBA) -> tuple[int, int]:
     halves, centres = arch_boxes(*dimensions)
-    kinds = [p.GEOM_BOX] * len(halves)
-    collision = p.createCollisionShapeArray(
-        kinds, halfExtents=halves, collisionFramePositions=centres, physicsClientId=client_id
-    )
-    visual = p.createVisualShapeArray(
-        kinds,
-        halfExtents=halves,
-        visualFramePositions=centres,
-        rgbaColors=[list(rgba)] * len(halves),
-        physicsClientId=client_id,
-    )
-    return int(collision), int(visual)
+    return box_compound_shapes(client_id, halves, centres, rgba)
 
 
 def override_urdf(

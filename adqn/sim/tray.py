@@ -15,6 +15,7 @@ from numpy.typing import NDArray
 from pydantic import BaseModel, ConfigDict, Field
 
 from hardware.config import Workspace
+from hardware.pybullet.boxes import box_compound_shapes
 
 TRAY_RGBA = (0.30, 0.32, 0.36, 1.0)
 TRAY_FRICTION = 0.5  # moulded plastic: objects slide along the walls when pushed
@@ -99,17 +100,7 @@ def spawn_tray(client_id: int, tray: Tray, workspace: Workspace, *, table_height
     boxes = wall_boxes(tray, workspace, table_height)
     halves = [half for half, _ in boxes]
     centres = [centre for _, centre in boxes]
-    kinds = [p.GEOM_BOX] * len(boxes)
-    collision = p.createCollisionShapeArray(
-        kinds, halfExtents=halves, collisionFramePositions=centres, physicsClientId=client_id
-    )
-    visual = p.createVisualShapeArray(
-        kinds,
-        halfExtents=halves,
-        visualFramePositions=centres,
-        rgbaColors=[list(TRAY_RGBA)] * len(boxes),
-        physicsClientId=client_id,
-    )
+    collision, visual = box_compound_shapes(client_id, halves, centres, TRAY_RGBA)
     body = p.createMultiBody(0.0, collision, visual, [0.0, 0.0, 0.0], physicsClientId=client_id)
     p.changeDynamics(body, -1, lateralFriction=TRAY_FRICTION, physicsClientId=client_id)
     return int(body)

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import pybullet as p
 
+from hardware.pybullet.boxes import box_compound_shapes
 from hardware.pybullet.quiet import quiet_native_output
 
 PHYSICS_HZ = 240
@@ -21,6 +22,7 @@ TABLE_SIZE = (1.50, 1.60, 0.05)
 # that acts between it and the table.
 TABLE_FRICTION = 1.0
 BIN_WALL = 0.01
+BIN_RGBA = (0.2, 0.35, 0.6, 1.0)
 
 
 def connect_direct(*, gui: bool = False) -> int:
@@ -111,16 +113,6 @@ def add_bin(
         [0.0, sy / 2 - wall / 2, sz / 2],
         [0.0, -sy / 2 + wall / 2, sz / 2],
     ]
-    kinds = [p.GEOM_BOX] * len(halves)
-    shape = p.createCollisionShapeArray(
-        kinds, halfExtents=halves, collisionFramePositions=offsets, physicsClientId=client_id
-    )
-    visual = p.createVisualShapeArray(
-        kinds,
-        halfExtents=halves,
-        visualFramePositions=offsets,
-        rgbaColors=[[0.2, 0.35, 0.6, 1.0]] * len(halves),
-        physicsClientId=client_id,
-    )
+    shape, visual = box_compound_shapes(client_id, halves, offsets, BIN_RGBA)
     body = p.createMultiBody(0.0, shape, visual, list(position), physicsClientId=client_id)
     return int(body)
