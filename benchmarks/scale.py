@@ -34,9 +34,8 @@ from adqn.distributed.config import FleetConfig
 from adqn.distributed.engine import local_cpus, ray_session
 from adqn.distributed.learner import ActorLearner
 from adqn.rl.config import TrainConfig, make_train_config
+from adqn.rl.env_factory import training_env
 from adqn.rl.trainer import Trainer
-from adqn.sim.env import SimEnv
-from hardware.config import CellConfig
 
 FLAGS_OF_NOTE = ("avx2", "avx512f", "avx512_bf16", "amx_bf16", "amx_int8")
 
@@ -62,14 +61,7 @@ def actions_per_hour(run: Path, *, warmup: int, stamp: str) -> float:
 
 def in_process(config: TrainConfig, run: Path, actions: int) -> Trainer:
     """The in-process loop for ``actions`` actions (its trainer is kept, to time the learner after)."""
-    env = SimEnv(
-        CellConfig(),
-        config.heightmap,
-        cameras=config.cameras,
-        split="train",
-        seed=config.seed,
-        carry_to_bin=not config.remove_picked_objects,
-    )
+    env = training_env(config)
     try:
         trainer = Trainer(config, run, env)
         trainer.run(actions, progress=False)

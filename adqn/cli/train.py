@@ -129,18 +129,10 @@ def run(args: argparse.Namespace) -> int:
 
     if args.actors:
         return run_actors(args, config)
+    from adqn.rl.env_factory import training_env
     from adqn.rl.trainer import Trainer
-    from adqn.sim.env import SimEnv
-    from hardware.config import CellConfig
 
-    env = SimEnv(
-        CellConfig(),
-        config.heightmap,
-        cameras=config.cameras,
-        split="train",
-        seed=config.seed,
-        carry_to_bin=not config.remove_picked_objects,
-    )
+    env = training_env(config)
     try:
         trainer = Trainer(config, args.out, env, resume=args.resume)
         summary = trainer.run(args.max_actions, progress=not args.no_progress)

@@ -53,20 +53,14 @@ class CellActor:
     """
 
     def __init__(self, config: dict[str, Any], *, seed: int, threads: int = 1) -> None:
-        from adqn.sim.env import SimEnv
-        from hardware.config import CellConfig
+        # Imported here: the learner's process imports this module (through the fleet) but builds no
+        # cell; only an actor's process loads the simulator.
+        from adqn.rl.env_factory import training_env
 
         torch.set_num_threads(threads)
         self.config = TrainConfig.model_validate(config)
         cfg = self.config
-        self.env = SimEnv(
-            CellConfig(),
-            cfg.heightmap,
-            cameras=cfg.cameras,
-            split="train",
-            seed=seed,
-            carry_to_bin=not cfg.remove_picked_objects,
-        )
+        self.env = training_env(cfg, seed=seed)
         # The learner's network class, for its forward pass; its target copy and optimiser stay unused.
         self.policy = QLearner(cfg.network, cfg)
         self.recorder = EpisodeRecorder()
