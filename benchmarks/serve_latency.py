@@ -33,6 +33,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from served_frames import clutter_frames, shown_flags
 
 from adqn.client import GraspClient
 from adqn.cpu import CpuInfo, read_cpu_info
@@ -42,24 +43,10 @@ from adqn.inference.predictor import Predictor
 from adqn.model.config import ModelConfig, model_preset
 from adqn.model.network import build_network, frame_flops
 from adqn.perception.grid import HeightmapSpec
-from adqn.sim.env import SimEnv
-from hardware.config import CellConfig
 from hardware.types import RGBDFrame
 from server.app import create_app
 from server.runner import BackgroundServer
 from server.settings import ServerSettings
-
-FLAGS_SHOWN = ("avx2", "fma", "avx512f", "avx512_vnni", "avx512_bf16", "amx_bf16", "amx_int8")
-
-
-def clutter_frames(spec: HeightmapSpec) -> list[RGBDFrame]:
-    """Both fixed cameras' frames of a seeded 10-object clutter scene."""
-    env = SimEnv(CellConfig(), spec)
-    try:
-        env.reset(kind="clutter", objects=10, seed=0)
-        return env.capture()
-    finally:
-        env.close()
 
 
 def random_model(preset: str, workdir: Path) -> Path:
@@ -199,7 +186,7 @@ def report(
 ) -> None:
     """Print the run's header and the side-by-side table (markdown)."""
     peak = peaks(cpu, cores, ghz)
-    flags = " ".join(f for f in FLAGS_SHOWN if f in cpu.flags) or "none of " + ", ".join(FLAGS_SHOWN)
+    flags = shown_flags(cpu)
     print(f"\nCPU: {cpu.model}, {cores} cores available at {ghz:.2f} GHz; flags: {flags}")
     stated = [f"{k} {'-' if v[0] is None else f'{v[0] / 1e9:.0f} G/s'}: {v[1]}" for k, v in peak.items()]
     print("peak = cores x GHz x op/cycle/core; " + "; ".join(stated))

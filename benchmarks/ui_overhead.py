@@ -23,13 +23,11 @@ import time
 from pathlib import Path
 
 import httpx
+from served_frames import clutter_frames, shown_flags
 
 from adqn.client import encode_frames
 from adqn.cpu import read_cpu_info
 from adqn.inference.predictor import Predictor
-from adqn.perception.grid import HeightmapSpec
-from adqn.sim.env import SimEnv
-from hardware.config import CellConfig
 from hardware.types import RGBDFrame
 from server.app import create_app
 from server.decision_picture import decision_png
@@ -37,18 +35,6 @@ from server.decisions import DecisionRing
 from server.routes.ui import SHOWN_ACTIONS
 from server.runner import BackgroundServer
 from server.settings import ServerSettings
-
-FLAGS_SHOWN = ("avx2", "fma", "avx512f", "avx512_vnni", "avx512_bf16", "amx_bf16", "amx_int8")
-
-
-def clutter_frames(spec: HeightmapSpec) -> list[RGBDFrame]:
-    """Both fixed cameras' frames of a seeded 10-object clutter scene."""
-    env = SimEnv(CellConfig(), spec)
-    try:
-        env.reset(kind="clutter", objects=10, seed=0)
-        return env.capture()
-    finally:
-        env.close()
 
 
 def post_seconds(http: httpx.Client, files: list, data: dict[str, str]) -> float:
@@ -126,7 +112,7 @@ def main() -> None:
         for server in servers.values():
             server.stop()
     record_s, picture_s = ring_seconds(args.model, frames, args.ring)
-    flags = " ".join(flag for flag in FLAGS_SHOWN if flag in cpu.flags) or "none of " + ", ".join(FLAGS_SHOWN)
+    flags = shown_flags(cpu)
     print(f"CPU: {cpu.model} ({len(os.sched_getaffinity(0))} cores usable; flags: {flags})")
     print(f"load average at the end: {' '.join(f'{v:.1f}' for v in os.getloadavg())}")
     print(
