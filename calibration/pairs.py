@@ -25,7 +25,7 @@ import json
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import yaml
@@ -36,9 +36,11 @@ from calibration.errors import InvalidSampleError, TooFewViewsError
 from calibration.joint import MIN_VIEWS, JointProblem
 from calibration.pose_model import PoseViews
 from calibration.result import HandEyeResult
-from calibration.settings import SolverSettings
-from calibration.solve import FileIdentity, Progress, ViewSource, solve_problem
+from calibration.solve import SolveOptions, ViewSource, solve_and_save, solver_settings
 from hardware.transforms import Matrix4, matrix_to_pose, pose_to_matrix, rigidity_error
+
+if TYPE_CHECKING:
+    from typing_extensions import Unpack  # typing.Unpack from Python 3.11; read by the type checker only
 
 FORMAT = "adqn-pose-pairs/1"
 
@@ -155,17 +157,15 @@ def save_pose_pairs(path: str | Path, pairs: Sequence[PosePair], *, mode: HandEy
 
 
 def solve_pose_pairs(
-    pairs: Sequence[PosePair],
-    *,
-    mode: HandEyeMode,
-    settings: SolverSettings | None = None,
-    camera_serial: str = "",
-    robot_serial: str = "",
-    camera_frame: str = "camera",
-    output: str | Path | None = None,
-    progress: Progress | None = None,
+    pairs: Sequence[PosePair], *, mode: HandEyeMode, **options: Unpack[SolveOptions]
 ) -> HandEyeResult:
     """Calibrate from pose pairs through the same solve as images (see ``calibration.solve``).
+
+    Args:
+        pairs: the views.
+        mode: ``eye_in_hand`` (solves T_flange_cam) or ``eye_to_hand`` (solves T_base_cam).
+        **options: settings, camera_serial, robot_serial, camera_frame, output, progress
+            (see :class:`calibration.solve.SolveOptions`).
 
     Raises:
         TooFewViewsError: for fewer than 3 pairs.
@@ -173,7 +173,6 @@ def solve_pose_pairs(
         QualityCheckError: if ``output`` is given and the result fails its checks (nothing is written).
     """
     check_mode(mode)
-    cfg = settings or SolverSettings()
     if len(pairs) < MIN_VIEWS:
         raise TooFewViewsError(f"only {len(pairs)} pose pairs (need {MIN_VIEWS}); record more poses")
     views = PoseViews(
@@ -181,7 +180,7 @@ def solve_pose_pairs(
         flange=np.stack([p.T_base_flange for p in pairs]),
         measured=np.stack([p.T_cam_target for p in pairs]),
         covariance=np.stack([np.zeros((6, 6)) if p.covariance is None else p.covariance for p in pairs]),
-        robot_sigma=cfg.robot_noise.sigma(),
+        robot_sigma=solver_settings(options).robot_noise.sigma(),
     )
     source = ViewSource(
         source="pose pairs",
@@ -190,13 +189,4 @@ def solve_pose_pairs(
         corners=[0] * len(pairs),
         rejected=[],
     )
-    result = solve_problem(
-        JointProblem(views=views, corners=None, target_offset=np.eye(4)),
-        source,
-        settings=cfg,
-        identity=FileIdentity(camera_serial, robot_serial, camera_frame),
-        progress=progress,
-    )
-    if output is not None:
-        result.save(output)
-    return result
+    return solve_and_save(JointProblem(views=views, corners=None, target_offset=np.eye(4)), source, options)

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import replace
-from pathlib import Path
+from typing import TYPE_CHECKING
 
 from calibration import HandEyeMode, check_mode
 from calibration.board import BoardSpec
@@ -23,10 +23,13 @@ from calibration.measurements import board_centre, image_pose_views
 from calibration.result import HandEyeResult
 from calibration.samples import BoardObservation, CalibrationSample, detect_samples, pose_problem
 from calibration.settings import SolverSettings
-from calibration.solve import FileIdentity, Progress, ViewSource, solve_problem
+from calibration.solve import FileIdentity, SolveOptions, ViewSource, solve_and_save, solver_settings
 from hardware.types import CameraIntrinsics
 
-__all__ = ["FileIdentity", "SolverSettings", "calibrate", "solve_hand_eye"]
+if TYPE_CHECKING:
+    from typing_extensions import Unpack  # typing.Unpack from Python 3.11; read by the type checker only
+
+__all__ = ["FileIdentity", "SolveOptions", "SolverSettings", "calibrate", "solve_hand_eye"]
 
 
 def calibrate(
@@ -35,13 +38,8 @@ def calibrate(
     mode: HandEyeMode,
     board: BoardSpec,
     intrinsics: CameraIntrinsics,
-    settings: SolverSettings | None = None,
     distortion: LensDistortion | None = None,
-    camera_serial: str = "",
-    robot_serial: str = "",
-    camera_frame: str = "camera",
-    output: str | Path | None = None,
-    progress: Progress | None = None,
+    **options: Unpack[SolveOptions],
 ) -> HandEyeResult:
     """Calibrate from images and flange poses; write ``output`` only if the result passes its checks.
 
@@ -50,13 +48,9 @@ def calibrate(
         mode: ``eye_in_hand`` (solves T_flange_cam) or ``eye_to_hand`` (solves T_base_cam).
         board: the target.
         intrinsics: colour intrinsics the images were taken with.
-        settings: thresholds and options.
         distortion: the lens distortion of the images (None: a pinhole camera).
-        camera_serial: recorded in the file.
-        robot_serial: recorded in the file.
-        camera_frame: name of the camera optical frame in the file.
-        output: calibration file to write (``.yaml`` or ``.json``).
-        progress: receives a line per step (e.g. ``print``).
+        **options: settings, camera_serial, robot_serial, camera_frame, output, progress
+            (see :class:`calibration.solve.SolveOptions`).
 
     Raises:
         InvalidSampleError: NaN / non-rigid poses, or images that do not match the intrinsics.
@@ -70,6 +64,7 @@ def calibrate(
                 f"sample {index}: image is {sample.image.shape[1]} x {sample.image.shape[0]} but the "
                 f"intrinsics are for {intrinsics.width} x {intrinsics.height}"
             )
+    progress = options.get("progress")
     if progress is not None:
         progress(f"detecting the board in {len(samples)} images")
     return solve_hand_eye(
@@ -77,13 +72,8 @@ def calibrate(
         mode=mode,
         board=board,
         intrinsics=intrinsics,
-        settings=settings,
         distortion=distortion,
-        camera_serial=camera_serial,
-        robot_serial=robot_serial,
-        camera_frame=camera_frame,
-        output=output,
-        progress=progress,
+        **options,
     )
 
 
@@ -93,15 +83,10 @@ def solve_hand_eye(
     mode: HandEyeMode,
     board: BoardSpec,
     intrinsics: CameraIntrinsics,
-    settings: SolverSettings | None = None,
     distortion: LensDistortion | None = None,
-    camera_serial: str = "",
-    robot_serial: str = "",
-    camera_frame: str = "camera",
-    output: str | Path | None = None,
-    progress: Progress | None = None,
+    **options: Unpack[SolveOptions],
 ) -> HandEyeResult:
-    """Calibrate from detected corners (the part of ``calibrate`` after detection).
+    """Calibrate from detected corners (the part of ``calibrate`` after detection; the same options).
 
     Raises:
         InvalidSampleError: if a flange pose is NaN or not rigid.
@@ -113,7 +98,7 @@ def solve_hand_eye(
         QualityCheckError: if ``output`` is given and the result fails its checks.
     """
     check_mode(mode)
-    cfg = settings or SolverSettings()
+    cfg = solver_settings(options)
     for index, obs in enumerate(observations):
         pose_problem(obs.T_base_flange, f"sample {index} (stamp {obs.stamp}): T_base_flange")
     observations = undistort_observations(observations, intrinsics, distortion)
@@ -123,17 +108,7 @@ def solve_hand_eye(
     problem, source = _image_problem(
         mode, [observations[i] for i in used], views, board=board, intrinsics=intrinsics, settings=cfg
     )
-    source = replace(source, indices=used, rejected=rejected)
-    result = solve_problem(
-        problem,
-        source,
-        settings=cfg,
-        identity=FileIdentity(camera_serial, robot_serial, camera_frame),
-        progress=progress,
-    )
-    if output is not None:
-        result.save(output)
-    return result
+    return solve_and_save(problem, replace(source, indices=used, rejected=rejected), options)
 
 
 def _image_problem(

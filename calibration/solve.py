@@ -12,6 +12,8 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import TypedDict
 
 import numpy as np
 
@@ -73,6 +75,58 @@ class FileIdentity:
     camera_serial: str = ""
     robot_serial: str = ""
     camera_frame: str = "camera"
+
+
+class SolveOptions(TypedDict, total=False):
+    """The keyword options every hand-eye entry point takes besides its inputs and mode
+    (``calibration.pipeline.calibrate`` and ``solve_hand_eye``, ``calibration.pairs.solve_pose_pairs``).
+
+    Attributes:
+        settings: thresholds and options (None: ``SolverSettings()``).
+        camera_serial: recorded in the file.
+        robot_serial: recorded in the file.
+        camera_frame: name of the camera optical frame in the file ("camera" when not given).
+        output: calibration file to write (``.yaml`` or ``.json``), only if the result passes its checks.
+        progress: receives a line per step (e.g. ``print``).
+    """
+
+    settings: SolverSettings | None
+    camera_serial: str
+    robot_serial: str
+    camera_frame: str
+    output: str | Path | None
+    progress: Progress | None
+
+
+def solver_settings(options: SolveOptions) -> SolverSettings:
+    """The settings the options name, else the defaults."""
+    return options.get("settings") or SolverSettings()
+
+
+def solve_and_save(problem: JointProblem, source: ViewSource, options: SolveOptions) -> HandEyeResult:
+    """:func:`solve_problem` with the options' settings, file identity and progress; the result is
+    written to the options' ``output`` when one is given.
+
+    Raises:
+        DegenerateMotionError, SolverError: see :func:`solve_problem`.
+        QualityCheckError: if ``output`` is given and the result fails its checks (nothing is written).
+    """
+    identity = FileIdentity(
+        camera_serial=options.get("camera_serial", ""),
+        robot_serial=options.get("robot_serial", ""),
+        camera_frame=options.get("camera_frame", "camera"),
+    )
+    result = solve_problem(
+        problem,
+        source,
+        settings=solver_settings(options),
+        identity=identity,
+        progress=options.get("progress"),
+    )
+    output = options.get("output")
+    if output is not None:
+        result.save(output)
+    return result
 
 
 def _quiet(_: str) -> None:
