@@ -15,7 +15,7 @@ $(STAMP): pyproject.toml
 	$(PIP) install -q --upgrade pip
 	# The CPU build first, so the project's torch range is already satisfied and no CUDA build is fetched.
 	$(PIP) install -q "torch==2.13.0"
-	$(PIP) install -q -e ".[dev,fast,distributed]"
+	$(PIP) install -q -e ".[dev,fast,distributed,view]"
 	@touch $(STAMP)
 
 demo: setup

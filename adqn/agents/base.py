@@ -3,12 +3,15 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Protocol
+from typing import TYPE_CHECKING, Protocol
 
 from adqn.actions import Action
 from adqn.perception.grid import HeightmapSpec
 from adqn.perception.heightmap import Heightmaps
 from hardware.types import RGBDFrame
+
+if TYPE_CHECKING:
+    from adqn.model.qmaps import QMaps
 
 
 @dataclass(frozen=True)
@@ -32,11 +35,14 @@ class RankedActions:
         inference_time: wall time of the call that produced them, s.
         timings: the agent's own breakdown, s (a predictor's decode/heightmap/inference/ranking, a
             server's under ``server_*``, a scripted agent's ``inference``).
+        q_maps: the Q maps the actions were ranked from, when the agent computed them in process (kept
+            for recordings of what the model saw; None for scripted and remote agents).
     """
 
     actions: list[Action]
     inference_time: float = 0.0
     timings: dict[str, float] = field(default_factory=dict)
+    q_maps: QMaps | None = None
 
 
 class Agent(Protocol):

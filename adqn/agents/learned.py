@@ -70,7 +70,10 @@ class PredictorAgent:
             observation.heightmaps, top_k=top_k, primitives=primitives, min_score=self.min_score
         )
         elapsed = time.perf_counter() - t0
-        return RankedActions(list(prediction.actions), elapsed, dict(prediction.timings))
+        from adqn.model.qmaps import QMaps  # the predictor has imported it (and torch) already
+
+        q_maps = QMaps(shift_q=prediction.shift_q, grasp_q=prediction.grasp_q)
+        return RankedActions(list(prediction.actions), elapsed, dict(prediction.timings), q_maps)
 
 
 class PredictorUnavailableError(RuntimeError):

@@ -94,7 +94,7 @@ class FailureMemory:
             return ranked
         if not kept and self._last is not None:
             kept = [across(self._last, spec, depth)]
-        return RankedActions(kept, ranked.inference_time, dict(ranked.timings))
+        return RankedActions(kept, ranked.inference_time, dict(ranked.timings), ranked.q_maps)
 
     def _near(self, action: Action, spot: NDArray[np.float64] | None) -> bool:
         if spot is None:

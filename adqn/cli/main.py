@@ -28,6 +28,7 @@ SUBCOMMANDS = (
     "calibrate",
     "check_frame",
     "doctor",
+    "view",
 )
 
 

@@ -138,13 +138,15 @@ def run(args: argparse.Namespace) -> int:
     from adqn.pickloop import LoopConfig, PickLoop
     from adqn.pickloop.figures import write_figures
     from adqn.pickloop.loop import D435_FRAME_TIME
-    from adqn.pickloop.record import CycleRecorder, SimJudge
+    from adqn.pickloop.record import SimJudge
     from adqn.pickloop.report import build_report, progress_line, write_report
+    from adqn.recording.live import RunRecorder, open_recording
 
     _validate(args)
     agent = _agent(args)
     logger.info("pick-loop: agent %s", agent.name)
     env = cell = None
+    recorder: RunRecorder | None = None
     try:
         if args.backend == "sim":
             env = _sim_env(args, agent.spec)
@@ -164,10 +166,13 @@ def run(args: argparse.Namespace) -> int:
             min_coverage=args.min_coverage,
         )
         show = _progress(progress_line, quiet=args.quiet)
-        recorder = None if args.record is None else CycleRecorder(args.record)
+        if args.record is not None:  # the cycle folders, and run.rrd where rerun-sdk is installed
+            recorder, cell = open_recording(args.record, cell, name=f"pick-loop {agent.name}")
         loop = PickLoop(cell, agent, config, judge=judge, recorder=recorder, on_cycle=show)
         result = loop.run()
     finally:
+        if recorder is not None:
+            recorder.close()
         if not args.quiet and sys.stderr.isatty():
             print(file=sys.stderr)
         if env is not None:

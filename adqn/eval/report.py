@@ -20,7 +20,7 @@ import numpy as np
 from adqn.eval.cases import Suite
 from adqn.eval.charts import bar_chart
 from adqn.eval.metrics import MethodMetrics, compute_metrics, picks_per_hour_by_run, success_rate_by_run
-from adqn.eval.pictures import image_strip
+from adqn.eval.pictures import contact_sheets, image_strip, pictures_markdown
 from adqn.eval.runs import RunOutcome, read_run_records
 
 # Table 2 of the paper (V-REP, UR5), every column. Our methods map onto its columns: dqn -> DQN,
@@ -356,7 +356,11 @@ def write_report(
         suffix = "" if suite == "paper" else f"-{suite}"
         chart = out / f"methods{suffix}.png"
         written.append(bar_chart([r.metrics for r in mine], [r.hourly_std for r in mine], chart, title=title))
+        sections += [f"![{title}: shares and picks per hour]({chart.name})", ""]
     sections += ["## Per case", "", per_case_markdown(cases)]
+    strip = image_strip(outcomes, out / "strip.png")
+    sheets = contact_sheets(outcomes, out / "sheets")
+    sections += pictures_markdown(out, strip, sheets)
     written.append(_write(out / "report.md", "\n".join(sections)))
     document = {**info, "results": [r.to_dict() for r in results], "per_case": [vars(c) for c in cases]}
     written.append(_write(out / "results.json", json.dumps(document, indent=2) + "\n"))
@@ -364,10 +368,7 @@ def write_report(
     written.append(_write_csv(out / "per_case.csv", [vars(c) for c in cases]))
     lines = [json.dumps(o.to_dict()) for o in outcomes]
     written.append(_write(out / "runs.jsonl", "\n".join(lines) + "\n"))
-    strip = image_strip(outcomes, out / "strip.png")
-    if strip is not None:
-        written.append(strip)
-    return written
+    return written + ([] if strip is None else [strip]) + sheets
 
 
 _TABLE2_NOTES = (

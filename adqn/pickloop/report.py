@@ -14,13 +14,17 @@ simulation includes rendering and physics and says nothing about a real cell's r
 from __future__ import annotations
 
 import json
+import os
 from pathlib import Path
 from typing import Any
 
+from adqn.pickloop.figures import figure_paths
 from adqn.pickloop.outcome import LoopResult
 from adqn.pickloop.timeline import Outcome, PhaseKind, Timeline, Totals
 
 REPORT_VERSION = 1
+# What the two pictures beside a report show, as the summary's links name them.
+FIGURE_NAMES = ("each cycle's phases on the cell timeline", "picks per hour over cell time")
 
 
 def _per_hour(count: int | float, seconds: float) -> float:
@@ -197,12 +201,20 @@ def _judge(result: LoopResult, totals: Totals) -> dict[str, Any] | None:
 
 
 def write_report(report: dict[str, Any], path: Path, *, summary_path: Path | None = None) -> Path:
-    """Write the JSON report and its markdown summary (beside it with ``.md`` unless given)."""
+    """Write the JSON report and its markdown summary (beside it with ``.md`` unless given).
+
+    A run with cycles gets its two pictures (:func:`adqn.pickloop.figures.write_figures`, drawn beside
+    the JSON) linked from the summary.
+    """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(report, indent=2) + "\n")
     md = summary_path or path.with_suffix(".md")
-    md.write_text(markdown_summary(report))
+    text = markdown_summary(report)
+    if report["cycles"]:  # adqn pick-loop draws both pictures for every run with cycles
+        for name, picture in zip(FIGURE_NAMES, figure_paths(path), strict=True):
+            text += f"\n![{name}]({Path(os.path.relpath(picture, md.parent)).as_posix()})\n"
+    md.write_text(text)
     return path
 
 

@@ -113,6 +113,7 @@ def test_write_report_writes_every_output(tmp_path: Path) -> None:
     assert names == [
         "methods.png",
         "metrics.csv",
+        "paper-m-A.png",  # the contact sheet of the one run that kept pictures, under sheets/
         "per_case.csv",
         "report.md",
         "results.json",
