@@ -28,6 +28,9 @@ ALL_PRIMITIVES: tuple[Primitive, ...] = (Primitive.SHIFT, Primitive.GRASP)
 GRASP_MARGIN_PX = 0
 SHIFT_MARGIN_PX = 10
 
+AllowedMaps = tuple[NDArray[np.float64], NDArray[np.float64]]
+"""(shift_q, grasp_q) as :func:`restrict_to_objects` returns them: cells an action may not use are -inf."""
+
 
 def object_masks(depth: NDArray[np.floating]) -> dict[Primitive, NDArray[np.bool_]]:
     """Per primitive, the pixels an action may use: near an object, or everywhere if none is in view."""
@@ -42,7 +45,7 @@ def object_masks(depth: NDArray[np.floating]) -> dict[Primitive, NDArray[np.bool
 
 def restrict_to_objects(
     shift_q: NDArray[np.floating], grasp_q: NDArray[np.floating], depth: NDArray[np.floating]
-) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+) -> AllowedMaps:
     """Copies of the Q maps with cells outside :func:`object_masks` set to -inf."""
     masks = object_masks(depth)
     shift = np.where(masks[Primitive.SHIFT][None], shift_q, -np.inf)
@@ -56,14 +59,17 @@ def state_value(
     depth: NDArray[np.floating],
     *,
     primitives: Sequence[Primitive | str] = ALL_PRIMITIVES,
+    allowed: AllowedMaps | None = None,
 ) -> float:
     """max_a Q(s, a) over the actions the policy can take in s: the bootstrap value of Algorithm 1.
 
     Cells the policy never chooses (a grasp on bare table, a shift far from any object, the other head
     of a grasp-only learner) are never trained either, so their Q is whatever the network extrapolates;
     a max that included them would bootstrap from that noise and inflate every target.
+
+    ``allowed``: these maps already restricted (:func:`restrict_to_objects`), where the caller has them.
     """
-    return greedy(*restrict_to_objects(shift_q, grasp_q, depth), primitives=primitives).q
+    return greedy(*_allowed(shift_q, grasp_q, depth, allowed), primitives=primitives).q
 
 
 def double_q_value(
@@ -72,6 +78,7 @@ def double_q_value(
     depth: NDArray[np.floating],
     *,
     primitives: Sequence[Primitive | str] = ALL_PRIMITIVES,
+    allowed: AllowedMaps | None = None,
 ) -> float:
     """Double DQN's bootstrap: the target net's Q at the online net's best action the policy can take.
 
@@ -80,11 +87,23 @@ def double_q_value(
         target: the target net's (shift_q, grasp_q) maps of s'.
         depth: s' heightmap (which cells an action may use).
         primitives: the method's primitives.
+        allowed: the online maps already restricted (:func:`restrict_to_objects`), where the caller has them.
     """
-    best = greedy(*restrict_to_objects(*online, depth), primitives=primitives)
+    best = greedy(*_allowed(*online, depth, allowed), primitives=primitives)
     shift_q, grasp_q = target
     maps = grasp_q if best.primitive is Primitive.GRASP else shift_q
     return float(maps[best.rotation, best.row, best.col])
+
+
+def _allowed(
+    shift_q: NDArray[np.floating],
+    grasp_q: NDArray[np.floating],
+    depth: NDArray[np.floating],
+    allowed: AllowedMaps | None,
+) -> AllowedMaps:
+    """The caller's restricted maps, else these maps restricted; restricting the 16 rotations' maps is
+    most of a choice's cost, so training does it once per observation."""
+    return restrict_to_objects(shift_q, grasp_q, depth) if allowed is None else allowed
 
 
 @dataclass(frozen=True)
@@ -123,12 +142,14 @@ def epsilon_greedy(
     epsilon: float,
     rng: np.random.Generator,
     primitives: Sequence[Primitive | str] = ALL_PRIMITIVES,
+    allowed: AllowedMaps | None = None,
 ) -> QChoice:
     """Greedy with probability 1 - epsilon, otherwise a random allowed cell.
 
-    The greedy choice is taken over the cells near an object (:func:`object_masks`). A random cell has a
-    uniformly random allowed primitive, rotation and pixel; the pixel is drawn from those holding
-    something (height > OBJECT_HEIGHT) when there are any, else from the whole map.
+    The greedy choice is taken over the cells near an object (:func:`object_masks`; ``allowed``: these
+    maps already restricted, where the caller has them). A random cell has a uniformly random allowed
+    primitive, rotation and pixel; the pixel is drawn from those holding something
+    (height > OBJECT_HEIGHT) when there are any, else from the whole map.
 
     Raises:
         ValueError: if epsilon is outside [0, 1], or on bad maps.
@@ -138,9 +159,9 @@ def epsilon_greedy(
     maps = _maps(shift_q, grasp_q, primitives)
     heights = _depth(depth, shift_q.shape[1:])
     if rng.random() >= epsilon:
-        return greedy(*restrict_to_objects(shift_q, grasp_q, heights), primitives=primitives)
-    allowed = [p for p in ALL_PRIMITIVES if p in maps]
-    primitive = allowed[int(rng.integers(len(allowed)))]
+        return greedy(*_allowed(shift_q, grasp_q, heights, allowed), primitives=primitives)
+    choosable = [p for p in ALL_PRIMITIVES if p in maps]
+    primitive = choosable[int(rng.integers(len(choosable)))]
     rotation = int(rng.integers(shift_q.shape[0]))
     occupied = np.flatnonzero(heights > OBJECT_HEIGHT)
     pixel = int(rng.choice(occupied)) if occupied.size else int(rng.integers(heights.size))

@@ -12,11 +12,13 @@ from adqn.actions import Primitive, make_action
 from adqn.perception.grid import HeightmapSpec
 from adqn.policy import (
     QChoice,
+    double_q_value,
     epsilon_greedy,
     greedy,
     object_masks,
     rank_actions,
     restrict_to_objects,
+    state_value,
     to_action,
 )
 
@@ -233,3 +235,25 @@ def test_actions_go_only_near_objects() -> None:
         assert mask[action.row, action.col]
     # With nothing in view every cell stays allowed.
     assert all(m.all() for m in object_masks(np.zeros((40, 40), np.float32)).values())
+
+
+def test_maps_restricted_once_give_the_same_choices_and_values() -> None:
+    shift, grasp = smooth_maps((R, 40, 40), seed=4)
+    target = smooth_maps((R, 40, 40), seed=5)
+    depth = np.zeros((40, 40), dtype=np.float32)
+    depth[5:9, 30:34] = 0.04
+    allowed = restrict_to_objects(shift, grasp, depth)
+    assert state_value(shift, grasp, depth, allowed=allowed) == state_value(shift, grasp, depth)
+    assert double_q_value((shift, grasp), target, depth, allowed=allowed) == double_q_value(
+        (shift, grasp), target, depth
+    )
+    rng = np.random.default_rng(0)
+    assert epsilon_greedy(shift, grasp, depth, epsilon=0.0, rng=rng, allowed=allowed) == epsilon_greedy(
+        shift, grasp, depth, epsilon=0.0, rng=rng
+    )
+    # The given maps are the ones read: with one cell left allowed, that cell is the choice.
+    only = (np.full_like(allowed[0], -np.inf), np.full_like(allowed[1], -np.inf))
+    only[1][3, 7, 31] = grasp[3, 7, 31]
+    choice = epsilon_greedy(shift, grasp, depth, epsilon=0.0, rng=rng, allowed=only)
+    assert (choice.primitive, choice.rotation, choice.row, choice.col) == (Primitive.GRASP, 3, 7, 31)
+    assert state_value(shift, grasp, depth, allowed=only) == pytest.approx(float(grasp[3, 7, 31]))

@@ -16,7 +16,15 @@ from numpy.typing import NDArray
 from adqn.actions import Action, Primitive
 from adqn.model.qmaps import QMaps
 from adqn.perception.heightmap import Heightmaps
-from adqn.policy import QChoice, double_q_value, epsilon_greedy, state_value, to_action
+from adqn.policy import (
+    AllowedMaps,
+    QChoice,
+    double_q_value,
+    epsilon_greedy,
+    restrict_to_objects,
+    state_value,
+    to_action,
+)
 from adqn.rl.config import TrainConfig
 from adqn.rl.replay import StoredObservation
 from adqn.rl.reward import RewardModel
@@ -117,11 +125,17 @@ class TrainState:
 
 @dataclass(frozen=True)
 class Seen:
-    """One observation s_t, stored, with the online network's Q maps of it."""
+    """One observation s_t, stored, with the online network's Q maps of it.
+
+    ``allowed`` holds those maps restricted to the cells the policy may choose
+    (:func:`adqn.policy.restrict_to_objects`), computed once: the bootstrap, the choice and the log all
+    read them.
+    """
 
     heightmaps: Heightmaps
     q: QMaps
     obs_id: int
+    allowed: AllowedMaps
 
 
 @dataclass(frozen=True)
@@ -160,22 +174,33 @@ class Collector:
         heightmaps = self.env.observe()
         q = learner.q_maps(heightmaps)
         obs_id = self.replay.add_observation(StoredObservation.of(heightmaps))
+        seen = Seen(
+            heightmaps=heightmaps,
+            q=q,
+            obs_id=obs_id,
+            allowed=restrict_to_objects(q.shift_q, q.grasp_q, heightmaps.depth),
+        )
         if self._pending_slot is not None:
-            value = self._bootstrap(learner, heightmaps, q)
+            value = self._bootstrap(learner, seen)
             self.replay.complete(self._pending_slot, next_obs_id=obs_id, next_max_q=value)
             self._pending_slot = None
-        return Seen(heightmaps=heightmaps, q=q, obs_id=obs_id)
+        return seen
 
-    def _bootstrap(self, learner: QSource, heightmaps: Heightmaps, q: QMaps) -> float:
+    def _bootstrap(self, learner: QSource, seen: Seen) -> float:
         """max_a Q(s', a) of the online net, or with ``double_q`` the target net's Q at its argmax."""
         primitives = self.config.primitives
+        q, depth = seen.q, seen.heightmaps.depth
         if not self.config.double_q:
-            return state_value(q.shift_q, q.grasp_q, heightmaps.depth, primitives=primitives)
+            return state_value(q.shift_q, q.grasp_q, depth, primitives=primitives, allowed=seen.allowed)
         if not isinstance(learner, TargetQSource):
             raise TypeError("double_q needs a Q source with a target network (target_q_maps)")
-        target = learner.target_q_maps(heightmaps)
+        target = learner.target_q_maps(seen.heightmaps)
         return double_q_value(
-            (q.shift_q, q.grasp_q), (target.shift_q, target.grasp_q), heightmaps.depth, primitives=primitives
+            (q.shift_q, q.grasp_q),
+            (target.shift_q, target.grasp_q),
+            depth,
+            primitives=primitives,
+            allowed=seen.allowed,
         )
 
     def episode_over(self) -> bool:
@@ -195,7 +220,13 @@ class Collector:
             primitives = (str(self.rng.choice(["shift", "grasp"])),)
         q = seen.q
         return epsilon_greedy(
-            q.shift_q, q.grasp_q, seen.heightmaps.depth, epsilon=epsilon, rng=self.rng, primitives=primitives
+            q.shift_q,
+            q.grasp_q,
+            seen.heightmaps.depth,
+            epsilon=epsilon,
+            rng=self.rng,
+            primitives=primitives,
+            allowed=seen.allowed,
         )
 
     def act(self, choice: QChoice, seen: Seen) -> Step:

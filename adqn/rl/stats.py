@@ -10,7 +10,6 @@ from pathlib import Path
 import numpy as np
 
 from adqn.actions import Primitive
-from adqn.policy import restrict_to_objects
 from adqn.rl.collect import Seen, Step, TrainState
 
 
@@ -74,5 +73,5 @@ class RunStats:
 
 def best_q_by_head(seen: Seen) -> dict[str, float]:
     """{"best_shift_q", "best_grasp_q"}: each head's largest Q over the cells the policy may choose."""
-    shift, grasp = restrict_to_objects(seen.q.shift_q, seen.q.grasp_q, seen.heightmaps.depth)
+    shift, grasp = seen.allowed
     return {"best_shift_q": float(shift.max()), "best_grasp_q": float(grasp.max())}

@@ -27,6 +27,12 @@ REWARDS = [0.0, 0.0, -0.5, 0.5, 0.5, -0.5]
 LOSSES = [None, None, 0.341753214597702, 0.0027790521271526814, 0.29957425594329834, 0.11336725950241089]
 NEXT_MAX_Q = [0.8146549463272095, 1.1153075695037842, 0.685939371585846, 0.6502608060836792]
 CHOSEN = {"primitive": [0, 1, 0, 0, 0, 0], "rotation": [4, 0, 4, 8, 5, 5], "row": [56, 22, 55, 40, 14, 15]}
+# Each head's best Q over the cells the policy may choose, as log.jsonl records them per action.
+BEST_SHIFT_Q = [0.9834840893745422, 0.8146549463272095, 1.1153075695037842, 0.685939371585846]
+BEST_GRASP_Q = [-0.016181768849492073, -0.02076025865972042, -0.030102433636784554, 0.03268248215317726]
+# With double_q (the target net's Q at the online net's best allowed action), recorded the same way.
+DOUBLE_NEXT_MAX_Q = [0.8146549463272095, 1.1153075695037842, 0.5925131440162659, 0.4354904592037201]
+DOUBLE_LOSSES = [None, None, 0.341753214597702, 0.00517447991296649, 0.3053378760814667, 0.0989137664437294]
 # Other CPUs' kernels may sum in another order; on the recording machine the values are bitwise equal.
 RELATIVE = 1e-4
 
@@ -85,7 +91,22 @@ def test_a_seeded_tiny_run_gives_the_pinned_values(tmp_path: Path) -> None:
     losses = [r["loss"] for r in log]
     assert losses[:2] == LOSSES[:2]
     assert losses[2:] == pytest.approx(LOSSES[2:], rel=RELATIVE)
+    assert [r["best_shift_q"] for r in log][:4] == pytest.approx(BEST_SHIFT_Q, rel=RELATIVE)
+    assert [r["best_grasp_q"] for r in log][:4] == pytest.approx(BEST_GRASP_Q, rel=RELATIVE)
     records = ReplayBuffer(tmp_path / "run" / "replay", config.replay_capacity).records()
     for field, values in CHOSEN.items():
         assert records[field].tolist() == values, field
     assert records["next_max_q"][:4].tolist() == pytest.approx(NEXT_MAX_Q, rel=RELATIVE)
+
+
+def test_a_seeded_double_q_run_gives_the_pinned_bootstrap_values(tmp_path: Path) -> None:
+    config = make_train_config("cpu", "adqn", **tiny_overrides(seed=7, double_q=True))
+    Trainer(config, tmp_path / "run", ScriptedEnv(config.heightmap)).run(6, progress=False)
+    log = [json.loads(line) for line in (tmp_path / "run" / "log.jsonl").read_text().splitlines()]
+    assert [r["reward"] for r in log] == REWARDS
+    losses = [r["loss"] for r in log]
+    assert losses[:2] == DOUBLE_LOSSES[:2]
+    assert losses[2:] == pytest.approx(DOUBLE_LOSSES[2:], rel=RELATIVE)
+    records = ReplayBuffer(tmp_path / "run" / "replay", config.replay_capacity).records()
+    assert records["rotation"].tolist() == CHOSEN["rotation"]
+    assert records["next_max_q"][:4].tolist() == pytest.approx(DOUBLE_NEXT_MAX_Q, rel=RELATIVE)
