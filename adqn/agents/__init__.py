@@ -17,7 +17,8 @@ from adqn.agents.learned import (
 )
 from adqn.agents.registry import AgentSpec, make_agent, model_available
 from adqn.agents.remote import RemoteAgent, ServerOptions
-from adqn.agents.scripted import OBJECT_HEIGHT, HeuristicAgent, RandomAgent
+from adqn.agents.scripted import HeuristicAgent, RandomAgent
+from adqn.perception.heightmap import OBJECT_HEIGHT
 
 __all__ = [
     "OBJECT_HEIGHT",

@@ -15,8 +15,7 @@ import numpy as np
 from adqn.actions import NUM_ROTATIONS, Action, Primitive, make_action
 from adqn.agents.base import Observation, RankedActions
 from adqn.perception.grid import HeightmapSpec
-
-OBJECT_HEIGHT = 0.01  # m above the table: a pixel higher than this shows an object
+from adqn.perception.heightmap import OBJECT_HEIGHT
 
 
 class RandomAgent:
