@@ -1,7 +1,8 @@
-"""Picks per hour of the pick loop over several 10-object test scenes: serial, pipelined and the bound.
+"""Picks per hour of the pick loop over several 10-object test scenes: serial and pipelined, executed.
 
-Runs `adqn pick-loop` once per seed for each decider (the scripted heuristic, an ONNX model, ...) and
-prints one table per decider plus the phase breakdown per action. Motion is simulated at the cell's
+Runs `adqn pick-loop` twice per seed for each decider (the scripted heuristic, an ONNX model, ...): with
+`--serial` and pipelined, one right after the other so both see the same machine load, and prints one
+table per decider and mode plus the phase breakdown per action. Motion is simulated at the cell's
 configured limits; compute is measured here, so run the deciders in the same invocation to compare them.
 With --reports it only summarises reports an earlier run wrote.
 
@@ -20,22 +21,37 @@ from typing import Any
 from adqn.cli.main import main as adqn
 
 COLUMNS = (
-    "| seed | picks / grasps | in bin (simulator) | actions | serial s | picks/h serial | pipelined s "
-    "| picks/h pipelined | bound s | picks/h bound |"
+    "| seed | picks / grasps | in bin (simulator) | actions | sum of phases s | picks/h on it | executed s "
+    "| picks/h executed | bound s | picks/h bound |"
 )
 
 
-def run_decider(decider: str, seeds: list[int], objects: int, out: Path) -> list[Path]:
-    """One pick-loop run per seed; returns the report paths."""
+MODES = {"serial": ["--serial"], "pipelined": []}
+
+
+def run_decider(decider: str, seeds: list[int], objects: int, out: Path) -> dict[str, list[Path]]:
+    """Per seed, a serial and a pipelined pick-loop run one after the other (so both see the same load);
+    returns the report paths per mode."""
     who = ["--agent", decider] if decider in ("heuristic", "random") else ["--model", decider]
-    reports = []
+    reports: dict[str, list[Path]] = {mode: [] for mode in MODES}
     for seed in seeds:
-        report = out / f"seed{seed}.json"
-        argv = ["pick-loop", *who, "--objects", str(objects), "--seed", str(seed), "--report", str(report)]
-        code = adqn([*argv, "--quiet"])
-        if code not in (0, 1):  # 1: a fault ended the run; its report is still written and counted
-            raise SystemExit(f"pick-loop {' '.join(argv)} failed with exit status {code}")
-        reports.append(report)
+        for mode, flags in MODES.items():
+            report = out / mode / f"seed{seed}.json"
+            argv = [
+                "pick-loop",
+                *who,
+                *flags,
+                "--objects",
+                str(objects),
+                "--seed",
+                str(seed),
+                "--report",
+                str(report),
+            ]
+            code = adqn([*argv, "--quiet"])
+            if code not in (0, 1):  # 1: a fault ended the run; its report is still written and counted
+                raise SystemExit(f"pick-loop {' '.join(argv)} failed with exit status {code}")
+            reports[mode].append(report)
     return reports
 
 
@@ -81,15 +97,18 @@ def summarise(name: str, reports: list[Path]) -> str:
         f"{phase} {seconds / actions:.2f}" for phase, seconds in sorted(phases.items(), key=lambda kv: -kv[1])
     )
     share = {m: times["bound"] / times[m] if times[m] > 0 else 0.0 for m in ("serial", "pipelined")}
+    hidden = times["serial"] - times["pipelined"]
+    compute = sum(phases.get(name, 0.0) for name in ("capture", "perception", "inference", "check"))
     return "\n".join(
         [
             f"**{name}** ({data[0]['decider'] if data else '-'})",
             "",
             *rows,
             "",
-            f"Bound / serial {100 * share['serial']:.0f} %, "
-            f"bound / pipelined {100 * share['pipelined']:.0f} %. "
-            f"Per action (serial, {times['serial'] / actions:.2f} s): {breakdown}.",
+            f"Bound / executed {100 * share['pipelined']:.0f} %. Hidden behind motion "
+            f"{hidden:.1f} s of {compute:.1f} s capture and compute "
+            f"({100 * hidden / compute if compute > 0 else 0:.0f} %). "
+            f"Per action (sum of phases, {times['serial'] / actions:.2f} s): {breakdown}.",
         ]
     )
 
@@ -109,7 +128,8 @@ def main() -> None:
     folders = {folder.name: sorted(folder.glob("seed*.json")) for folder in args.reports}
     for decider in args.decider:
         name = Path(decider).stem
-        folders[name] = run_decider(decider, args.seeds, args.objects, args.out / name)
+        for mode, paths in run_decider(decider, args.seeds, args.objects, args.out / name).items():
+            folders[f"{name} {mode}"] = paths
     for name, reports in folders.items():
         if not reports:
             parser.error(f"no seed*.json reports for {name}")

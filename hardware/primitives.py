@@ -245,11 +245,11 @@ def execute_grasp(
     )
 
 
-def place_in_bin(cell: Cell, *, q_start: ArrayLike | None = None) -> PlaceResult:
-    """Carry what the jaws hold to above the bin and open there.
+def plan_place(cell: Cell, *, q_start: ArrayLike | None = None) -> PrimitivePlan:
+    """Plan the carry to above the bin and the opening there (``carry``, ``release``). Nothing moves.
 
     Raises:
-        UnreachablePoseError: if the drop pose above the bin cannot be reached (nothing moved).
+        UnreachablePoseError: if the drop pose above the bin cannot be reached.
     """
     config = cell.config
     q0 = _start(cell, q_start)
@@ -259,9 +259,22 @@ def place_in_bin(cell: Cell, *, q_start: ArrayLike | None = None) -> PlaceResult
     T_now = cell.model.fk_tcp(q0)
     yaw_now = math.atan2(T_now[1, 0], T_now[0, 0])
     swing = math.atan2(by, bx) - math.atan2(T_now[1, 3], T_now[0, 3])
-    _, q_drop = solve_top_down(cell, drop, yaw_now + swing, q0).nearest()
-    carry = cell.planner.move_joints(q0, q_drop)
-    phases = (_run(cell, "carry", carry), Phase("release", cell.gripper.open()))
+    yaw, q_drop = solve_top_down(cell, drop, yaw_now + swing, q0).nearest()
+    steps = (
+        ArmStep("carry", cell.planner.move_joints(q0, q_drop)),
+        GripperStep("release", GripperCommand.OPEN),
+    )
+    return PrimitivePlan(steps=steps, yaw=yaw)
+
+
+def place_in_bin(cell: Cell, *, q_start: ArrayLike | None = None) -> PlaceResult:
+    """Carry what the jaws hold to above the bin and open there.
+
+    Raises:
+        UnreachablePoseError: if the drop pose above the bin cannot be reached (nothing moved).
+    """
+    plan = plan_place(cell, q_start=q_start)
+    phases = tuple(run_step(cell, step) for step in plan.steps)
     return PlaceResult(phases=phases, end_joints=cell.arm.joint_positions())
 
 

@@ -105,6 +105,13 @@ def _stop_arguments(parser: argparse.ArgumentParser) -> None:
         "--duration", type=float, default=None, help="stop after this many seconds of cell time"
     )
     stop.add_argument("--max-actions", type=int, default=30, help="stop after this many actions")
+    stop.add_argument(
+        "--serial",
+        action="store_true",
+        help="observe and decide only once the release has ended (default: pipelined, the next frame "
+        "captured during the carry once the arm has left the fixed cameras' view and decided on in a worker "
+        "thread while the arm moves on; the same checks, faster)",
+    )
 
 
 def _output_arguments(parser: argparse.ArgumentParser) -> None:
@@ -164,6 +171,7 @@ def run(args: argparse.Namespace) -> int:
             max_actions=args.max_actions,
             capture_time_per_frame=default_capture if args.capture_time is None else args.capture_time,
             min_coverage=args.min_coverage,
+            pipeline=not args.serial,
         )
         show = _progress(progress_line, quiet=args.quiet)
         if args.record is not None:  # the cycle folders, and run.rrd where rerun-sdk is installed

@@ -29,6 +29,9 @@ class LoopConfig:
         max_bad_observations: re-observe this many times in a row after a bad observation, then stop.
         max_idle_observations: consecutive observations without an executable action before stopping.
         object_height: m above the table that counts as an object.
+        pipeline: capture the next observation during the carry, once the arm has left the fixed
+            cameras' view, and decide on it in a worker thread while the arm carries and releases
+            (False: one step after another, the loop to compare with).
     """
 
     cameras: tuple[str, ...] = ("overhead", "oblique")
@@ -43,6 +46,7 @@ class LoopConfig:
     max_bad_observations: int = 2
     max_idle_observations: int = 3
     object_height: float = OBJECT_HEIGHT
+    pipeline: bool = True
 
     def __post_init__(self) -> None:
         if not self.cameras:

@@ -9,23 +9,35 @@ from __future__ import annotations
 
 import logging
 import time
-from dataclasses import dataclass
+from collections.abc import Callable
+from dataclasses import dataclass, replace
 
 import numpy as np
+from numpy.typing import NDArray
 
 from adqn.actions import Primitive
 from adqn.agents import Agent, Observation, RankedActions
-from adqn.client import GraspRequestError, ModelChangedError, ServerUnavailableError
 from adqn.execution import ActionPlan, Refusal, execute_plan, plan_action
 from adqn.perception.grid import HeightmapSpec
 from adqn.perception.heightmap import make_heightmaps
 from adqn.pickloop.config import LoopConfig
 from adqn.pickloop.outcome import Stop, StopReason
+from adqn.pickloop.pipeline import DECIDER_ERRORS, decision_stop, split_at
 from adqn.pickloop.timeline import CycleRecord, Outcome, PhaseKind, PhaseRecord, Rejection
 from adqn.pickloop.timing import MotionTimer, RecordingArm, ViewGuard, WatchedGripper, capture_record
 from hardware.cell import Cell
 from hardware.errors import NOT_EXECUTABLE
-from hardware.primitives import Phase, move_to_observation, place_in_bin
+from hardware.primitives import (
+    REPLAN_TOLERANCE,
+    ArmStep,
+    Phase,
+    PrimitivePlan,
+    move_to_observation,
+    place_in_bin,
+    plan_place,
+    run_step,
+)
+from hardware.types import RGBDFrame
 
 logger = logging.getLogger(__name__)
 
@@ -106,13 +118,29 @@ def prepare_view(station: Station, cycle: CycleRecord) -> Stop | None:
     return None
 
 
-def look(station: Station, cycle: CycleRecord, config: LoopConfig, spec: HeightmapSpec) -> Observation:
-    """Capture a frame from each camera and fuse the heightmaps (capture and perception phases)."""
+def capture(
+    station: Station, cycle: CycleRecord, config: LoopConfig, *, name: str = "capture"
+) -> list[RGBDFrame]:
+    """A frame from each camera (a capture phase called ``name``)."""
     start = time.perf_counter()
-    frames = [station.cell.camera(name).capture() for name in config.cameras]
-    cycle.phases.append(
-        capture_record(len(frames), time.perf_counter() - start, config.capture_time_per_frame)
-    )
+    frames = [station.cell.camera(camera).capture() for camera in config.cameras]
+    record = capture_record(len(frames), time.perf_counter() - start, config.capture_time_per_frame)
+    cycle.phases.append(replace(record, name=name))
+    return frames
+
+
+def look(
+    station: Station,
+    cycle: CycleRecord,
+    config: LoopConfig,
+    spec: HeightmapSpec,
+    *,
+    frames: list[RGBDFrame] | None = None,
+) -> Observation:
+    """Capture a frame from each camera (unless ``frames`` were just captured) and fuse the heightmaps
+    (capture and perception phases)."""
+    if frames is None:
+        frames = capture(station, cycle, config)
     start = time.perf_counter()
     heightmaps = make_heightmaps(frames, spec)
     cycle.phases.append(PhaseRecord("perception", PhaseKind.COMPUTE, time.perf_counter() - start))
@@ -152,46 +180,71 @@ def screen(
 def decide(agent: Agent, observation: Observation, cycle: CycleRecord, *, top_k: int) -> RankedActions | Stop:
     """Ask the agent for ranked actions (the inference phase); a server that fails stops the run."""
     start = time.perf_counter()
-    stop: Stop | None = None
     try:
         proposal = agent.act(observation, top_k=top_k)
-    except ServerUnavailableError as err:
-        stop = Stop(StopReason.SERVER_UNAVAILABLE, str(err))
-    except GraspRequestError as err:
-        stop = Stop(StopReason.SERVER_REFUSED, str(err))
-    except ModelChangedError as err:
-        stop = Stop(StopReason.MODEL_CHANGED, str(err))
+    except DECIDER_ERRORS as err:
+        cycle.phases.append(PhaseRecord("inference", PhaseKind.COMPUTE, time.perf_counter() - start))
+        return decision_stop(err)
     cycle.phases.append(PhaseRecord("inference", PhaseKind.COMPUTE, time.perf_counter() - start))
-    if stop is not None:
-        return stop
     cycle.proposed = len(proposal.actions)
     return proposal
 
 
-def act(station: Station, cycle: CycleRecord, proposal: RankedActions) -> Stop | None:
-    """Execute the best proposed action the planner accepts; the next ranked one if it refuses."""
+# Called once the carry has left every fixed camera's view: seconds into the carry, the joints it ends at.
+OnClear = Callable[[float, NDArray[np.float64]], None]
+
+
+def act(
+    station: Station,
+    cycle: CycleRecord,
+    proposal: RankedActions,
+    *,
+    first: tuple[int, ActionPlan] | None = None,
+    on_clear: OnClear | None = None,
+) -> Stop | None:
+    """Execute the best proposed action the planner accepts; the next ranked one if it refuses.
+
+    Args:
+        station: the cell as the loop drives it.
+        cycle: the record to fill.
+        proposal: the ranked actions.
+        first: an action already planned (rank and plan; the ranks before it were refused), used while
+            the arm is still where that plan starts.
+        on_clear: called during a carry to the bin once the arm has left the cameras' view.
+    """
     for rank, action in enumerate(proposal.actions):
-        start = time.perf_counter()
-        plan = plan_action(station.cell, action, q_start=station.arm.joint_positions())
-        cycle.phases.append(PhaseRecord("check", PhaseKind.COMPUTE, time.perf_counter() - start))
+        plan: ActionPlan | Refusal | None = None
+        if first is not None:
+            if rank < first[0]:
+                continue
+            q_now, q_planned = station.arm.joint_positions(), first[1].joint_waypoints[0]
+            if rank == first[0] and float(np.abs(q_now - q_planned).max()) <= REPLAN_TOLERANCE:
+                plan = first[1]
+        if plan is None:
+            start = time.perf_counter()
+            plan = plan_action(station.cell, action, q_start=station.arm.joint_positions())
+            cycle.phases.append(PhaseRecord("check", PhaseKind.COMPUTE, time.perf_counter() - start))
         if isinstance(plan, Refusal):
             logger.debug("cycle %d: action %d refused: %s", cycle.index, rank, plan.describe())
             cycle.rejections.append(Rejection(rank, plan.describe()))
             continue
         started = station.cell.clock.now()
-        done = _execute(station, cycle, plan)
+        cycle.action, cycle.rank = action, rank
+        done = _execute(station, cycle, plan, on_clear)
         if isinstance(done, Refusal):
+            cycle.action = cycle.rank = None
             cycle.phases += station.timer.aborted(station.arm.drain(), station.cell.clock.now() - started)
             cycle.rejections.append(Rejection(rank, done.describe()))
             continue
-        cycle.action, cycle.rank = action, rank
         return done
     cycle.outcome = Outcome.NO_ACTION
     cycle.detail = f"none of the {len(proposal.actions)} proposed actions could be executed"
     return None
 
 
-def _execute(station: Station, cycle: CycleRecord, plan: ActionPlan) -> Refusal | Stop | None:
+def _execute(
+    station: Station, cycle: CycleRecord, plan: ActionPlan, on_clear: OnClear | None
+) -> Refusal | Stop | None:
     """Run a planned shift, or a grasp and what follows it; a refusal on the way is returned."""
     clear = not station.guard.in_view(station.arm.joint_positions())
     grasp = plan.action.primitive is Primitive.GRASP
@@ -203,10 +256,12 @@ def _execute(station: Station, cycle: CycleRecord, plan: ActionPlan) -> Refusal 
     if not grasp:
         cycle.outcome = Outcome.SHIFTED
         return None
-    return _verify_and_place(station, cycle, clear=clear)
+    return _verify_and_place(station, cycle, clear=clear, on_clear=on_clear)
 
 
-def _verify_and_place(station: Station, cycle: CycleRecord, *, clear: bool) -> Stop | None:
+def _verify_and_place(
+    station: Station, cycle: CycleRecord, *, clear: bool, on_clear: OnClear | None
+) -> Stop | None:
     """After a grasp: read the jaws; release a miss, carry a hold to the bin and check it went in."""
     start = time.perf_counter()
     state = station.gripper.state()
@@ -217,10 +272,10 @@ def _verify_and_place(station: Station, cycle: CycleRecord, *, clear: bool) -> S
         cycle.outcome = Outcome.MISSED
         return None
     try:
-        place = place_in_bin(station.cell)
+        place = plan_place(station.cell)
     except NOT_EXECUTABLE as err:
         return Stop(StopReason.MOTION_REFUSED, f"holding an object but cannot reach the bin: {err}")
-    station.timed(list(place.phases), cycle, clear=clear)
+    _carry_and_release(station, cycle, place, clear=clear, on_clear=on_clear)
     # The jaws were read over the bin just before they opened: still holding means it went in.
     at_bin = station.gripper.before_open
     if at_bin is not None and not at_bin.object_detected:
@@ -229,3 +284,29 @@ def _verify_and_place(station: Station, cycle: CycleRecord, *, clear: bool) -> S
         return None
     cycle.outcome = Outcome.PICKED
     return None
+
+
+def _carry_and_release(
+    station: Station, cycle: CycleRecord, place: PrimitivePlan, *, clear: bool, on_clear: OnClear | None
+) -> None:
+    """Carry to the bin and open; with ``on_clear``, the carry pauses for no time where the arm has left
+    the cameras' view, so that the next observation is captured there while the arm moves on."""
+    carry = place.steps[0]
+    assert isinstance(carry, ArmStep)  # plan_place's first step is the carry
+    cut = None if on_clear is None else station.timer.clear_from(carry.trajectory)
+    if on_clear is not None and cut is not None and cut <= 0.0:  # out of view all the way
+        on_clear(0.0, carry.trajectory.end)
+    if on_clear is None or cut is None or not 0.0 < cut < carry.trajectory.duration:
+        station.timed([run_step(station.cell, step) for step in place.steps], cycle, clear=clear)
+        return
+    before, after = split_at(carry.trajectory, cut)
+    station.arm.execute(before)
+    on_clear(cut, carry.trajectory.end)
+    station.arm.execute(after)
+    station.arm.drain()
+    phases = [
+        Phase("carry", carry.trajectory.duration),
+        *(run_step(station.cell, s) for s in place.steps[1:]),
+    ]
+    records, _ = station.timer.records(phases, [carry.trajectory], clear=clear)
+    cycle.phases += records

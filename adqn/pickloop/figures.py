@@ -84,15 +84,18 @@ def plot_timeline(timeline: Timeline, path: Path, *, title: str = "") -> Path:
     drawn: set[str] = set()
     longest = max(cycle.duration for cycle in timeline.cycles)
     for cycle in timeline.cycles:
-        left = 0.0
+        # Bars where the phases ran: a pipelined cycle's capture and compute start before its first motion.
+        origin = min((phase.start or 0.0) for phase in cycle.phases) if cycle.phases else 0.0
+        right = 0.0
         for phase in cycle.phases:
             label = phase.name if phase.name not in drawn else None
             drawn.add(phase.name)
+            left = (phase.start or 0.0) - origin
             ax.barh(
                 cycle.index, phase.duration, left=left, height=0.7, color=colours[phase.name], label=label
             )
-            left += phase.duration
-        ax.text(left + 0.01 * longest, cycle.index, cycle.outcome.value, va="center", fontsize="x-small")
+            right = max(right, left + phase.duration)
+        ax.text(right + 0.01 * longest, cycle.index, cycle.outcome.value, va="center", fontsize="x-small")
     ax.set_yticks([cycle.index for cycle in timeline.cycles])
     ax.tick_params(axis="y", labelsize="x-small")
     ax.invert_yaxis()  # first cycle on top, like a log
@@ -107,7 +110,7 @@ def plot_timeline(timeline: Timeline, path: Path, *, title: str = "") -> Path:
 
 
 class RateCurve(NamedTuple):
-    """Picks per hour after each cycle, on the serial and the pipelined cell timeline."""
+    """Picks per hour after each cycle, on the serial and the executed (``pipelined``) cell timeline."""
 
     t_cell: np.ndarray
     t_pipelined: np.ndarray
@@ -119,7 +122,7 @@ class RateCurve(NamedTuple):
 def rate_curve(timeline: Timeline) -> RateCurve:
     """Cumulative picks and picks per hour at the end of every cycle (0 picks/h before any time)."""
     serial = np.cumsum([cycle.duration for cycle in timeline.cycles])
-    pipelined = serial - np.cumsum(timeline.hidden_per_cycle())
+    pipelined = np.asarray(timeline.ends, dtype=np.float64)  # as executed: overlaps included
     picks = np.cumsum([cycle.outcome is Outcome.PICKED for cycle in timeline.cycles])
 
     def per_hour(seconds: np.ndarray) -> np.ndarray:
@@ -166,7 +169,7 @@ def plot_rate(timeline: Timeline, path: Path, *, title: str = "") -> Path:
     serial = rate_between_cycles(curve.t_cell, curve.picks)
     pipelined = rate_between_cycles(curve.t_pipelined, curve.picks)
     ax.plot(serial[:, 0], serial[:, 1], label="serial (as executed)")
-    ax.plot(pipelined[:, 0], pipelined[:, 1], "--", label="pipelined (capture and compute behind motion)")
+    ax.plot(pipelined[:, 0], pipelined[:, 1], "--", label="executed (capture and compute beside motion)")
     picked = np.flatnonzero(np.diff(np.concatenate([[0], curve.picks])) > 0)
     ax.plot(curve.t_cell[picked], curve.serial_per_hour[picked], "o", markersize=4, label="a pick (serial)")
     ax.set_xlabel(TIME_AXIS, fontsize="small")

@@ -16,18 +16,37 @@ import threading
 import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
+from dataclasses import replace
 from types import FrameType
 from typing import Protocol
 
+import numpy as np
+from numpy.typing import NDArray
+
 from adqn.agents import Agent, Observation, RankedActions
 from adqn.agents.memory import RememberingAgent
+from adqn.execution import ActionPlan
 from adqn.perception.grid import HeightmapSpec
 from adqn.pickloop.config import D435_FRAME_TIME, LoopConfig
-from adqn.pickloop.cycle import Station, Streaks, act, decide, look, park, prepare_view, screen
+from adqn.pickloop.cycle import (
+    OnClear,
+    Station,
+    Streaks,
+    act,
+    capture,
+    decide,
+    look,
+    park,
+    prepare_view,
+    screen,
+)
 from adqn.pickloop.outcome import LoopResult, Stop, StopReason, limit_reached
-from adqn.pickloop.timeline import CycleRecord, Outcome, Timeline
+from adqn.pickloop.pipeline import DecisionWorker, Prefetch, decision_stop, scene_changed
+from adqn.pickloop.timeline import CycleRecord, Outcome, PhaseKind, PhaseRecord, Timeline
+from adqn.pickloop.timing import capture_record
 from hardware.cell import Cell
 from hardware.errors import HardwareError
+from hardware.types import RGBDFrame
 
 __all__ = [
     "D435_FRAME_TIME",
@@ -41,6 +60,9 @@ __all__ = [
 ]
 
 logger = logging.getLogger(__name__)
+
+# What a cycle acts on: the ranked actions and, from the worker, the best one already planned.
+Decided = tuple[RankedActions, tuple[int, ActionPlan] | None]
 
 
 class Judge(Protocol):
@@ -106,6 +128,14 @@ class PickLoop:
         self.timeline = Timeline()
         self.stop_requested = False
         self._streaks = Streaks()
+        # Pipelining needs fixed cameras: a camera on the arm sees only from the observation posture.
+        self._worker = (
+            DecisionWorker(self.station.cell, self.agent, self.spec, top_k=config.top_k)
+            if config.pipeline and not self.station.guard.on_arm
+            else None
+        )
+        self._prefetch: Prefetch | None = None
+        self._recorded = False
 
     def request_stop(self) -> None:
         """Ask the loop to stop after the current motion (what Ctrl-C does)."""
@@ -115,8 +145,12 @@ class PickLoop:
         """Run cycles until a stop condition; faults end the run with a result, not with an exception."""
         station = self.station
         wall, clock = time.perf_counter(), station.cell.clock.now()
-        with _sigint_requests_stop(self):
-            stop = self._run_cycles()
+        try:
+            with _sigint_requests_stop(self):
+                stop = self._run_cycles()
+        finally:
+            if self._worker is not None:
+                self._worker.close()
         level = logging.WARNING if stop.is_fault else logging.DEBUG
         logger.log(level, "pick loop stopped: %s (%s)", stop.reason.value, stop.detail)
         return LoopResult(
@@ -126,7 +160,7 @@ class PickLoop:
             decider=self.agent.name,
             cameras=self.config.cameras,
             capture_time_per_frame=self.config.capture_time_per_frame,
-            pipelining=not station.guard.on_arm,
+            pipelining=self._worker is not None,
             wall_time=time.perf_counter() - wall,
             cell_clock_time=station.cell.clock.now() - clock,
             judge=None if self.judge is None else self.judge.summary(),
@@ -170,23 +204,18 @@ class PickLoop:
         stop = prepare_view(station, cycle)
         if stop is not None:
             return None, stop
-        observation = look(station, cycle, config, self.spec)
-        if self.recorder is not None:
-            self.recorder.observation(cycle.index, observation)
-        screened = screen(observation, cycle, config, self._streaks)
-        if not isinstance(screened, Observation):
-            return None, screened
-        if self.stop_requested:
-            cycle.detail = "stop requested before acting"
-            return None, None
-        proposal = decide(self.agent, observation, cycle, top_k=config.top_k)
-        if isinstance(proposal, Stop):
-            return None, proposal
+        prefetch, self._prefetch = self._prefetch, None
+        decided = self._observe(cycle) if prefetch is None else self._prefetched(cycle, prefetch)
+        if not isinstance(decided, tuple):
+            return None, decided
+        proposal, first = decided
         if self.stop_requested:
             cycle.detail = "stop requested before acting"
             return proposal, None
-        stop = act(station, cycle, proposal)
-        if cycle.action is not None:  # a dropped object was held: not a failed grasp at its spot
+        on_clear = self._on_clear(cycle) if self._worker is not None else None
+        self._recorded = False
+        stop = act(station, cycle, proposal, first=first, on_clear=on_clear)
+        if cycle.action is not None and not self._recorded:  # a dropped object was held: not a failure
             self.agent.record(
                 cycle.action, cycle.outcome in (Outcome.PICKED, Outcome.DROPPED, Outcome.SHIFTED)
             )
@@ -200,6 +229,72 @@ class PickLoop:
             detail = f"{self._streaks.idle} observations in a row without an executable action"
             return proposal, Stop(StopReason.NO_VALID_ACTION, detail)
         return proposal, None
+
+    def _observe(self, cycle: CycleRecord, frames: list[RGBDFrame] | None = None) -> Decided | Stop | None:
+        """Look (on ``frames`` if just captured), screen and decide, one step after another: the serial
+        loop, the first cycle and every cycle after a miss or a shift."""
+        observation = look(self.station, cycle, self.config, self.spec, frames=frames)
+        if self.recorder is not None:
+            self.recorder.observation(cycle.index, observation)
+        screened = screen(observation, cycle, self.config, self._streaks)
+        if not isinstance(screened, Observation):
+            return screened
+        if self.stop_requested:
+            cycle.detail = "stop requested before acting"
+            return None
+        proposal = decide(self.agent, observation, cycle, top_k=self.config.top_k)
+        return proposal if isinstance(proposal, Stop) else (proposal, None)
+
+    def _prefetched(self, cycle: CycleRecord, prefetch: Prefetch) -> Decided | Stop | None:
+        """The decision the worker made during the carry, checked against a fresh frame where it acts."""
+        decision = prefetch.future.result()
+        cycle.phases += prefetch.placed(decision)
+        ready = max(float(p.start or 0.0) + p.duration for p in cycle.phases)
+        if ready > self.timeline.cursor:  # the arm stood at the bin until the decision was ready
+            cycle.phases.append(PhaseRecord("wait", PhaseKind.COMPUTE, ready - self.timeline.cursor))
+        observation = decision.observation
+        if self.recorder is not None:
+            self.recorder.observation(cycle.index, observation)
+        screened = screen(observation, cycle, self.config, self._streaks)
+        if not isinstance(screened, Observation):
+            return screened
+        if isinstance(decision.proposal, BaseException):
+            return decision_stop(decision.proposal)
+        proposal = decision.proposal
+        assert proposal is not None  # the worker decides whenever the decider did not raise
+        cycle.proposed = len(proposal.actions)
+        if decision.planned is None:
+            return proposal, None  # nothing planned from the bin: the loop plans on its own
+        # The release has ended: a fresh frame shows whether anything moved where the decision acts.
+        fresh = capture(self.station, cycle, self.config, name="recapture")
+        start = time.perf_counter()
+        changed = scene_changed(observation.frames, fresh, self.spec, decision.planned[1].action)
+        cycle.phases.append(PhaseRecord("recheck", PhaseKind.COMPUTE, time.perf_counter() - start))
+        if changed:
+            cycle.rechecked = True
+            cycle.detail = "the scene changed where the decision acts: decided again on a fresh frame"
+            return self._observe(cycle, fresh)
+        cycle.rejections += decision.rejections
+        return proposal, decision.planned
+
+    def _on_clear(self, cycle: CycleRecord) -> OnClear:
+        """Capture the next observation where the carry has left the cameras' view; decide in the worker."""
+
+        def capture(into_carry: float, q_end: NDArray[np.float64]) -> None:
+            assert self._worker is not None and cycle.action is not None
+            # The grasp held: the failure memory knows before the next decision is made.
+            self.agent.record(cycle.action, True)
+            self._recorded = True
+            at = self.timeline.cursor + sum(p.duration for p in cycle.phases if p.start is None) + into_carry
+            start = time.perf_counter()
+            frames = [self.station.cell.camera(name).capture() for name in self.config.cameras]
+            record = capture_record(
+                len(frames), time.perf_counter() - start, self.config.capture_time_per_frame
+            )
+            future = self._worker.submit(frames, q_end)
+            self._prefetch = Prefetch(replace(record, start=at), future, q_end)
+
+        return capture
 
     def _finish(self, cycle: CycleRecord, proposal: RankedActions | None) -> None:
         if proposal is not None:

@@ -68,7 +68,8 @@ def build_report(result: LoopResult, *, meta: dict[str, Any] | None = None) -> d
         meta: run settings to record (backend, scene, model, command line).
 
     Returns:
-        A JSON-ready dict whose ``picks_per_hour`` is the serial figure (what the loop executed).
+        A JSON-ready dict whose ``picks_per_hour`` is the executed figure (``pipelined``: the end of
+        the last phase on the timeline; for a serial run the sum of its phases).
     """
     timeline = result.timeline
     totals = timeline.totals()
@@ -81,8 +82,9 @@ def build_report(result: LoopResult, *, meta: dict[str, Any] | None = None) -> d
     serial = totals.serial
     report: dict[str, Any] = {
         "report_version": REPORT_VERSION,
-        "picks_per_hour": _per_hour(picks, serial),
-        "actions_per_hour": _per_hour(actions, serial),
+        "picks_per_hour": _per_hour(picks, totals.pipelined),
+        "actions_per_hour": _per_hour(actions, totals.pipelined),
+        "mode": "pipelined" if result.pipelining else "serial",
         "grasp_success": picks / n["grasps"] if n["grasps"] else None,
         "stop_reason": result.stop_reason.value,
         "stop_detail": result.stop_detail,
@@ -134,14 +136,16 @@ def clock_block(result: LoopResult, *, simulated: bool | None) -> dict[str, Any]
     totals = result.timeline.totals()
     cell_clock = "the simulated clock (PyBullet steps)" if simulated else "the cell's clock"
     return {
-        "picks_per_hour_basis": "t_cell_s",
+        "picks_per_hour_basis": "t_cell_pipelined_s",
         "t_cell_s": totals.serial,
         "t_cell_pipelined_s": totals.pipelined,
         "cell_clock_s": result.cell_clock_time,
         "wall_s": result.wall_time,
         "simulated": simulated,
         "explanation": f"t_cell is the sum of every phase: motions and gripper moves timed by {cell_clock}, "
-        "capture as timing_model.capture says, compute measured; picks per hour = picks / t_cell x 3600. "
+        "capture as timing_model.capture says, compute measured; t_cell_pipelined is the end of the last "
+        "phase as executed (phases that ran beside the motion overlap it); picks per hour = picks / "
+        "t_cell_pipelined x 3600. "
         "wall is this machine's elapsed time for the run"
         + (" (rendering and physics included): not a cell's rate" if simulated else ""),
     }
@@ -163,12 +167,14 @@ def _timing_model(result: LoopResult, totals: Totals) -> dict[str, str]:
         "each capture phase)"
     )
     pipelined = (
-        "computed from this run's own timeline, not executed: each observation's capture and compute "
-        "(perception, inference, checks) start once the arm has left every fixed camera's view (forward "
-        "kinematics of the executed trajectory against the hull of each camera and the workspace box) and "
-        f"overlap the rest of that motion; {totals.hidden:.2f} s were hidden"
+        "executed: the next observation was captured during each carry once the arm had left every fixed "
+        "camera's view (forward kinematics of the carry, widened by the arm's reach, against the hull of "
+        "each camera and the workspace box) and decided on in a worker thread while the arm carried and "
+        "released; each phase keeps the start it ran at (compute at its measured wall time from the "
+        f"capture), and the total is the end of the last phase; {totals.hidden:.2f} s ran beside motion"
         if result.pipelining
-        else "the camera rides on the arm, so nothing overlaps: pipelined = serial"
+        else "serial: every phase one after the other (with --serial, or a camera on the arm), "
+        "executed = sum of phases"
     )
     return {
         "motion": "ruckig trajectory durations of the executed motions (the cell's clock ran them)",
@@ -179,7 +185,7 @@ def _timing_model(result: LoopResult, totals: Totals) -> dict[str, str]:
         "clock": "cell_clock_s is how far the cell's clock advanced: in simulation the simulated time, "
         "which must match physical_s (motion + gripper) to within the rounding to 1/240 s physics steps; "
         "on a real cell wall time, whose excess over total_s is overhead no phase accounts for",
-        "serial": "the sum of every phase, in the order the loop ran them",
+        "serial": "the sum of every phase, what the same phases take one after another",
         "pipelined": pipelined,
         "bound": "every motion re-planned at velocity_scale 1 under the arm's joint limits (straight lines "
         "keep the planner's Cartesian limits), gripper moves at the 2F-85's full speed, zero capture, "
@@ -236,7 +242,8 @@ def markdown_summary(report: dict[str, Any]) -> str:
         f"{n['drops']} dropped on the way, {n['shifts']} shifts, {n['actions']} actions, "
         f"{n['cycles']} observations, {report.get('repeated_failures', 0)} repeated failures "
         "(a 3rd failed grasp in a row at one spot)",
-        f"- **picks per hour: {report['picks_per_hour']:.1f}** (serial, as executed, on the cell timeline)",
+        f"- **picks per hour: {report['picks_per_hour']:.1f}** "
+        f"(as executed: {report['mode']}, on the cell timeline)",
         f"- {time_line(report)}",
     ]
     judge = report.get("judge")

@@ -1,22 +1,25 @@
-"""The timeline of a pick loop: every cycle's phases, and the serial, pipelined and bound totals.
+"""The timeline of a pick loop: every cycle's phases as they happened, and the serial, executed and
+bound totals.
 
 Each phase has a kind. Capture and compute (perception, inference, checks) can run while the arm moves
 out of the cameras' view; motion and gripper phases are physical; verification reads the gripper
-between physical phases. One run yields three figures:
+between physical phases. Every phase has its start on the run's cell timeline: a phase the loop ran in
+turn starts where the one before it ended; a phase that ran beside the motion (a pipelined loop's
+capture during the carry, the inference in its worker) keeps the start it was given and moves nothing.
+One run yields three figures:
 
-- serial: the sum of every phase, as the loop ran them;
-- pipelined: the same phases, but each observation's capture and compute start as soon as the arm
-  has left the fixed cameras' view (``clear_from`` of the motions before it) and overlap the rest of
-  that motion, so only what sticks out beyond the motion counts;
-- bound: every motion re-timed at the arm's full limits (velocity scale 1), gripper moves as
-  measured, capture, compute and verification at zero.
+- serial: the sum of every phase, what the same phases take one after another;
+- executed (``pipelined`` in the totals and reports): the end of the last phase on the timeline, what
+  the loop took; equal to serial when nothing overlapped;
+- bound: the time-optimal cycle of each executed pick at the arm's and the gripper's limits with zero
+  capture, compute and verification (:mod:`adqn.pickloop.bound`).
 
 The records are measured on the cell by :mod:`adqn.pickloop.timing`.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from enum import Enum
 
 from adqn.actions import Action
@@ -33,7 +36,6 @@ class PhaseKind(str, Enum):
 
 
 PHYSICAL = (PhaseKind.MOTION, PhaseKind.GRIPPER)
-OVERLAPPABLE = (PhaseKind.CAPTURE, PhaseKind.COMPUTE)
 
 
 class Outcome(str, Enum):
@@ -63,6 +65,8 @@ class PhaseRecord:
             view to the phase's end; None if it ends in view (or the cameras are on the arm).
         wall: measured wall-clock seconds where they differ from ``duration`` (a simulated capture's
             rendering time), else None.
+        start: seconds on the run's cell timeline at which it started; None until the timeline places
+            it after the phase before it (set beforehand only for a phase that ran beside others).
     """
 
     name: str
@@ -71,6 +75,7 @@ class PhaseRecord:
     bound: float = 0.0
     clear_from: float | None = None
     wall: float | None = None
+    start: float | None = None
 
     def to_dict(self) -> dict[str, object]:
         """Plain-JSON form."""
@@ -81,6 +86,7 @@ class PhaseRecord:
             "bound_s": self.bound,
             "clear_from_s": self.clear_from,
             "wall_s": self.wall,
+            "start_s": self.start,
         }
 
 
@@ -109,6 +115,8 @@ class CycleRecord:
         judge: simulator facts after the cycle (simulation only; never used by the loop).
         detail: free text, e.g. the error that ended the run.
         timings: what the decider reported of its own stages (s), e.g. the server's inference.
+        rechecked: the decision made during the previous carry was made again on a fresh frame, since
+            the scene had changed where it acts.
     """
 
     index: int
@@ -123,6 +131,7 @@ class CycleRecord:
     judge: dict[str, object] | None = None
     detail: str | None = None
     timings: dict[str, float] = field(default_factory=dict)
+    rechecked: bool = False
 
     @property
     def duration(self) -> float:
@@ -155,13 +164,14 @@ class CycleRecord:
             "judge": self.judge,
             "detail": self.detail,
             "decider_timings": self.timings,
+            "rechecked": self.rechecked,
             "phases": [phase.to_dict() for phase in self.phases],
         }
 
 
 @dataclass(frozen=True)
 class Totals:
-    """Serial, pipelined and bound time of a run (s) and what the pipelining hid."""
+    """Serial, executed (``pipelined``) and bound time of a run (s) and what overlapping hid."""
 
     serial: float
     pipelined: float
@@ -171,13 +181,31 @@ class Totals:
 
 @dataclass
 class Timeline:
-    """All cycles of a run, in order."""
+    """All cycles of a run, in order, each phase placed on the run's cell timeline.
+
+    Attributes:
+        cycles: the finished cycles.
+        cursor: where the loop's own sequence of phases has reached, s (the next phase starts here).
+        ends: per cycle, the end of its last phase on the timeline, s.
+    """
 
     cycles: list[CycleRecord] = field(default_factory=list)
+    cursor: float = 0.0
+    ends: list[float] = field(default_factory=list)
 
     def add(self, cycle: CycleRecord) -> None:
-        """Append a finished cycle."""
+        """Append a finished cycle, placing each phase without a start where the one before it ended."""
+        placed = []
+        end = self.cursor
+        for phase in cycle.phases:
+            if phase.start is None:
+                phase = replace(phase, start=self.cursor)
+                self.cursor += phase.duration
+            end = max(end, float(phase.start or 0.0) + phase.duration)
+            placed.append(phase)
+        cycle.phases = placed
         self.cycles.append(cycle)
+        self.ends.append(end)
 
     def count(self, outcome: Outcome) -> int:
         """Cycles that ended with ``outcome``."""
@@ -193,28 +221,16 @@ class Timeline:
         """Sum of every phase of every cycle, s."""
         return float(sum(cycle.duration for cycle in self.cycles))
 
-    def hidden_per_cycle(self) -> list[float]:
-        """Seconds of each cycle's capture and compute that pipelining hides behind earlier motion."""
-        flat = [phase for cycle in self.cycles for phase in cycle.phases]
-        starts = [0]
-        for cycle in self.cycles:
-            starts.append(starts[-1] + len(cycle.phases))
-        hidden = []
-        for i, cycle in enumerate(self.cycles):
-            first = next((j for j, ph in enumerate(cycle.phases) if ph.kind is PhaseKind.CAPTURE), None)
-            if first is None:
-                hidden.append(0.0)
-                continue
-            at = starts[i] + first
-            hidden.append(min(_window_before(flat, at), _compute_from(flat, at, starts[i + 1])))
-        return hidden
+    @property
+    def executed_time(self) -> float:
+        """The end of the last phase on the timeline, s: what the run took."""
+        return max([self.cursor, *self.ends])
 
     def totals(self) -> Totals:
-        """Serial, pipelined and bound time of the whole run."""
-        hidden = float(sum(self.hidden_per_cycle()))
-        serial = self.serial_time
+        """Serial, executed and bound time of the whole run."""
+        serial, executed = self.serial_time, self.executed_time
         bound = float(sum(cycle.bound for cycle in self.cycles))
-        return Totals(serial=serial, pipelined=serial - hidden, bound=bound, hidden=hidden)
+        return Totals(serial=serial, pipelined=executed, bound=bound, hidden=serial - executed)
 
     def phase_totals(self) -> dict[str, tuple[PhaseKind, float, int]]:
         """Per phase name: its kind, total seconds and how many times it ran (first-seen order)."""
@@ -224,28 +240,3 @@ class Timeline:
                 kind, total, count = totals.get(phase.name, (phase.kind, 0.0, 0))
                 totals[phase.name] = (kind, total + phase.duration, count + 1)
         return totals
-
-
-def _window_before(flat: list[PhaseRecord], at: int) -> float:
-    """Physical time just before phase ``at`` during which the arm was already out of view."""
-    window = 0.0
-    j = at - 1
-    while j >= 0 and flat[j].kind in PHYSICAL:
-        phase = flat[j]
-        if phase.clear_from is None:
-            break
-        window += phase.duration - phase.clear_from
-        if phase.clear_from > 0.0:
-            break  # the arm entered the clear region during this phase
-        j -= 1
-    return window
-
-
-def _compute_from(flat: list[PhaseRecord], at: int, end: int) -> float:
-    """Capture and compute time from phase ``at`` up to the cycle's first physical or verify phase."""
-    total = 0.0
-    for phase in flat[at:end]:
-        if phase.kind not in OVERLAPPABLE:
-            break
-        total += phase.duration
-    return total

@@ -27,6 +27,9 @@ GRIPPER_PHASES = frozenset({"open", "close", "release"})
 LINEAR_PHASES = frozenset({"descend", "lift", "push", "retract"})
 VIEW_SAMPLE_PERIOD = 1.0 / 60.0  # s between the trajectory samples tested against the cameras' view
 HELD_OBJECT_DROP = 0.06  # m below the TCP that a held object may reach
+# The arm is tested as a polyline through its joints; its links, the gripper's body and a held object
+# reach this far from it, so the view is widened by as much (a capture saw the jaws without it).
+ARM_RADIUS = 0.08  # m
 GRIPPER_MAX_SPEED = 0.15  # m/s: the 2F-85's fastest stroke
 # Cell-clock time of a refused primitive beyond its motions that counts as gripper time (less is the
 # rounding of trajectories to physics steps).
@@ -72,19 +75,21 @@ class ViewGuard:
     """Whether the arm is inside any fixed camera's view of the workspace.
 
     A camera's view is the convex hull of its optical centre and the workspace box (footprint times
-    the heightmap's height range). The arm is the polyline through its joint origins, the flange, the
+    the heightmap's height range), widened by :data:`ARM_RADIUS`: the part of the camera's frustum
+    through which it sees the workspace. The arm is the polyline through its joint origins, the flange, the
     TCP and a held object's lowest point below the TCP. With a camera on the arm there is nothing to
     overlap, so the arm always counts as in view.
     """
 
     def __init__(self, cell: Cell, cameras: Sequence[str]) -> None:
         ws = cell.config.workspace
+        r = ARM_RADIUS
         corners = np.array(
             [
                 [x, y, z]
-                for x in (ws.x_min, ws.x_max)
-                for y in (ws.y_min, ws.y_max)
-                for z in (ws.z_min, ws.z_max)
+                for x in (ws.x_min - r, ws.x_max + r)
+                for y in (ws.y_min - r, ws.y_max + r)
+                for z in (ws.z_min, ws.z_max + r)
             ]
         )
         mounts = [cell.config.camera(name) for name in cameras]
@@ -177,7 +182,7 @@ class MotionTimer:
             PhaseKind.MOTION,
             trajectory.duration,
             bound=self._bound(name, trajectory),
-            clear_from=self._clear_from(trajectory),
+            clear_from=self.clear_from(trajectory),
         )
 
     def _bound(self, name: str, trajectory: JointTrajectory) -> float:
@@ -192,7 +197,9 @@ class MotionTimer:
             return trajectory.duration  # cannot re-plan it faster: count it as it ran
         return min(fast.duration, trajectory.duration)
 
-    def _clear_from(self, trajectory: JointTrajectory) -> float | None:
+    def clear_from(self, trajectory: JointTrajectory) -> float | None:
+        """Seconds into ``trajectory`` from which the arm stays out of every fixed camera's view to its
+        end (0: all of it); None if it ends in view or the camera rides on the arm."""
         if self._guard.on_arm:
             return None
         times = trajectory.times - trajectory.times[0]

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 
 import cv2
@@ -21,14 +22,19 @@ from tests.pickloop.test_timeline import observe, pick
 
 
 def hand_made() -> Timeline:
-    """Three cycles: a pick (4.26 s), a miss (the same phases), a pick whose compute hides 0.8 s."""
+    """Three cycles: a pick (4.26 s), a miss (the same phases), a pick whose observation ran
+    beside the release before it."""
     timeline = Timeline()
     for index, outcome, clear_from in (
         (0, Outcome.PICKED, 0.4),
         (1, Outcome.MISSED, 0.4),
-        (2, Outcome.PICKED, None),
     ):
         timeline.add(CycleRecord(index=index, phases=observe() + pick(clear_from), outcome=outcome))
+    at, overlapped = timeline.cursor - 0.85, []
+    for phase in observe():
+        overlapped.append(replace(phase, start=at))
+        at += phase.duration
+    timeline.add(CycleRecord(index=2, phases=overlapped + pick(None), outcome=Outcome.PICKED))
     return timeline
 
 
@@ -38,8 +44,8 @@ def test_the_rate_curve_is_picks_over_cell_time() -> None:
     assert curve.t_cell == pytest.approx([cycle, 2 * cycle, 3 * cycle])
     assert list(curve.picks) == [1, 1, 2]
     assert curve.serial_per_hour == pytest.approx([3600 / cycle, 3600 / (2 * cycle), 2 * 3600 / (3 * cycle)])
-    # Cycles 1 and 2 each hide 0.8 s of capture and compute behind the motion before them.
-    assert curve.t_pipelined == pytest.approx([cycle, 2 * cycle - 0.8, 3 * cycle - 1.6])
+    # Cycle 2's capture and compute (0.85 s) ran beside the carry and release before it.
+    assert curve.t_pipelined == pytest.approx([cycle, 2 * cycle, 3 * cycle - 0.85])
     assert (curve.pipelined_per_hour >= curve.serial_per_hour).all()
 
 

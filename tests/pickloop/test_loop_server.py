@@ -89,7 +89,7 @@ def test_a_server_that_goes_down_mid_run_stops_the_loop_safely(
     try:
         with sim_env(scene=centre_scene(5, seed=3)) as env:
             decider = RemoteAgent(client, primitives=("grasp",), spec=TINY_SPEC)
-            config = LoopConfig(cameras=("overhead",), max_actions=5)
+            config = LoopConfig(cameras=("overhead",), max_actions=5, pipeline=False)
             loop = PickLoop(
                 env.cell, decider, config, judge=SimJudge(env), on_cycle=stop_server_after_first_cycle
             )

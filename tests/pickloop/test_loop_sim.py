@@ -57,7 +57,7 @@ def test_the_heuristic_clears_three_objects_and_the_report_adds_up(tmp_path: Pat
     assert report["physical_s"] == pytest.approx(sum(p["duration_s"] for p in physical))
     assert abs(report["cell_clock_s"] - report["physical_s"]) <= len(physical) / 240
     assert report["serial"]["total_s"] == pytest.approx(report["total_s"])
-    assert report["picks_per_hour"] == pytest.approx(n["picks"] / report["total_s"] * 3600)
+    assert report["picks_per_hour"] == pytest.approx(n["picks"] / report["pipelined"]["total_s"] * 3600)
     assert report["bound"]["total_s"] < report["pipelined"]["total_s"] < report["serial"]["total_s"]
     assert report["pipelined"]["hidden_s"] == pytest.approx(
         report["serial"]["total_s"] - report["pipelined"]["total_s"]
@@ -79,7 +79,7 @@ def test_the_heuristic_clears_three_objects_and_the_report_adds_up(tmp_path: Pat
     assert "picks per hour" in report_path.with_suffix(".md").read_text()
     # The clocks are labelled: picks per hour on the cell timeline, the simulated clock, wall time apart.
     clock = report["clock"]
-    assert clock["picks_per_hour_basis"] == "t_cell_s" and clock["simulated"] is True
+    assert clock["picks_per_hour_basis"] == "t_cell_pipelined_s" and clock["simulated"] is True
     assert clock["t_cell_s"] == pytest.approx(report["total_s"])
     assert clock["cell_clock_s"] == report["cell_clock_s"] and clock["wall_s"] == report["wall_time_s"]
     # The two pictures lie beside the report, named after it.

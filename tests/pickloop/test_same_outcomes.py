@@ -219,7 +219,18 @@ def _assert_same(got: list[Cycle], pinned: list[Cycle]) -> None:
 
 def test_the_heuristic_run_of_four_objects_is_unchanged(tmp_path: Path) -> None:
     report_path = tmp_path / "report.json"
-    argv = ["--agent", "heuristic", "--objects", "4", "--seed", "0", "--report", str(report_path), "--quiet"]
+    argv = [
+        "--agent",
+        "heuristic",
+        "--objects",
+        "4",
+        "--seed",
+        "0",
+        "--report",
+        str(report_path),
+        "--quiet",
+        "--serial",
+    ]
     assert run_cli(argv) == 0
     report = json.loads(report_path.read_text())
     assert report["counts"]["picks"] == 4 and report["stop_reason"] == "clear"
@@ -259,6 +270,6 @@ def test_refusals_shifts_and_misses_are_unchanged() -> None:
         safety = SafeArm(
             env.cell.arm, SafetyConfig(), model=env.cell.model, table_height=env.cell.config.table_height
         )
-        config = LoopConfig(cameras=("overhead",), max_actions=4)
+        config = LoopConfig(cameras=("overhead",), max_actions=4, pipeline=False)
         result = PickLoop(cell_view(env.cell, arm=safety), Mixed(), config).run()
     _assert_same(_cycles(build_report(result)), MIXED_4)

@@ -1,9 +1,10 @@
-"""The timeline's serial, pipelined and bound totals; the view test; the motion timer."""
+"""The timeline's serial, executed and bound totals; the view test; the motion timer."""
 
 from __future__ import annotations
 
 import math
 from collections.abc import Iterator
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -45,35 +46,45 @@ def timeline_of(*phase_lists: list[PhaseRecord]) -> Timeline:
     return timeline
 
 
-def test_compute_hides_behind_the_motion_after_the_arm_left_the_view() -> None:
-    # Cycle 1's 0.85 s of capture and compute overlap the last 0.6 s of the carry and the 0.2 s release.
+def test_phases_run_in_turn_are_placed_one_after_another() -> None:
     timeline = timeline_of(observe() + pick(0.4), observe() + pick(0.4))
-    assert timeline.hidden_per_cycle() == pytest.approx([0.0, 0.8])
+    starts = [phase.start for cycle in timeline.cycles for phase in cycle.phases]
+    durations = [phase.duration for cycle in timeline.cycles for phase in cycle.phases]
+    assert starts == pytest.approx(np.concatenate([[0.0], np.cumsum(durations)[:-1]]))
     totals = timeline.totals()
     serial = 2 * (0.85 + 3.41)
     assert totals.serial == pytest.approx(serial)
-    assert totals.pipelined == pytest.approx(serial - 0.8)
-    assert totals.bound == pytest.approx(2 * 3.0)
+    assert totals.pipelined == pytest.approx(serial) and totals.hidden == pytest.approx(0.0)
+    assert timeline.ends == pytest.approx([serial / 2, serial])
 
 
-def test_only_compute_shorter_than_the_window_disappears() -> None:
-    timeline = timeline_of(observe() + pick(0.0), observe(inference=0.05) + pick(0.0))
-    # The whole carry and release (1.2 s) are out of view; the 0.7 s of capture and compute all hide.
-    assert timeline.hidden_per_cycle() == pytest.approx([0.0, 0.7])
+def test_phases_that_ran_beside_the_motion_keep_their_start_and_move_nothing() -> None:
+    first = observe() + pick(0.4)
+    timeline = timeline_of(first)
+    end = timeline.cursor
+    # The next observation was captured 0.6 s into the carry (1.2 s before the cycle ended) and decided
+    # on in 0.75 s: it was ready 0.45 s before the release ended.
+    at = end - 1.2
+    overlapped = [
+        replace(phase, start=at + offset) for phase, offset in zip(observe(), (0, 0.1, 0.6, 0.8), strict=True)
+    ]
+    timeline.add(CycleRecord(index=1, phases=overlapped + pick(0.4), outcome=Outcome.PICKED))
+    totals = timeline.totals()
+    assert totals.serial == pytest.approx(2 * (0.85 + 3.41))
+    assert totals.pipelined == pytest.approx(end + 3.41)
+    assert totals.hidden == pytest.approx(0.85)
+    assert timeline.cycles[1].phases[4].start == pytest.approx(end)  # the approach starts at once
 
 
-def test_nothing_overlaps_when_the_arm_ends_in_view_or_the_camera_rides_on_it() -> None:
-    timeline = timeline_of(observe() + pick(None), observe() + pick(None))
-    assert timeline.hidden_per_cycle() == [0.0, 0.0]
-    assert timeline.totals().pipelined == pytest.approx(timeline.totals().serial)
-
-
-def test_a_re_observation_without_motion_before_it_hides_nothing() -> None:
-    timeline = timeline_of(observe() + pick(0.0), observe()[:2], observe()[:2])
-    timeline.cycles[1].outcome = timeline.cycles[2].outcome = Outcome.CLEAR
-    assert timeline.hidden_per_cycle() == pytest.approx([0.0, 0.6, 0.0])
-    assert timeline.actions == 1
-    assert timeline.count(Outcome.CLEAR) == 2
+def test_a_decision_late_for_the_release_ends_after_it() -> None:
+    timeline = timeline_of(observe() + pick(0.4))
+    end = timeline.cursor
+    late = [replace(observe()[0], start=end - 0.2)]
+    timeline.add(
+        CycleRecord(index=1, phases=[*late, replace(observe()[1], start=end - 0.1)], outcome=Outcome.CLEAR)
+    )
+    assert timeline.executed_time == pytest.approx(end + 0.4)  # perception ran 0.4 s past the release
+    assert timeline.cursor == pytest.approx(end)
 
 
 def test_phase_totals_add_up_to_the_serial_time() -> None:
