@@ -11,7 +11,7 @@ import json
 import threading
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from types import TracebackType
 from typing import Any
 
@@ -60,6 +60,10 @@ class GraspResponse:
         actions: ranked best first.
         timings: seconds per stage (decode, heightmap, inference, ranking, total) on the server.
         heightmap_spec: the grid the actions' pixels refer to.
+        coverage: fraction of the workspace heightmap the views observed.
+        warnings: what may make the actions wrong (empty when the server found nothing).
+        image_pixels: per action, its (u, v) in each view's colour image, None where it lies behind the
+            camera.
     """
 
     model_id: str
@@ -67,6 +71,9 @@ class GraspResponse:
     actions: list[Action]
     timings: dict[str, float]
     heightmap_spec: HeightmapSpec
+    coverage: float = 1.0
+    warnings: list[str] = field(default_factory=list)
+    image_pixels: list[list[tuple[float, float] | None]] = field(default_factory=list)
 
 
 class GraspClient:
@@ -122,16 +129,32 @@ class GraspClient:
         top_k: int = 10,
         primitives: Sequence[str | Primitive] | None = None,
         min_score: float | None = None,
+        cameras: Sequence[str | None] | None = None,
+        rois: Sequence[Sequence[tuple[float, float]] | None] | None = None,
     ) -> GraspResponse:
         """Ranked actions for the scene seen by ``frames`` (``primitives`` None: those the model was
         trained for, as the server says).
+
+        Args:
+            frames: one per camera.
+            top_k: how many actions to return.
+            primitives: which to rank.
+            min_score: drop actions scoring below this.
+            cameras: per frame, the name of a camera calibrated on the server (its pose then comes from
+                the server's calibration, not from the frame), or None to send the frame's T_base_cam.
+            rois: per frame, a polygon of (u, v) colour-image pixels to keep, or None to keep all.
 
         Raises:
             GraspRequestError: if the server refuses the input.
             ServerUnavailableError: if every attempt failed to connect or got 503.
         """
         body = self._request(
-            "/v1/grasps", frames, top_k=top_k, primitives=primitives, min_score=min_score
+            "/v1/grasps",
+            frames,
+            top_k=top_k,
+            primitives=primitives,
+            min_score=min_score,
+            views=_view_fields(len(frames), cameras, rois),
         ).json()
         self._check_model(str(body["model"]["sha256"]), str(body["model"]["id"]))
         return GraspResponse(
@@ -142,6 +165,9 @@ class GraspClient:
             heightmap_spec=HeightmapSpec.model_validate(
                 {k: v for k, v in body["heightmap_spec"].items() if k not in ("rows", "cols")}
             ),
+            coverage=float(body.get("coverage", 1.0)),
+            warnings=[str(line) for line in body.get("warnings", [])],
+            image_pixels=[_image_pixels(a) for a in body["actions"]],
         )
 
     def visualize(self, frames: Sequence[RGBDFrame], *, top_k: int = 10) -> bytes:
@@ -179,8 +205,13 @@ class GraspClient:
         top_k: int,
         primitives: Sequence[str | Primitive] | None,
         min_score: float | None = None,
+        views: Sequence[dict[str, Any]] | None = None,
     ) -> httpx.Response:
         files, meta = encode_frames(frames)
+        for view, extra in zip(meta["views"], views or [], strict=False):
+            if "camera" in extra:
+                del view["T_base_cam"]
+            view.update(extra)
         meta.update(top_k=top_k, min_score=min_score)
         if primitives is not None:
             meta["primitives"] = [Primitive(p).value for p in primitives]
@@ -279,6 +310,33 @@ def action_from_json(data: dict[str, Any]) -> Action:
         width=None if data.get("width") is None else float(data["width"]),
         push=None if push is None else np.asarray(push, dtype=np.float64),
     )
+
+
+def _view_fields(
+    count: int,
+    cameras: Sequence[str | None] | None,
+    rois: Sequence[Sequence[tuple[float, float]] | None] | None,
+) -> list[dict[str, Any]]:
+    """Per frame, the meta fields that name its calibrated camera or give its region of interest."""
+    for name, given in (("cameras", cameras), ("rois", rois)):
+        if given is not None and len(given) != count:
+            raise ValueError(f"{name} has {len(given)} entries for {count} frame(s): give one per frame")
+    views: list[dict[str, Any]] = [{} for _ in range(count)]
+    for view, camera in zip(views, cameras or [None] * count, strict=True):
+        if camera is not None:
+            view["camera"] = camera
+    for view, roi in zip(views, rois or [None] * count, strict=True):
+        if roi is not None:
+            view["roi"] = [[float(u), float(v)] for u, v in roi]
+    return views
+
+
+def _image_pixels(action: dict[str, Any]) -> list[tuple[float, float] | None]:
+    """An action's (u, v) per view from the response, None where it lies behind the camera."""
+    return [
+        None if pixel["u"] is None else (float(pixel["u"]), float(pixel["v"]))
+        for pixel in action.get("image_pixels", [])
+    ]
 
 
 def _detail(response: httpx.Response) -> str:

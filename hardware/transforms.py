@@ -85,6 +85,26 @@ def invert(T: ArrayLike) -> Matrix4:
     return out
 
 
+# How far (largest entry) a rotation block may be from the nearest orthonormal matrix to count as rigid:
+# float32 round trips stay far below it, a matrix rounded to 3 decimals (up to 7.5e-4) does not.
+ORTHONORMAL_TOLERANCE = 1e-4
+
+
+def nearest_orthonormal(R: ArrayLike) -> NDArray[np.float64]:
+    """The orthonormal matrix nearest to ``R`` in the Frobenius norm (U V^T of its SVD).
+
+    For a nearly orthonormal ``R`` with a positive determinant this is the nearest rotation.
+    """
+    U, _, Vt = np.linalg.svd(np.asarray(R, dtype=np.float64)[:3, :3])
+    return np.asarray(U @ Vt, dtype=np.float64)
+
+
+def orthonormality_error(R: ArrayLike) -> float:
+    """The largest entry of ``|R - nearest_orthonormal(R)|``: 0 for a rotation or a reflection."""
+    M = np.asarray(R, dtype=np.float64)[:3, :3]
+    return float(np.abs(M - nearest_orthonormal(M)).max())
+
+
 def rigidity_error(T: ArrayLike) -> str | None:
     """Why ``T`` is not a finite rigid 4x4 transform, or None if it is one."""
     M = np.asarray(T, dtype=np.float64)
@@ -95,8 +115,12 @@ def rigidity_error(T: ArrayLike) -> str | None:
     if not np.allclose(M[3], [0.0, 0.0, 0.0, 1.0], atol=1e-6):
         return f"the last row must be [0, 0, 0, 1], got {M[3].tolist()}"
     R = M[:3, :3]
-    if not np.allclose(R.T @ R, np.eye(3), atol=1e-4):
-        return "the rotation block is not orthonormal"
+    error = orthonormality_error(R)
+    if error > ORTHONORMAL_TOLERANCE:
+        return (
+            f"the rotation block is not orthonormal: an entry is {error:.2g} from the nearest orthonormal "
+            f"matrix (at most {ORTHONORMAL_TOLERANCE:g} allowed)"
+        )
     if np.linalg.det(R) < 0:
         return "the rotation block is a reflection (determinant -1)"
     return None

@@ -19,6 +19,7 @@ from adqn import __version__
 from adqn.inference.predictor import Predictor
 from adqn.inference.selection import Selection, select_predictor
 from server.admission import ADMITTED_PATHS, AdmissionMiddleware, inference_limiter
+from server.cameras import load_calibrations
 from server.decisions import DecisionRing
 from server.deps import ServingState
 from server.docs import add_offline_docs
@@ -27,7 +28,7 @@ from server.guards import PublicBindGuard
 from server.identity import IdentityMiddleware, redact_access_log
 from server.metrics import MetricsMiddleware, ServerMetrics
 from server.routes import grasps, health, model, ui
-from server.settings import ServerSettings, load_hand_eye
+from server.settings import ServerSettings
 
 logger = logging.getLogger(__name__)
 
@@ -73,7 +74,7 @@ def create_app(settings: ServerSettings) -> FastAPI:
 
 @asynccontextmanager
 async def _lifespan(app: FastAPI) -> AsyncIterator[None]:
-    """Load the model (and the hand-eye calibration), warm it up, serve, then drop it on shutdown.
+    """Load the model (and the camera calibrations), warm it up, serve, then drop it on shutdown.
 
     An exception here (a model that does not load, a broken calibration file) stops uvicorn starting.
     """
@@ -85,14 +86,14 @@ async def _lifespan(app: FastAPI) -> AsyncIterator[None]:
     )
     predictor = selection.predictor
     _log_model(selection)
-    T_flange_cam = None if settings.calibration is None else load_hand_eye(settings.calibration)
-    if settings.calibration is not None:
-        logger.info("hand-eye calibration: %s", settings.calibration)
+    cameras = load_calibrations(settings.calibration)
+    if settings.calibration:
+        logger.info("calibrated cameras: %s (%s)", cameras.names(), ", ".join(settings.calibration))
     logger.info("address: %s", app.state.base_url or f"http://{url_host(settings.host)}:{settings.port}")
     await anyio.to_thread.run_sync(predictor.warm_up, settings.warmup_runs)
     app.state.serving = ServingState(
         predictor=predictor,
-        T_flange_cam=T_flange_cam,
+        cameras=cameras,
         limiter=inference_limiter(settings),
     )
     allowed = settings.host_allow_list()

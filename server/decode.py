@@ -23,7 +23,8 @@ DEPTH_TYPES = ("image/png", "application/x-npy")
 # Parts without a specific type (curl sends .npy as octet-stream) are recognised by their first bytes.
 GENERIC_TYPES = ("", "application/octet-stream")
 _ALIASES = {"image/jpg": "image/jpeg", "image/pjpeg": "image/jpeg", "application/npy": "application/x-npy"}
-_MAGIC = {b"\x89PNG\r\n\x1a\n": "image/png", b"\xff\xd8\xff": "image/jpeg", b"\x93NUMPY": "application/x-npy"}
+_PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
+_MAGIC = {_PNG_MAGIC: "image/png", b"\xff\xd8\xff": "image/jpeg", b"\x93NUMPY": "application/x-npy"}
 
 
 class InputError(ValueError):
@@ -35,7 +36,8 @@ class UnsupportedMediaTypeError(InputError):
 
 
 class MissingCalibrationError(InputError):
-    """A view gives only the flange pose but the server has no hand-eye calibration."""
+    """A view gives only the flange pose but the server has no hand-eye calibration (raised by
+    :mod:`server.cameras`)."""
 
 
 @dataclass(frozen=True)
@@ -52,7 +54,8 @@ def build_frames(
     colors: Sequence[UploadedPart],
     depths: Sequence[UploadedPart],
     *,
-    T_flange_cam: Matrix4 | None,
+    poses: Sequence[Matrix4],
+    keep: Sequence[NDArray[np.bool_] | None] | None = None,
 ) -> list[RGBDFrame]:
     """Decode every view of a request into an RGB-D frame in the base frame.
 
@@ -60,10 +63,12 @@ def build_frames(
         meta: the parsed ``meta`` part.
         colors: the ``color`` parts, one per view, in order.
         depths: the ``depth`` parts, one per view, in order.
-        T_flange_cam: the server's hand-eye calibration, or None when it has none.
+        poses: T_base_cam of each view (:meth:`server.cameras.CameraCalibrations.camera_pose`).
+        keep: per view, the image pixels of its region of interest (:mod:`server.roi`), or None for all;
+            depth outside it is marked invalid, so those pixels never reach the heightmap.
 
     Returns:
-        One frame per view.
+        One frame per view, named after the camera it names (``view<i>`` otherwise).
 
     Raises:
         InputError: (or a subclass) naming the view and what is wrong with it.
@@ -74,14 +79,23 @@ def build_frames(
             f"got {len(colors)} color part(s), {len(depths)} depth part(s) and {len(views)} view(s) in meta: "
             "send one color, one depth and one meta view per camera, in the same order"
         )
+    keeps = list(keep) if keep is not None else [None] * len(views)
     return [
-        _frame(view, color, depth, index=i, T_flange_cam=T_flange_cam)
-        for i, (view, color, depth) in enumerate(zip(views, colors, depths, strict=True))
+        _frame(view, color, depth, index=i, T_base_cam=pose, keep=roi)
+        for i, (view, color, depth, pose, roi) in enumerate(
+            zip(views, colors, depths, poses, keeps, strict=True)
+        )
     ]
 
 
 def _frame(
-    view: ViewIn, color: UploadedPart, depth: UploadedPart, *, index: int, T_flange_cam: Matrix4 | None
+    view: ViewIn,
+    color: UploadedPart,
+    depth: UploadedPart,
+    *,
+    index: int,
+    T_base_cam: Matrix4,
+    keep: NDArray[np.bool_] | None,
 ) -> RGBDFrame:
     k = view.intrinsics
     intrinsics = CameraIntrinsics(width=k.width, height=k.height, fx=k.fx, fy=k.fy, cx=k.cx, cy=k.cy)
@@ -89,27 +103,38 @@ def _frame(
     depth_image = decode_depth(
         depth, expected=(k.width, k.height), depth_scale=view.depth_scale, label=f"depth part {index}"
     )
-    T_base_cam = camera_pose(view, index=index, T_flange_cam=T_flange_cam)
+    if keep is not None:
+        depth_image = np.where(keep, depth_image, np.float32(0.0))
     try:
-        return RGBDFrame(color_image, depth_image, intrinsics, T_base_cam, camera=f"view{index}")
+        return RGBDFrame(
+            color_image, depth_image, intrinsics, T_base_cam, camera=view.camera or f"view{index}"
+        )
     except ValueError as error:
         raise InputError(f"view {index}: {error}") from error
 
 
-def camera_pose(view: ViewIn, *, index: int, T_flange_cam: Matrix4 | None) -> Matrix4:
-    """T_base_cam of a view: given directly, or from the flange pose and the hand-eye calibration.
+def is_png(part: UploadedPart) -> bool:
+    """Whether a part's bytes are a PNG (a depth part then carries units of its view's depth_scale)."""
+    return part.data.startswith(_PNG_MAGIC)
 
-    Raises:
-        MissingCalibrationError: if the view gives only the flange pose and the server has no calibration.
-    """
-    if view.T_base_cam is not None:
-        return np.asarray(view.T_base_cam, dtype=np.float64)
-    if T_flange_cam is None:
-        raise MissingCalibrationError(
-            f"view {index} gives T_base_flange, but this server has no hand-eye calibration "
-            "(start it with ADQN_CALIBRATION): send T_base_cam instead"
+
+def decode_mask(part: UploadedPart, *, expected: tuple[int, int], label: str) -> NDArray[np.bool_]:
+    """A region-of-interest mask from an 8-bit grey PNG of size ``expected`` (width, height): non-zero
+    pixels are kept."""
+    _media_type(part, ("image/png",), label=label)
+    header = _png_header(part.data)
+    if header is None or header.color_layout() != "8-bit grey":
+        layout = "damaged" if header is None else header.color_layout()
+        raise InputError(f"{label} must be an 8-bit grey PNG (non-zero: keep), got {layout}")
+    if (header.width, header.height) != expected:
+        raise InputError(
+            f"{label} is {header.width} x {header.height} but its view's image is "
+            f"{expected[0]} x {expected[1]}"
         )
-    return np.asarray(view.T_base_flange, dtype=np.float64) @ T_flange_cam
+    mask = cv2.imdecode(np.frombuffer(part.data, dtype=np.uint8), cv2.IMREAD_UNCHANGED)
+    if mask is None or mask.shape != (expected[1], expected[0]):
+        raise InputError(f"{label} could not be decoded as PNG: the file is damaged or truncated")
+    return np.asarray(mask > 0)
 
 
 def decode_color(part: UploadedPart, *, expected: tuple[int, int], label: str) -> NDArray[np.uint8]:

@@ -1,6 +1,6 @@
 """Dependencies of the routes, as ``Annotated`` aliases so tests can swap them with dependency_overrides.
 
-Routes name what they need (``PredictorDep``, ``HandEyeDep``, ``SettingsDep``...), never ``app.state``:
+Routes name what they need (``PredictorDep``, ``CamerasDep``, ``SettingsDep``...), never ``app.state``:
 overriding :func:`get_predictor`, say, serves another predictor without touching a route.
 """
 
@@ -13,7 +13,7 @@ import anyio
 from fastapi import Depends, Request
 
 from adqn.inference.predictor import Predictor
-from hardware.transforms import Matrix4
+from server.cameras import CameraCalibrations
 from server.metrics import ServerMetrics
 from server.settings import ServerSettings
 
@@ -24,12 +24,12 @@ class ServingState:
 
     Attributes:
         predictor: the one ONNX predictor; safe to call from several threads at once.
-        T_flange_cam: the hand-eye calibration, or None when the server has none.
+        cameras: the calibrated cameras (none when the server was started without calibration files).
         limiter: bounds the inference threads (``settings.workers``).
     """
 
     predictor: Predictor
-    T_flange_cam: Matrix4 | None
+    cameras: CameraCalibrations
     limiter: anyio.CapacityLimiter
 
 
@@ -66,9 +66,9 @@ def get_predictor(serving: Annotated[ServingState, Depends(get_serving)]) -> Pre
     return serving.predictor
 
 
-def get_hand_eye(serving: Annotated[ServingState, Depends(get_serving)]) -> Matrix4 | None:
-    """The hand-eye calibration ``T_flange_cam``, or None when the server has none."""
-    return serving.T_flange_cam
+def get_cameras(serving: Annotated[ServingState, Depends(get_serving)]) -> CameraCalibrations:
+    """The server's calibrated cameras, fixed and flange-mounted, by name."""
+    return serving.cameras
 
 
 def get_inference_limiter(serving: Annotated[ServingState, Depends(get_serving)]) -> anyio.CapacityLimiter:
@@ -79,5 +79,5 @@ def get_inference_limiter(serving: Annotated[ServingState, Depends(get_serving)]
 SettingsDep = Annotated[ServerSettings, Depends(get_settings)]
 MetricsDep = Annotated[ServerMetrics, Depends(get_metrics)]
 PredictorDep = Annotated[Predictor, Depends(get_predictor)]
-HandEyeDep = Annotated[Matrix4 | None, Depends(get_hand_eye)]
+CamerasDep = Annotated[CameraCalibrations, Depends(get_cameras)]
 InferenceLimiterDep = Annotated[anyio.CapacityLimiter, Depends(get_inference_limiter)]

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from adqn.perception.frame_check import MIN_COVERAGE
 from adqn.perception.grid import HeightmapSpec
 from adqn.perception.heightmap import Heightmaps
 from hardware.transforms import Matrix4
@@ -78,3 +79,16 @@ def check_coverage(heightmaps: Heightmaps, *, views: int, minimum: float) -> Non
             f"{minimum * 100:.1f} % is needed: check the depth images (0 or NaN marks invalid pixels), "
             "depth_scale, the intrinsics and T_base_cam"
         )
+
+
+def coverage_warning(heightmaps: Heightmaps, *, views: int) -> str | None:
+    """A warning when the views observed less of the workspace than ``adqn check-frame`` asks of a frame
+    (:data:`adqn.perception.frame_check.MIN_COVERAGE`), or None: unseen cells read as bare table, so
+    objects there get no actions."""
+    coverage = heightmaps.coverage
+    if coverage >= MIN_COVERAGE:
+        return None
+    return (
+        f"the {views} view(s) cover {coverage:.0%} of the workspace heightmap (check-frame asks for "
+        f"{MIN_COVERAGE:.0%}): objects in the unseen part get no actions"
+    )

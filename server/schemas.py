@@ -5,9 +5,9 @@ from __future__ import annotations
 import math
 from typing import Annotated, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+from pydantic import BaseModel, ConfigDict, Field, PrivateAttr, field_validator, model_validator
 
-from hardware.transforms import rigidity_error
+from server.poses import check_pose
 
 MAX_VIEWS = 8
 MAX_IMAGE_SIDE = 4096
@@ -19,6 +19,17 @@ Matrix4 = Annotated[
     Field(description="4x4 row-major rigid transform (metres); the last row is [0, 0, 0, 1]"),
 ]
 PrimitiveName = Literal["shift", "grasp"]
+PoseSource = Literal["request", "calibration", "flange and calibration"]
+CameraName = Annotated[str, Field(min_length=1, max_length=64, pattern=r"^[A-Za-z0-9_.-]+$")]
+ImagePoint = Annotated[list[float], Field(min_length=2, max_length=2)]
+MAX_ROI_POINTS = 1000
+RegionOfInterest = Annotated[
+    list[ImagePoint] | Literal["mask"],
+    Field(
+        description="pixels to keep, all others are dropped before the heightmap is built: a polygon of "
+        "(u, v) colour-image pixels, or 'mask' for an 8-bit grey PNG in the next `roi` part (non-zero: keep)"
+    ),
+]
 
 
 class _Strict(BaseModel):
@@ -61,7 +72,8 @@ class IntrinsicsIn(_Strict):
 
 
 class ViewIn(_Strict):
-    """One camera view: its intrinsics, depth scale and camera pose (directly or via the flange)."""
+    """One camera view: its intrinsics, depth scale and camera pose (directly, via the flange, or by the
+    name of a camera calibrated on the server), and optionally a region of interest."""
 
     intrinsics: IntrinsicsIn
     depth_scale: float = Field(
@@ -71,16 +83,31 @@ class ViewIn(_Strict):
     T_base_flange: Matrix4 | None = Field(
         None, description="flange pose at capture time; the server applies its hand-eye calibration"
     )
+    camera: CameraName | None = Field(
+        None, description="a camera calibrated on the server (adqn serve --calibration NAME=FILE)"
+    )
+    roi: RegionOfInterest | None = None
+    _pose_warnings: list[str] = PrivateAttr(default_factory=list)
 
     @field_validator("T_base_cam", "T_base_flange")
     @classmethod
     def _rigid(cls, value: list[list[float]] | None) -> list[list[float]] | None:
         return _check_rigid(value)
 
+    @field_validator("roi")
+    @classmethod
+    def _polygon(cls, value: list[list[float]] | str | None) -> list[list[float]] | str | None:
+        return _check_roi(value)
+
     @model_validator(mode="after")
     def _one_pose(self) -> ViewIn:
-        _check_one_pose(self.T_base_cam, self.T_base_flange)
+        _check_one_pose(self.T_base_cam, self.T_base_flange, self.camera)
+        self.T_base_cam, self.T_base_flange = _repair(self, self._pose_warnings)
         return self
+
+    def pose_warnings(self) -> list[str]:
+        """What was done to make this view's pose rigid (re-orthonormalised rotations)."""
+        return list(self._pose_warnings)
 
 
 class GraspRequestMeta(_Strict):
@@ -95,6 +122,8 @@ class GraspRequestMeta(_Strict):
     depth_scale: float = Field(0.001, gt=0, allow_inf_nan=False)
     T_base_cam: Matrix4 | None = None
     T_base_flange: Matrix4 | None = None
+    camera: CameraName | None = None
+    roi: RegionOfInterest | None = None
     top_k: int = Field(10, ge=1, description="number of ranked actions to return")
     primitives: list[PrimitiveName] | None = Field(
         None,
@@ -102,52 +131,89 @@ class GraspRequestMeta(_Strict):
         description="primitives to rank; default: those the model was trained for (grasp-only: grasp)",
     )
     min_score: float | None = Field(None, allow_inf_nan=False, description="drop actions scoring below this")
+    _pose_warnings: list[str] = PrivateAttr(default_factory=list)
 
     @field_validator("T_base_cam", "T_base_flange")
     @classmethod
     def _rigid(cls, value: list[list[float]] | None) -> list[list[float]] | None:
         return _check_rigid(value)
 
+    @field_validator("roi")
+    @classmethod
+    def _polygon(cls, value: list[list[float]] | str | None) -> list[list[float]] | str | None:
+        return _check_roi(value)
+
     @model_validator(mode="after")
     def _views_or_single(self) -> GraspRequestMeta:
-        single = self.intrinsics is not None or self.T_base_cam is not None or self.T_base_flange is not None
+        fields = (self.intrinsics, self.T_base_cam, self.T_base_flange, self.camera, self.roi)
+        single = any(value is not None for value in fields)
         if self.views is not None and single:
             raise ValueError("give either 'views' or the single-view fields (intrinsics, pose), not both")
         if self.views is None:
             if self.intrinsics is None:
                 raise ValueError("give 'intrinsics' and a pose for one view, or a 'views' list for several")
-            _check_one_pose(self.T_base_cam, self.T_base_flange)
+            _check_one_pose(self.T_base_cam, self.T_base_flange, self.camera)
+            self.T_base_cam, self.T_base_flange = _repair(self, self._pose_warnings)
         return self
+
+    def pose_warnings(self) -> list[str]:
+        """What was done to make the views' poses rigid, one line per repaired pose."""
+        if self.views is None:
+            return list(self._pose_warnings)
+        return [f"view {i}: {line}" for i, view in enumerate(self.views) for line in view.pose_warnings()]
 
     def view_list(self) -> list[ViewIn]:
         """The views, whether given as a list or as single-view fields."""
         if self.views is not None:
             return self.views
         assert self.intrinsics is not None  # guaranteed by the validator
-        return [
-            ViewIn(
-                intrinsics=self.intrinsics,
-                depth_scale=self.depth_scale,
-                T_base_cam=self.T_base_cam,
-                T_base_flange=self.T_base_flange,
-            )
-        ]
+        # Only the fields the request set, so the view knows whether depth_scale was given or defaulted.
+        given = {name: getattr(self, name) for name in _VIEW_FIELDS & self.model_fields_set}
+        return [ViewIn(intrinsics=self.intrinsics, **given)]
+
+
+_VIEW_FIELDS = frozenset(ViewIn.model_fields) - {"intrinsics"}
 
 
 def _check_rigid(value: list[list[float]] | None) -> list[list[float]] | None:
-    if value is None:
-        return value
-    if len(value) != 4 or any(len(row) != 4 for row in value):
-        raise ValueError("must be a 4x4 matrix given as 4 rows of 4 numbers")
-    problem = rigidity_error(value)
-    if problem is not None:
-        raise ValueError(f"not a rigid transform: {problem}")
+    # Refuses what cannot be repaired; the model validator swaps in the repaired matrix and says so.
+    if value is not None:
+        check_pose(value, name="pose")
     return value
 
 
-def _check_one_pose(T_base_cam: object, T_base_flange: object) -> None:
-    if (T_base_cam is None) == (T_base_flange is None):
-        raise ValueError("give exactly one of T_base_cam or T_base_flange for each view")
+def _repair(view: ViewIn | GraspRequestMeta, warnings: list[str]) -> tuple[Matrix4 | None, Matrix4 | None]:
+    """The view's (T_base_cam, T_base_flange) with rounded rotations re-orthonormalised; ``warnings``
+    gets a line per repaired pose."""
+    repaired = []
+    for name in ("T_base_cam", "T_base_flange"):
+        value = getattr(view, name)
+        checked = None if value is None else check_pose(value, name=name)
+        if checked is not None and checked.warning is not None:
+            warnings.append(checked.warning)
+        repaired.append(None if checked is None else checked.matrix)
+    return repaired[0], repaired[1]
+
+
+def _check_one_pose(T_base_cam: object, T_base_flange: object, camera: str | None) -> None:
+    if camera is not None and T_base_cam is not None:
+        raise ValueError(
+            f"camera {camera!r} takes its pose from the server's calibration: leave T_base_cam out, or "
+            "leave camera out to send the pose"
+        )
+    if camera is None and (T_base_cam is None) == (T_base_flange is None):
+        raise ValueError(
+            "give exactly one of T_base_cam or T_base_flange for each view (or name a calibrated camera)"
+        )
+
+
+def _check_roi(value: list[list[float]] | str | None) -> list[list[float]] | str | None:
+    if isinstance(value, list):
+        if not 3 <= len(value) <= MAX_ROI_POINTS:
+            raise ValueError(f"a region of interest is a polygon of 3 to {MAX_ROI_POINTS} (u, v) points")
+        if not all(math.isfinite(c) for point in value for c in point):
+            raise ValueError("the region of interest's points must be finite pixel coordinates")
+    return value
 
 
 class PoseOut(BaseModel):
@@ -155,6 +221,15 @@ class PoseOut(BaseModel):
 
     position: list[float] = Field(description="x, y, z (m)")
     quat_xyzw: list[float] = Field(description="orientation quaternion (x, y, z, w), top-down approach")
+
+
+class ImagePixelOut(BaseModel):
+    """Where an action's position lies in one view's colour image."""
+
+    view: int = Field(description="index of the view, in request order")
+    u: float | None = Field(description="column (px, OpenCV: pixel centres at integers); None: behind it")
+    v: float | None = Field(description="row (px); None when the position is behind the camera")
+    in_image: bool = Field(description="whether (u, v) lies inside the image")
 
 
 class ActionOut(BaseModel):
@@ -171,6 +246,9 @@ class ActionOut(BaseModel):
     approach_height: float | None = Field(None, description="grasp: TCP height above the table (m)")
     push: list[float] | None = Field(None, description="shift: push vector (m)")
     end_position: list[float] = Field(description="shift: where the push ends; grasp: the grasp position")
+    image_pixels: list[ImagePixelOut] = Field(
+        default_factory=list, description="the pose's position projected into each view's colour image"
+    )
 
 
 class TimingsOut(BaseModel):
@@ -180,6 +258,7 @@ class TimingsOut(BaseModel):
     heightmap: float
     inference: float
     ranking: float
+    checks: float = Field(0.0, description="the frame checks behind the answer's warnings")
     total: float
 
 
@@ -205,13 +284,32 @@ class HeightmapSpecOut(BaseModel):
     cols: int
 
 
+class ViewOut(BaseModel):
+    """How the server used one view."""
+
+    view: int = Field(description="index of the view, in request order")
+    camera: str | None = Field(description="the calibrated camera it named, if any")
+    pose_from: PoseSource = Field(description="where T_base_cam came from")
+    depth_scale: float | None = Field(
+        description="metres per unit applied to its 16-bit depth PNG; None for .npy depth (metres)"
+    )
+    roi: bool = Field(description="whether a region of interest dropped pixels outside it")
+
+
 class GraspResponse(BaseModel):
-    """Ranked actions for one scene."""
+    """Ranked actions for one scene, with what says how far to trust them."""
 
     model: ModelRef
     timings: TimingsOut
     actions: list[ActionOut]
     heightmap_spec: HeightmapSpecOut
+    coverage: float = Field(description="fraction of the workspace heightmap the views observed")
+    views: list[ViewOut] = Field(default_factory=list)
+    warnings: list[str] = Field(
+        default_factory=list,
+        description="what may make these actions wrong (low coverage, a repaired pose, a depth scale or "
+        "table that does not fit the model...): empty when nothing was found",
+    )
 
 
 class ErrorResponse(BaseModel):

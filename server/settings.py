@@ -9,13 +9,10 @@ from __future__ import annotations
 import ipaddress
 import socket
 from pathlib import Path
-from typing import Literal
+from typing import Annotated, Literal
 
 from pydantic import Field, SecretStr, field_validator, model_validator
-from pydantic_settings import BaseSettings, SettingsConfigDict
-
-from hardware.calibration_file import read_calibration
-from hardware.transforms import Matrix4
+from pydantic_settings import BaseSettings, NoDecode, SettingsConfigDict
 
 
 def is_loopback(host: str) -> bool:
@@ -42,8 +39,10 @@ class ServerSettings(BaseSettings):
             process list and the environment. Give this or ``api_key``, not both.
         allowed_hosts: off loopback, the Host header names (without port) the server answers; other
             names get 400 (DNS rebinding). Empty: the bind address, localhost and this machine's names.
-        calibration: eye-in-hand calibration file (from ``adqn calibrate``) giving T_flange_cam;
-            needed for requests that send the flange pose instead of ``T_base_cam``.
+        calibration: hand-eye calibration files (from ``adqn calibrate``), each ``FILE`` or ``NAME=FILE``
+            (see :mod:`server.cameras`; in ``ADQN_CALIBRATION`` separated by commas): an eye-to-hand file
+            lets requests name its fixed camera instead of sending ``T_base_cam``, an eye-in-hand file
+            lets them send the flange pose.
         threads: intra-op threads of the inference backend (None: the runtime's default).
         backend: what runs the model: ``ort`` (onnxruntime fp32), ``openvino`` (the ``fast`` extra),
             ``int8`` (the model's NAME-int8.onnx variant), ``cuda`` (onnxruntime's GPU providers), or
@@ -65,6 +64,9 @@ class ServerSettings(BaseSettings):
         min_coverage: the least fraction of the workspace heightmap a request's views must observe; less
             gets 422 saying how much they covered.
         max_top_k: largest ``top_k`` a request may ask for.
+        frame_checks: run ``adqn check-frame``'s checks on every view and put what they find in the
+            answer's warnings (and in a low-coverage refusal); they cost about a quarter of a second per
+            640 x 480 view on two cores.
         warmup_runs: forward passes run at start-up before the server reports ready.
         ui_decisions: answered grasp requests the operator page (``/ui``) keeps and shows, newest first;
             0 turns the recording off (the page then shows only the counters).
@@ -78,7 +80,7 @@ class ServerSettings(BaseSettings):
     api_key: SecretStr | None = None
     api_key_file: Path | None = None
     allowed_hosts: list[str] = Field(default_factory=list)
-    calibration: Path | None = None
+    calibration: Annotated[list[str], NoDecode] = Field(default_factory=list)
     threads: int | None = Field(None, ge=1)
     backend: Literal["auto", "ort", "openvino", "int8", "cuda"] = "ort"
     workers: int = Field(1, ge=1)
@@ -92,6 +94,7 @@ class ServerSettings(BaseSettings):
     max_request_pixels: int = Field(4 * 1280 * 720, ge=1)
     min_coverage: float = Field(0.05, ge=0.0, le=1.0)
     max_top_k: int = Field(100, ge=1)
+    frame_checks: bool = True
     warmup_runs: int = Field(1, ge=0)
     ui_decisions: int = Field(12, ge=0, le=1000)
 
@@ -104,6 +107,20 @@ class ServerSettings(BaseSettings):
                 "`adqn export RUN --out MODEL.onnx`"
             )
         return model
+
+    @field_validator("calibration", mode="before")
+    @classmethod
+    def _calibration_list(cls, value: object) -> object:
+        # One file (a path, ADQN_CALIBRATION=FILE) as before, several from a list or "A=F1,B=F2".
+        if value is None:
+            return []
+        if isinstance(value, Path):
+            return [str(value)]
+        if isinstance(value, str):
+            return [entry.strip() for entry in value.split(",") if entry.strip()]
+        if isinstance(value, (list, tuple)):
+            return [str(entry) for entry in value]
+        return value
 
     @field_validator("api_key_file")
     @classmethod
@@ -148,8 +165,12 @@ class ServerSettings(BaseSettings):
             )
         if self.api_key_value is not None and len(self.api_key_value) < 16:
             raise ValueError("ADQN_API_KEY must be at least 16 characters long")
-        if self.calibration is not None:
-            load_hand_eye(self.calibration)
+        if self.calibration:
+            # Imported here: the reader pulls in the decoders (OpenCV), which `adqn serve`'s cheap checks
+            # of a server without calibration files never need.
+            from server.cameras import load_calibrations
+
+            load_calibrations(self.calibration)
         if self.workers > self.max_in_flight:
             raise ValueError(f"workers ({self.workers}) must not exceed max_in_flight ({self.max_in_flight})")
         return self
@@ -171,23 +192,3 @@ class ServerSettings(BaseSettings):
         if self.api_key is None or not self.api_key.get_secret_value():
             return None
         return self.api_key.get_secret_value()
-
-
-def load_hand_eye(path: Path) -> Matrix4:
-    """The eye-in-hand calibration T_flange_cam from a file written by ``adqn calibrate``.
-
-    Read by the one calibration-file reader the hardware layer uses too.
-
-    Raises:
-        ValueError: if the file is missing, does not parse, holds no rigid 4x4, or is an eye-to-hand file.
-    """
-    try:
-        record = read_calibration(path)
-    except FileNotFoundError as err:
-        raise ValueError(f"{err}, or unset ADQN_CALIBRATION") from err
-    if record.mode not in (None, "eye_in_hand"):
-        raise ValueError(
-            f"calibration file {path} is {record.mode}: the server needs an eye_in_hand calibration "
-            "(T_flange_cam) to place a flange-mounted camera"
-        )
-    return record.T

@@ -68,7 +68,15 @@ def register(subparsers: Any) -> None:
         help="off loopback: a Host name clients use for this server (repeat; default: the bind address, "
         "localhost and this machine's names)",
     )
-    parser.add_argument("--calibration", type=Path, default=None, help="hand-eye calibration file")
+    parser.add_argument(
+        "--calibration",
+        action="append",
+        default=None,
+        metavar="[NAME=]FILE",
+        help="a hand-eye calibration file from adqn calibrate (repeat for several cameras; NAME defaults to "
+        "the file's name without suffix): an eye-to-hand file lets requests name the fixed camera "
+        '("camera": NAME) instead of sending T_base_cam; an eye-in-hand file lets them send T_base_flange',
+    )
     parser.add_argument("--threads", type=int, default=None, help="inference threads (default: all cores)")
     parser.add_argument(
         "--workers",

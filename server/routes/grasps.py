@@ -16,14 +16,22 @@ from pydantic import Json
 from adqn import __version__
 from adqn.actions import Action, Primitive, trained_primitives
 from adqn.inference.predictor import Prediction, Predictor
-from adqn.perception.heightmap import make_heightmaps
+from adqn.perception.heightmap import Heightmaps, make_heightmaps
 from hardware.transforms import Matrix4
+from hardware.types import RGBDFrame
 from server.admission import DEADLINE_KEY, ApiKeyDep
+from server.cameras import CameraCalibrations
 from server.decisions import DecisionsDep
-from server.decode import InputError, UploadedPart, build_frames, camera_pose
-from server.deps import HandEyeDep, InferenceLimiterDep, MetricsDep, PredictorDep, SettingsDep
+from server.decode import InputError, UploadedPart, build_frames
+from server.deps import CamerasDep, InferenceLimiterDep, MetricsDep, PredictorDep, SettingsDep
 from server.errors import shorten
-from server.plausibility import check_camera_sees_workspace, check_coverage, check_pixel_budget
+from server.plausibility import (
+    check_camera_sees_workspace,
+    check_coverage,
+    check_pixel_budget,
+    coverage_warning,
+)
+from server.roi import region_masks
 from server.scheduling import run_in_turn
 from server.schemas import (
     ActionOut,
@@ -31,11 +39,14 @@ from server.schemas import (
     GraspRequestMeta,
     GraspResponse,
     HeightmapSpecOut,
+    ImagePixelOut,
     ModelRef,
     PoseOut,
     TimingsOut,
+    ViewOut,
 )
 from server.settings import ServerSettings
+from server.trust import frame_problems, image_pixels, request_warnings, view_reports
 from server.visualize import encode_png, render_prediction
 
 T = TypeVar("T")
@@ -61,9 +72,12 @@ DEPTH_DOC = (
     "0 or NaN marks invalid pixels; repeat in the same order as color"
 )
 META_DOC = (
-    "JSON: {intrinsics: {fx, fy, cx, cy, width, height}, depth_scale, T_base_cam | T_base_flange, "
-    "top_k, primitives, min_score} for one view, or {views: [{intrinsics, depth_scale, T_base_cam | "
-    "T_base_flange}, ...], top_k, ...} for several, in the order of the color/depth parts"
+    "JSON: {intrinsics: {fx, fy, cx, cy, width, height}, depth_scale, T_base_cam | T_base_flange | camera, "
+    "roi, top_k, primitives, min_score} for one view, or {views: [{intrinsics, depth_scale, T_base_cam | "
+    "T_base_flange | camera, roi}, ...], top_k, ...} for several, in the order of the color/depth parts"
+)
+ROI_DOC = (
+    "region-of-interest mask per view whose roi is 'mask': 8-bit grey PNG, non-zero keeps; in view order"
 )
 
 router = APIRouter(prefix="/v1/grasps", tags=["grasps"], dependencies=[ApiKeyDep])
@@ -71,6 +85,24 @@ router = APIRouter(prefix="/v1/grasps", tags=["grasps"], dependencies=[ApiKeyDep
 ColorParts = Annotated[list[UploadFile], File(description=COLOR_DOC)]
 DepthParts = Annotated[list[UploadFile], File(description=DEPTH_DOC)]
 MetaPart = Annotated[Json[GraspRequestMeta], Form(description=META_DOC)]
+RoiParts = Annotated[list[UploadFile] | None, File(description=ROI_DOC)]
+
+
+@dataclass(frozen=True)
+class Answer:
+    """A ranked prediction with what the response says about how far to trust it.
+
+    Attributes:
+        prediction: the ranked actions, heightmaps and stage timings.
+        frames: the decoded views (their actions' image pixels are projected with these).
+        views: how each view was used.
+        warnings: what may make the actions wrong, one line each.
+    """
+
+    prediction: Prediction
+    frames: list[RGBDFrame]
+    views: list[ViewOut]
+    warnings: list[str]
 
 
 @dataclass(frozen=True)
@@ -79,14 +111,14 @@ class GraspInference:
 
     Attributes:
         predictor: the served predictor (:data:`server.deps.PredictorDep`).
-        T_flange_cam: the hand-eye calibration for views that give only the flange pose, or None.
+        cameras: the calibrated cameras, for views that name one or send only the flange pose.
         limiter: the worker threads every CPU-bound step runs on (:func:`server.admission.inference_limiter`).
         settings: the server's limits (top_k, pixel budget, coverage, deadline).
         deadline: when the request stops being worth starting (anyio's clock), or None.
     """
 
     predictor: Predictor
-    T_flange_cam: Matrix4 | None
+    cameras: CameraCalibrations
     limiter: anyio.CapacityLimiter
     settings: ServerSettings
     deadline: float | None
@@ -98,17 +130,24 @@ class GraspInference:
         )
 
     async def predict(
-        self, meta: GraspRequestMeta, colors: list[UploadFile], depths: list[UploadFile]
-    ) -> Prediction:
-        """Decode the request's views and rank actions on them, on the worker threads.
+        self,
+        meta: GraspRequestMeta,
+        colors: list[UploadFile],
+        depths: list[UploadFile],
+        rois: list[UploadFile] | None = None,
+        *,
+        checks: bool = True,
+    ) -> Answer:
+        """Decode the request's views and rank actions on them, on the worker threads (``checks``: with
+        the frame checks behind the answer's warnings, where the settings allow them).
 
         The cheap checks (top_k, the pixel budget, each camera seeing the workspace) come first, on the
         event loop, so a request they refuse never waits for or takes an inference thread.
 
         Raises:
             InputError: if ``meta.top_k`` is over the server's limit, the request is over the pixel budget,
-                a camera does not see the workspace, a part cannot be decoded, or the views cover too
-                little of the heightmap.
+                a view's camera is unknown or does not see the workspace, a part cannot be decoded, or the
+                views cover too little of the heightmap (with what ``adqn check-frame`` finds wrong).
             DeadlineExceededError: if no inference thread came free before the request's deadline.
         """
         limits = self.settings
@@ -119,29 +158,70 @@ class GraspInference:
         served_primitives(meta, self.predictor.card.method)
         views = meta.view_list()
         check_pixel_budget(views, budget=limits.max_request_pixels)
-        for index, view in enumerate(views):
-            pose = camera_pose(view, index=index, T_flange_cam=self.T_flange_cam)
+        poses = [self.cameras.camera_pose(view, index=index) for index, view in enumerate(views)]
+        for index, (view, pose) in enumerate(zip(views, poses, strict=True)):
             check_camera_sees_workspace(index, view.intrinsics, pose, self.predictor.spec)
         color_parts = [await _read(f"color {i}", part) for i, part in enumerate(colors)]
         depth_parts = [await _read(f"depth {i}", part) for i, part in enumerate(depths)]
+        roi_parts = [await _read(f"roi {i}", part) for i, part in enumerate(rois or [])]
+        parts = _Parts(color_parts, depth_parts, roi_parts)
         # Decoding and inference are CPU-bound: run them on the bounded worker threads, not the event loop.
-        return await self.in_turn(partial(self._decode_and_predict, meta, color_parts, depth_parts))
+        job = partial(self._decode_and_predict, meta, poses, parts, checks=checks and limits.frame_checks)
+        return await self.in_turn(job)
 
     def _decode_and_predict(
-        self, meta: GraspRequestMeta, colors: list[UploadedPart], depths: list[UploadedPart]
-    ) -> Prediction:
+        self, meta: GraspRequestMeta, poses: list[Matrix4], parts: _Parts, *, checks: bool
+    ) -> Answer:
         start = time.perf_counter()
-        frames = build_frames(meta, colors, depths, T_flange_cam=self.T_flange_cam)
+        views = meta.view_list()
+        keep = region_masks(views, parts.rois)
+        frames = build_frames(meta, parts.colors, parts.depths, poses=poses, keep=keep)
         decoded = time.perf_counter()
         heightmaps = make_heightmaps(frames, self.predictor.spec)
-        check_coverage(heightmaps, views=len(frames), minimum=self.settings.min_coverage)
+        self._check_coverage(heightmaps, frames, checks=checks)
         mapped = time.perf_counter()
         primitives = served_primitives(meta, self.predictor.card.method)
         prediction = self.predictor.predict_heightmaps(
             heightmaps, top_k=meta.top_k, primitives=primitives, min_score=meta.min_score
         )
-        prediction.timings.update(decode=decoded - start, heightmap=mapped - decoded)
-        return prediction
+        predicted = time.perf_counter()
+        warnings = request_warnings(meta, parts.depths) + self._frame_warnings(frames, heightmaps, checks)
+        prediction.timings.update(
+            decode=decoded - start, heightmap=mapped - decoded, checks=time.perf_counter() - predicted
+        )
+        return Answer(
+            prediction=prediction,
+            frames=frames,
+            views=view_reports(views, parts.depths, self.cameras),
+            warnings=warnings,
+        )
+
+    def _check_coverage(self, heightmaps: Heightmaps, frames: list[RGBDFrame], *, checks: bool) -> None:
+        """Refuse too little coverage, saying what the frame checks find wrong with the views."""
+        try:
+            check_coverage(heightmaps, views=len(frames), minimum=self.settings.min_coverage)
+        except InputError as error:
+            problems = frame_problems(frames, self.predictor.spec) if checks else []
+            if not problems:
+                raise
+            raise InputError(shorten(f"{error}. Found: {'; '.join(problems)}")) from error
+
+    def _frame_warnings(self, frames: list[RGBDFrame], heightmaps: Heightmaps, checks: bool) -> list[str]:
+        problems = frame_problems(frames, self.predictor.spec) if checks else []
+        # One view's frame check already names its coverage; several views' fused coverage is new.
+        low = coverage_warning(heightmaps, views=len(frames))
+        if low is not None and (len(frames) > 1 or not checks):
+            problems.append(low)
+        return problems
+
+
+@dataclass(frozen=True)
+class _Parts:
+    """A request's file parts, read."""
+
+    colors: list[UploadedPart]
+    depths: list[UploadedPart]
+    rois: list[UploadedPart]
 
 
 def served_primitives(meta: GraspRequestMeta, method: str) -> tuple[str, ...]:
@@ -168,15 +248,15 @@ def served_primitives(meta: GraspRequestMeta, method: str) -> tuple[str, ...]:
 def get_grasp_inference(
     request: Request,
     predictor: PredictorDep,
-    hand_eye: HandEyeDep,
+    cameras: CamerasDep,
     limiter: InferenceLimiterDep,
     settings: SettingsDep,
 ) -> GraspInference:
-    """The request's :class:`GraspInference`, from the predictor, calibration, limiter and settings, with
+    """The request's :class:`GraspInference`, from the predictor, cameras, limiter and settings, with
     the deadline the admission middleware set."""
     deadline = request.scope.get("state", {}).get(DEADLINE_KEY)
     return GraspInference(
-        predictor=predictor, T_flange_cam=hand_eye, limiter=limiter, settings=settings, deadline=deadline
+        predictor=predictor, cameras=cameras, limiter=limiter, settings=settings, deadline=deadline
     )
 
 
@@ -191,23 +271,30 @@ async def post_grasps(
     color: ColorParts,
     depth: DepthParts,
     meta: MetaPart,
+    roi: RoiParts = None,
 ) -> GraspResponse:
-    """Ranked shift and grasp actions with TCP poses in the base frame for one scene."""
+    """Ranked shift and grasp actions with TCP poses in the base frame for one scene, with the coverage,
+    how each view was used and warnings that say how far to trust them."""
     start = time.perf_counter()
-    prediction = await inference.predict(meta, color, depth)
+    answer = await inference.predict(meta, color, depth, roi)
+    prediction = answer.prediction
     metrics.observe_stages(prediction.timings)
     card = inference.predictor.card
     spec = card.heightmap_spec
     timings = dict(prediction.timings, total=time.perf_counter() - start)
     encoding = time.perf_counter()
+    pixels = image_pixels(prediction.actions, answer.frames)
     response = GraspResponse(
         model=ModelRef(id=card.model_id, sha256=card.onnx_sha256, version=__version__),
         timings=TimingsOut.model_validate(timings),
         actions=[
-            _action_out(rank, action, table_height=spec.table_height)
+            _action_out(rank, action, table_height=spec.table_height, pixels=pixels[rank])
             for rank, action in enumerate(prediction.actions)
         ],
         heightmap_spec=HeightmapSpecOut(**spec.model_dump(), rows=spec.height, cols=spec.width),
+        coverage=prediction.heightmaps.coverage,
+        views=answer.views,
+        warnings=answer.warnings,
     )
     # The operator page's copy: references to this request's arrays, no drawing here (server.decisions).
     now = time.perf_counter()
@@ -226,10 +313,15 @@ async def post_grasps(
     summary="Draw the heightmap, Q maps and top actions",
 )
 async def post_visualize(
-    inference: GraspInferenceDep, metrics: MetricsDep, color: ColorParts, depth: DepthParts, meta: MetaPart
+    inference: GraspInferenceDep,
+    metrics: MetricsDep,
+    color: ColorParts,
+    depth: DepthParts,
+    meta: MetaPart,
+    roi: RoiParts = None,
 ) -> Response:
     """A PNG of the colour and depth heightmaps with the best Q map of each primitive and the top actions."""
-    prediction = await inference.predict(meta, color, depth)
+    prediction = (await inference.predict(meta, color, depth, roi, checks=False)).prediction
     metrics.observe_stages(prediction.timings)
     png = await inference.in_turn(lambda: encode_png(render_prediction(prediction)))
     return Response(content=png, media_type="image/png")
@@ -239,7 +331,7 @@ async def _read(name: str, upload: UploadFile) -> UploadedPart:
     return UploadedPart(name=name, data=await upload.read(), content_type=upload.content_type)
 
 
-def _action_out(rank: int, action: Action, *, table_height: float) -> ActionOut:
+def _action_out(rank: int, action: Action, *, table_height: float, pixels: list[ImagePixelOut]) -> ActionOut:
     is_grasp = action.primitive is Primitive.GRASP
     return ActionOut(
         rank=rank,
@@ -255,4 +347,5 @@ def _action_out(rank: int, action: Action, *, table_height: float) -> ActionOut:
         approach_height=float(action.position[2] - table_height) if is_grasp else None,
         push=None if action.push is None else [float(v) for v in action.push],
         end_position=[float(v) for v in action.end_position],
+        image_pixels=pixels,
     )

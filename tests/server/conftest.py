@@ -73,6 +73,14 @@ def server(calibration_file: Path) -> Iterator[BackgroundServer]:
 
 
 @pytest.fixture(scope="session")
+def camera_server() -> Iterator[BackgroundServer]:
+    """Full 640 x 480 D435 frames with float depth need more than the other tests' 1 MiB limit."""
+    running = serve(max_request_bytes=16 << 20)
+    yield running
+    running.stop()
+
+
+@pytest.fixture(scope="session")
 def keyed_server() -> Iterator[BackgroundServer]:
     """A server that requires API_KEY and has no hand-eye calibration."""
     running = serve(api_key=API_KEY)

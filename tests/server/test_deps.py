@@ -13,7 +13,8 @@ from fastapi import FastAPI
 from adqn.inference.predictor import Predictor
 from hardware.types import RGBDFrame
 from server.app import create_app
-from server.deps import get_hand_eye, get_inference_limiter, get_predictor, get_settings
+from server.cameras import CameraCalibrations
+from server.deps import get_cameras, get_inference_limiter, get_predictor, get_settings
 from server.settings import ServerSettings
 from tests.server.conftest import API_KEY, grasp_request
 
@@ -38,7 +39,7 @@ def test_an_overridden_predictor_is_served_without_the_lifespan(
     # The grasp route also needs the calibration and the worker limiter, which come from the lifespan too.
     files, data = grasp_request(scene, top_k=3)
     assert _call(app, "POST", "/v1/grasps", files=files, data=data).status_code == 503
-    app.dependency_overrides[get_hand_eye] = lambda: None
+    app.dependency_overrides[get_cameras] = lambda: CameraCalibrations()
     app.dependency_overrides[get_inference_limiter] = lambda: anyio.CapacityLimiter(1)
     response = _call(app, "POST", "/v1/grasps", files=files, data=data)
     assert response.status_code == 200, response.text

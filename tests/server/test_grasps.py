@@ -28,7 +28,7 @@ def test_served_actions_equal_in_process_actions(
     assert response.model_sha256 == predictor.card.onnx_sha256
     assert response.model_id == predictor.model_id
     assert response.heightmap_spec == predictor.spec
-    assert set(response.timings) == {"decode", "heightmap", "inference", "ranking", "total"}
+    assert set(response.timings) == {"decode", "heightmap", "inference", "ranking", "checks", "total"}
     assert all(v >= 0 for v in response.timings.values())
 
 

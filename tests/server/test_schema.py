@@ -41,8 +41,13 @@ def test_api_conforms_to_its_own_schema(server: BackgroundServer) -> None:
         "POST /v1/grasps/visualize",
         "GET /v1/model",
     }
+    # Every operation equally likely, so 80 examples reach each one however large its schema grows.
     cases = st.one_of(
-        schema.as_strategy(GenerationMode.POSITIVE), schema.as_strategy(GenerationMode.NEGATIVE)
+        [
+            op.as_strategy(mode)
+            for op in operations
+            for mode in (GenerationMode.POSITIVE, GenerationMode.NEGATIVE)
+        ]
     )
     seen: set[str] = set()
 

@@ -108,9 +108,11 @@ def test_broken_configurations_fail_at_construction(model_path: Path, tmp_path: 
     bad.write_text(json.dumps({"method": "park"}))
     with pytest.raises(ValidationError, match="no 4x4 transform"):
         ServerSettings(model=model_path, calibration=bad)
-    eye_to_hand = {"mode": "eye_to_hand", "transform": {"matrix": np.eye(4).tolist()}}
-    bad.write_text(json.dumps(eye_to_hand))
-    with pytest.raises(ValidationError, match="needs an eye_in_hand calibration"):
+    bad.write_text(json.dumps({"mode": "sideways", "transform": {"matrix": np.eye(4).tolist()}}))
+    with pytest.raises(ValidationError, match="mode 'sideways': eye_in_hand or eye_to_hand"):
         ServerSettings(model=model_path, calibration=bad)
+    bad.write_text(json.dumps({"mode": "eye_to_hand", "transform": {"matrix": np.eye(4).tolist()}}))
+    with pytest.raises(ValidationError, match="camera 'a' is calibrated twice"):
+        ServerSettings(model=model_path, calibration=[f"a={bad}", f"a={bad}"])
     with pytest.raises(ValidationError, match="must not exceed max_in_flight"):
         ServerSettings(model=model_path, workers=4, max_in_flight=2)

@@ -14,7 +14,7 @@ from server.decisions import DecisionRing
 from server.runner import BackgroundServer
 from tests.server.conftest import API_KEY, grasp_request, serve
 
-STAGES = {"decode", "heightmap", "inference", "ranking", "encode", "total"}
+STAGES = {"decode", "heightmap", "inference", "ranking", "checks", "encode", "total"}
 
 
 @pytest.fixture(scope="module")

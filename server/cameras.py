@@ -1,0 +1,131 @@
+"""The cameras a server knows by name: hand-eye calibration files, fixed and flange-mounted.
+
+``adqn serve --calibration FILE`` (repeatable) loads files written by ``adqn calibrate``. An eye-to-hand
+file holds a fixed camera's T_base_cam: a request names that camera (``"camera": "overhead"``) instead of
+sending the pose. An eye-in-hand file holds T_flange_cam: a request sends the flange pose at capture time,
+naming the camera when the server knows several. ``NAME=FILE`` names a camera; a bare ``FILE`` is named
+after the file (``overhead.yaml`` -> ``overhead``).
+"""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from hardware.calibration_file import read_calibration
+from hardware.transforms import Matrix4
+from server.decode import InputError, MissingCalibrationError
+from server.schemas import PoseSource, ViewIn
+
+_NAME = re.compile(r"^[A-Za-z0-9_.-]{1,64}$")
+
+
+@dataclass(frozen=True)
+class CameraCalibrations:
+    """The calibrated cameras of a server, by name.
+
+    Attributes:
+        fixed: T_base_cam of each eye-to-hand camera.
+        flange: T_flange_cam of each eye-in-hand camera.
+    """
+
+    fixed: dict[str, Matrix4] = field(default_factory=dict)
+    flange: dict[str, Matrix4] = field(default_factory=dict)
+
+    def names(self) -> str:
+        """The cameras for messages: ``overhead (fixed), wrist (flange)`` or ``none``."""
+        listed = [f"{name} (fixed)" for name in self.fixed] + [f"{name} (flange)" for name in self.flange]
+        return ", ".join(listed) or "none"
+
+    def camera_pose(self, view: ViewIn, *, index: int) -> Matrix4:
+        """T_base_cam of a view: sent, from a named fixed camera, or from the flange pose and a flange
+        camera's calibration (the only one, or the one it names).
+
+        Raises:
+            MissingCalibrationError: if the view sends the flange pose and the server has no flange camera.
+            InputError: if it names a camera the server does not know, gives a fixed camera a flange
+                pose, or sends a flange pose without naming one of several flange cameras.
+        """
+        if view.T_base_cam is not None:
+            return np.asarray(view.T_base_cam, dtype=np.float64)
+        if view.camera is not None and view.camera in self.fixed:
+            if view.T_base_flange is not None:
+                raise InputError(
+                    f"view {index}: camera {view.camera!r} is fixed (eye-to-hand): leave T_base_flange out"
+                )
+            return self.fixed[view.camera].copy()
+        if view.camera is not None and view.camera not in self.flange:
+            raise InputError(
+                f"view {index} names camera {view.camera!r}, but this server knows: {self.names()}: start "
+                "it with --calibration NAME=FILE, or send T_base_cam"
+            )
+        if view.T_base_flange is None:
+            raise InputError(f"view {index}: camera {view.camera!r} is on the flange: send T_base_flange")
+        return np.asarray(view.T_base_flange, dtype=np.float64) @ self._flange_mount(view.camera, index)
+
+    def pose_source(self, view: ViewIn) -> PoseSource:
+        """Where :meth:`camera_pose` takes the view's pose from (the response's ``pose_from``)."""
+        if view.T_base_cam is not None:
+            return "request"
+        return "calibration" if view.camera in self.fixed else "flange and calibration"
+
+    def _flange_mount(self, camera: str | None, index: int) -> Matrix4:
+        if camera is not None:
+            return self.flange[camera]
+        if not self.flange:
+            raise MissingCalibrationError(
+                f"view {index} gives T_base_flange, but this server has no hand-eye calibration "
+                "(start it with --calibration or ADQN_CALIBRATION): send T_base_cam instead"
+            )
+        if len(self.flange) > 1:
+            raise InputError(
+                f"view {index} gives T_base_flange, but this server has several flange cameras "
+                f"({', '.join(self.flange)}): name one with 'camera'"
+            )
+        return next(iter(self.flange.values()))
+
+
+def load_calibrations(entries: Sequence[str | Path]) -> CameraCalibrations:
+    """The cameras of ``--calibration`` entries (``FILE`` or ``NAME=FILE``), read by the hardware layer's
+    one calibration-file reader.
+
+    A file that names no mode is taken as eye-in-hand, as the hardware layer does.
+
+    Raises:
+        ValueError: if a file is missing or unreadable, a name is not a plain name or is given twice.
+    """
+    fixed: dict[str, Matrix4] = {}
+    flange: dict[str, Matrix4] = {}
+    for entry in entries:
+        name, path = _split(str(entry))
+        try:
+            record = read_calibration(path)
+        except FileNotFoundError as err:
+            raise ValueError(f"{err}, or leave out --calibration / ADQN_CALIBRATION") from err
+        if name in fixed or name in flange:
+            raise ValueError(f"camera {name!r} is calibrated twice: give each file its own NAME=FILE")
+        if record.mode == "eye_to_hand":
+            fixed[name] = record.camera_pose()
+        elif record.mode in (None, "eye_in_hand"):
+            flange[name] = np.asarray(record.T, dtype=np.float64)
+        else:
+            raise ValueError(f"calibration file {path} has mode {record.mode!r}: eye_in_hand or eye_to_hand")
+    return CameraCalibrations(fixed=fixed, flange=flange)
+
+
+def _split(entry: str) -> tuple[str, Path]:
+    """(camera name, file) of ``NAME=FILE`` or ``FILE`` (named after the file's stem)."""
+    name, sep, rest = entry.partition("=")
+    if sep and _NAME.match(name) and not Path(entry).exists():
+        return name, Path(rest)
+    path = Path(entry)
+    if not _NAME.match(path.stem):
+        raise ValueError(
+            f"calibration file {path}: its name {path.stem!r} is no camera name (letters, digits, _ . -): "
+            "give it as NAME=FILE"
+        )
+    return path.stem, path

@@ -1,0 +1,82 @@
+"""What an answer says about how far to trust it: coverage, how each view was used, warnings, and where
+each action lies in each camera image.
+
+The warnings come from the checks that exist already: ``adqn check-frame``'s per-view checks
+(:func:`adqn.perception.frame_check.check_frame`: a depth scale off by a driver's factor, a pose without
+the camera's tilt, a table off the model's height, the robot in view) and the coverage the server
+measures; plus what the server did to the request (a re-orthonormalised pose, a defaulted depth scale).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from adqn.actions import Action
+from adqn.perception.frame_check import check_frame
+from adqn.perception.grid import HeightmapSpec
+from adqn.viz import project
+from hardware.types import RGBDFrame
+from server.cameras import CameraCalibrations
+from server.decode import UploadedPart, is_png
+from server.schemas import GraspRequestMeta, ImagePixelOut, ViewIn, ViewOut
+
+
+def frame_problems(frames: Sequence[RGBDFrame], spec: HeightmapSpec) -> list[str]:
+    """What ``adqn check-frame`` finds wrong with each frame, one line per problem naming the view."""
+    return [
+        f"view {index} ({frame.camera}): {problem}"
+        for index, frame in enumerate(frames)
+        for problem in check_frame(frame, spec).problems
+    ]
+
+
+def request_warnings(meta: GraspRequestMeta, depths: Sequence[UploadedPart]) -> list[str]:
+    """What the server assumed or changed in the request: repaired poses, defaulted depth scales."""
+    warnings = meta.pose_warnings()
+    for index, (view, depth) in enumerate(zip(meta.view_list(), depths, strict=True)):
+        if is_png(depth) and "depth_scale" not in view.model_fields_set:
+            warnings.append(
+                f"view {index}: depth_scale not given, so {view.depth_scale:g} m per unit of its 16-bit "
+                "PNG was assumed (a RealSense D400's default): send the camera's depth scale"
+            )
+    return warnings
+
+
+def view_reports(
+    views: Sequence[ViewIn], depths: Sequence[UploadedPart], cameras: CameraCalibrations
+) -> list[ViewOut]:
+    """How each view was used: its camera, where its pose came from, the depth scale applied, its ROI."""
+    return [
+        ViewOut(
+            view=index,
+            camera=view.camera,
+            pose_from=cameras.pose_source(view),
+            depth_scale=view.depth_scale if is_png(depth) else None,
+            roi=view.roi is not None,
+        )
+        for index, (view, depth) in enumerate(zip(views, depths, strict=True))
+    ]
+
+
+def image_pixels(actions: Sequence[Action], frames: Sequence[RGBDFrame]) -> list[list[ImagePixelOut]]:
+    """Per action, its base-frame position projected into every view's colour image."""
+    if not actions:
+        return []
+    positions = np.stack([np.asarray(action.position, dtype=np.float64) for action in actions])
+    per_view = [project(frame, positions) for frame in frames]
+    return [
+        [_pixel(index, uv[rank], frames[index]) for index, uv in enumerate(per_view)]
+        for rank in range(len(actions))
+    ]
+
+
+def _pixel(index: int, uv: np.ndarray, frame: RGBDFrame) -> ImagePixelOut:
+    if not np.isfinite(uv).all():
+        return ImagePixelOut(view=index, u=None, v=None, in_image=False)
+    u, v = float(uv[0]), float(uv[1])
+    k = frame.intrinsics
+    # Pixel centres at integers: the image spans -0.5 .. width - 0.5.
+    inside = -0.5 <= u < k.width - 0.5 and -0.5 <= v < k.height - 0.5
+    return ImagePixelOut(view=index, u=u, v=v, in_image=inside)
