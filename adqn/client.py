@@ -6,7 +6,6 @@ Frames go out losslessly (colour PNG, depth .npy float32 metres) and ranked acti
 
 from __future__ import annotations
 
-import io
 import json
 import threading
 import time
@@ -15,12 +14,16 @@ from dataclasses import dataclass, field
 from types import TracebackType
 from typing import Any
 
-import cv2
 import httpx
 import numpy as np
 
 from adqn.actions import Action, Primitive
 from adqn.perception.grid import HeightmapSpec
+from adqn.wire import FilePart as FilePart
+from adqn.wire import action_from_json as action_from_json
+from adqn.wire import encode_frames as encode_frames
+from adqn.wire import image_pixels, view_fields
+from adqn.wire import view_meta as view_meta
 from hardware.types import RGBDFrame
 
 
@@ -154,7 +157,7 @@ class GraspClient:
             top_k=top_k,
             primitives=primitives,
             min_score=min_score,
-            views=_view_fields(len(frames), cameras, rois),
+            views=view_fields(len(frames), cameras, rois),
         ).json()
         self._check_model(str(body["model"]["sha256"]), str(body["model"]["id"]))
         return GraspResponse(
@@ -167,12 +170,23 @@ class GraspClient:
             ),
             coverage=float(body.get("coverage", 1.0)),
             warnings=[str(line) for line in body.get("warnings", [])],
-            image_pixels=[_image_pixels(a) for a in body["actions"]],
+            image_pixels=[image_pixels(a) for a in body["actions"]],
         )
 
-    def visualize(self, frames: Sequence[RGBDFrame], *, top_k: int = 10) -> bytes:
-        """PNG of the heightmaps, Q maps and top actions for ``frames``."""
-        return self._request("/v1/grasps/visualize", frames, top_k=top_k, primitives=None).content
+    def visualize(
+        self,
+        frames: Sequence[RGBDFrame],
+        *,
+        top_k: int = 10,
+        cameras: Sequence[str | None] | None = None,
+        rois: Sequence[Sequence[tuple[float, float]] | None] | None = None,
+    ) -> bytes:
+        """PNG of the heightmaps, Q maps and top actions for ``frames`` (``cameras``, ``rois`` as for
+        :meth:`grasps`)."""
+        views = view_fields(len(frames), cameras, rois)
+        return self._request(
+            "/v1/grasps/visualize", frames, top_k=top_k, primitives=None, views=views
+        ).content
 
     def model_card(self) -> dict[str, Any]:
         """The served model's card."""
@@ -260,83 +274,6 @@ class GraspClient:
             f"grasp server {self._http.base_url} unavailable after {self.retries + 1} attempt(s); "
             f"last: {problem}"
         )
-
-
-FilePart = tuple[str, tuple[str, bytes, str]]
-
-
-def encode_frames(frames: Sequence[RGBDFrame]) -> tuple[list[FilePart], dict[str, Any]]:
-    """Multipart file parts (colour PNG, depth .npy) and the ``meta`` views for a grasp request."""
-    if len(frames) == 0:
-        raise ValueError("a grasp request needs at least one RGB-D frame")
-    files: list[FilePart] = []
-    views = []
-    for i, frame in enumerate(frames):
-        ok, png = cv2.imencode(".png", cv2.cvtColor(frame.color, cv2.COLOR_RGB2BGR))
-        if not ok:
-            raise ValueError(f"could not encode the colour image of frame {i} as PNG")
-        depth = io.BytesIO()
-        np.save(depth, np.ascontiguousarray(frame.depth, dtype=np.float32), allow_pickle=False)
-        files.append(("color", (f"color_{i}.png", png.tobytes(), "image/png")))
-        files.append(("depth", (f"depth_{i}.npy", depth.getvalue(), "application/x-npy")))
-        views.append(view_meta(frame))
-    return files, {"views": views}
-
-
-def view_meta(frame: RGBDFrame) -> dict[str, Any]:
-    """One view's ``meta`` fields of a grasp request: the intrinsics and T_base_cam of ``frame``.
-
-    As the single-view form of ``meta`` (with ``depth_scale`` added for a 16-bit depth PNG), or as one
-    entry of its ``views`` list.
-    """
-    k = frame.intrinsics
-    intrinsics = {"width": k.width, "height": k.height, "fx": k.fx, "fy": k.fy, "cx": k.cx, "cy": k.cy}
-    return {"intrinsics": intrinsics, "T_base_cam": frame.T_base_cam.tolist()}
-
-
-def action_from_json(data: dict[str, Any]) -> Action:
-    """An :class:`Action` from one entry of the response's ``actions``."""
-    row, col = data["pixel"]
-    push = data.get("push")
-    return Action(
-        primitive=Primitive(data["primitive"]),
-        score=float(data["score"]),
-        row=int(row),
-        col=int(col),
-        rotation=int(data["rotation"]),
-        yaw=float(data["yaw"]),
-        position=np.asarray(data["pose"]["position"], dtype=np.float64),
-        quat_xyzw=np.asarray(data["pose"]["quat_xyzw"], dtype=np.float64),
-        width=None if data.get("width") is None else float(data["width"]),
-        push=None if push is None else np.asarray(push, dtype=np.float64),
-    )
-
-
-def _view_fields(
-    count: int,
-    cameras: Sequence[str | None] | None,
-    rois: Sequence[Sequence[tuple[float, float]] | None] | None,
-) -> list[dict[str, Any]]:
-    """Per frame, the meta fields that name its calibrated camera or give its region of interest."""
-    for name, given in (("cameras", cameras), ("rois", rois)):
-        if given is not None and len(given) != count:
-            raise ValueError(f"{name} has {len(given)} entries for {count} frame(s): give one per frame")
-    views: list[dict[str, Any]] = [{} for _ in range(count)]
-    for view, camera in zip(views, cameras or [None] * count, strict=True):
-        if camera is not None:
-            view["camera"] = camera
-    for view, roi in zip(views, rois or [None] * count, strict=True):
-        if roi is not None:
-            view["roi"] = [[float(u), float(v)] for u, v in roi]
-    return views
-
-
-def _image_pixels(action: dict[str, Any]) -> list[tuple[float, float] | None]:
-    """An action's (u, v) per view from the response, None where it lies behind the camera."""
-    return [
-        None if pixel["u"] is None else (float(pixel["u"]), float(pixel["v"]))
-        for pixel in action.get("image_pixels", [])
-    ]
 
 
 def _detail(response: httpx.Response) -> str:

@@ -9,9 +9,11 @@ measures; plus what the server did to the request (a re-orthonormalised pose, a 
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Sequence
 
 import numpy as np
+from numpy.typing import NDArray
 
 from adqn.actions import Action
 from adqn.perception.frame_check import check_frame
@@ -23,13 +25,40 @@ from server.decode import UploadedPart, is_png
 from server.schemas import GraspRequestMeta, ImagePixelOut, ViewIn, ViewOut
 
 
-def frame_problems(frames: Sequence[RGBDFrame], spec: HeightmapSpec) -> list[str]:
-    """What ``adqn check-frame`` finds wrong with each frame, one line per problem naming the view."""
+def frame_problems(
+    frames: Sequence[RGBDFrame],
+    spec: HeightmapSpec,
+    keep: Sequence[NDArray[np.bool_] | None] | None = None,
+) -> list[str]:
+    """What ``adqn check-frame`` finds wrong with each frame, one line per problem naming the view.
+
+    A view with a region of interest (``keep``) is checked over the region's bounding box, so the pixels
+    it dropped do not read as missing depth.
+    """
+    keeps = list(keep) if keep is not None else [None] * len(frames)
     return [
         f"view {index} ({frame.camera}): {problem}"
-        for index, frame in enumerate(frames)
-        for problem in check_frame(frame, spec).problems
+        for index, (frame, region) in enumerate(zip(frames, keeps, strict=True))
+        for problem in check_frame(_cropped(frame, region), spec).problems
     ]
+
+
+def _cropped(frame: RGBDFrame, keep: NDArray[np.bool_] | None) -> RGBDFrame:
+    """``frame`` cut to the bounding box of ``keep`` (the same camera, its principal point moved)."""
+    if keep is None or not keep.any():
+        return frame
+    rows, cols = np.nonzero(keep)
+    top, bottom, left, right = rows.min(), rows.max() + 1, cols.min(), cols.max() + 1
+    k = frame.intrinsics
+    intrinsics = dataclasses.replace(
+        k, width=int(right - left), height=int(bottom - top), cx=k.cx - left, cy=k.cy - top
+    )
+    return dataclasses.replace(
+        frame,
+        color=np.ascontiguousarray(frame.color[top:bottom, left:right]),
+        depth=np.ascontiguousarray(frame.depth[top:bottom, left:right]),
+        intrinsics=intrinsics,
+    )
 
 
 def request_warnings(meta: GraspRequestMeta, depths: Sequence[UploadedPart]) -> list[str]:

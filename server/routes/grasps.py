@@ -9,8 +9,10 @@ from functools import partial
 from typing import Annotated, Any, TypeVar
 
 import anyio
+import numpy as np
 from fastapi import APIRouter, Depends, File, Form, Request, UploadFile
 from fastapi.responses import Response
+from numpy.typing import NDArray
 from pydantic import Json
 
 from adqn import __version__
@@ -50,6 +52,7 @@ from server.trust import frame_problems, image_pixels, request_warnings, view_re
 from server.visualize import encode_png, render_prediction
 
 T = TypeVar("T")
+Mask = NDArray[np.bool_]
 
 ERROR_RESPONSES: dict[int | str, dict[str, Any]] = {
     code: {"model": ErrorResponse, "description": text}
@@ -178,14 +181,17 @@ class GraspInference:
         frames = build_frames(meta, parts.colors, parts.depths, poses=poses, keep=keep)
         decoded = time.perf_counter()
         heightmaps = make_heightmaps(frames, self.predictor.spec)
-        self._check_coverage(heightmaps, frames, checks=checks)
+        self._check_coverage(heightmaps, frames, keep, checks=checks)
         mapped = time.perf_counter()
         primitives = served_primitives(meta, self.predictor.card.method)
         prediction = self.predictor.predict_heightmaps(
             heightmaps, top_k=meta.top_k, primitives=primitives, min_score=meta.min_score
         )
         predicted = time.perf_counter()
-        warnings = request_warnings(meta, parts.depths) + self._frame_warnings(frames, heightmaps, checks)
+        warnings = request_warnings(meta, parts.depths)
+        warnings += (
+            self._frame_warnings(frames, keep, heightmaps) if checks else _coverage(heightmaps, frames)
+        )
         prediction.timings.update(
             decode=decoded - start, heightmap=mapped - decoded, checks=time.perf_counter() - predicted
         )
@@ -196,23 +202,29 @@ class GraspInference:
             warnings=warnings,
         )
 
-    def _check_coverage(self, heightmaps: Heightmaps, frames: list[RGBDFrame], *, checks: bool) -> None:
+    def _check_coverage(
+        self, heightmaps: Heightmaps, frames: list[RGBDFrame], keep: list[Mask | None], *, checks: bool
+    ) -> None:
         """Refuse too little coverage, saying what the frame checks find wrong with the views."""
         try:
             check_coverage(heightmaps, views=len(frames), minimum=self.settings.min_coverage)
         except InputError as error:
-            problems = frame_problems(frames, self.predictor.spec) if checks else []
+            problems = frame_problems(frames, self.predictor.spec, keep) if checks else []
             if not problems:
                 raise
             raise InputError(shorten(f"{error}. Found: {'; '.join(problems)}")) from error
 
-    def _frame_warnings(self, frames: list[RGBDFrame], heightmaps: Heightmaps, checks: bool) -> list[str]:
-        problems = frame_problems(frames, self.predictor.spec) if checks else []
+    def _frame_warnings(
+        self, frames: list[RGBDFrame], keep: list[Mask | None], heightmaps: Heightmaps
+    ) -> list[str]:
+        problems = frame_problems(frames, self.predictor.spec, keep)
         # One view's frame check already names its coverage; several views' fused coverage is new.
-        low = coverage_warning(heightmaps, views=len(frames))
-        if low is not None and (len(frames) > 1 or not checks):
-            problems.append(low)
-        return problems
+        return problems + (_coverage(heightmaps, frames) if len(frames) > 1 else [])
+
+
+def _coverage(heightmaps: Heightmaps, frames: list[RGBDFrame]) -> list[str]:
+    low = coverage_warning(heightmaps, views=len(frames))
+    return [] if low is None else [low]
 
 
 @dataclass(frozen=True)

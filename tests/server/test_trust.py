@@ -15,6 +15,7 @@ import pytest
 from adqn import SHIPPED_MODEL
 from adqn.client import GraspClient, encode_frames
 from adqn.perception.heightmap import OBJECT_HEIGHT, make_heightmaps
+from adqn.viz import project
 from hardware.transforms import make_transform
 from hardware.types import RGBDFrame
 from server.runner import BackgroundServer
@@ -140,3 +141,17 @@ def test_a_table_off_the_model_height_is_warned(
     body = _post(camera_server, [raised], top_k=3).json()
     assert len(body["warnings"]) == 1, body["warnings"]
     assert body["warnings"][0].startswith("view 0 (view0): the table appears at z = 0.02")
+
+
+def test_views_that_see_little_of_the_workspace_are_warned(
+    camera_server: BackgroundServer, scenes: tuple[list[RGBDFrame], list[RGBDFrame]]
+) -> None:
+    frames = scenes[1]
+    # Both views kept to the workspace's first 30 mm in x: about a quarter of the heightmap.
+    strip = np.array([[0.50, -0.1, 0.0], [0.55, -0.1, 0.0], [0.55, 0.1, 0.0], [0.50, 0.1, 0.0]])
+    rois = [project(frame, strip).tolist() for frame in frames]
+    with GraspClient(camera_server.base_url) as client:
+        response = client.grasps(frames, top_k=3, rois=rois)
+    assert 0.05 < response.coverage < 0.5
+    assert any(line.startswith("the 2 view(s) cover") for line in response.warnings), response.warnings
+    assert any("view 1 (view1): the frame covers" in line for line in response.warnings), response.warnings
