@@ -11,13 +11,18 @@ import sys
 import time
 from collections.abc import Iterator
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 from adqn.cli.args import existing_dir, model_source
 from adqn.cli.main import UserError
 
 SCRIPTED = ("random", "heuristic", "oracle-grasp", "oracle-shift")
-SUITES = ("paper", "vpg", "packed")
+SUITES = ("paper", "vpg", "packed", "unseen")
+# The suites of their own committed folder: the folder's name in adqn.eval.cases and the command building it.
+BUILT_SUITES = {
+    "packed": ("PACKED_CASES_DIR", "python -m adqn.eval.build_packed"),
+    "unseen": ("UNSEEN_CASES_DIR", "python -m adqn.eval.build_unseen"),
+}
 SUITE_CHOICES = (*SUITES, "all")
 
 
@@ -135,8 +140,8 @@ def _add_suite_arguments(parser: argparse.ArgumentParser) -> None:
         choices=SUITE_CHOICES,
         default=None,
         help="the case suite(s), one Table 2 each: paper (--cases DIR, or the committed cases), vpg "
-        "(--vpg-cases DIR, or the shipped ones), packed (the tray cases) or all (default: paper, plus vpg "
-        "with --vpg-cases)",
+        "(--vpg-cases DIR, or the shipped ones), packed (the tray cases), unseen (clutter of shapes outside "
+        "the training ranges) or all (default: paper, plus vpg with --vpg-cases)",
     )
     parser.add_argument(
         "--timing-repeats",
@@ -276,14 +281,16 @@ def selected_suites(args: argparse.Namespace) -> list[str]:
     return list(SUITES) if args.suite == "all" else [args.suite]
 
 
-def packed_case_folder() -> Path:
-    """The packed suite's folder, refused with the command that builds it where it is not built."""
+def suite_case_folder(suite: str) -> Path:
+    """A suite's own folder (packed, unseen), refused with the command that builds it where it is not
+    built."""
     from adqn.eval import cases
 
-    folder: Path | None = getattr(cases, "PACKED_CASES_DIR", None)
+    attribute, builder = BUILT_SUITES[suite]
+    folder: Path | None = getattr(cases, attribute, None)
     if folder is None or not (folder / cases.INDEX_FILE).is_file():
         raise UserError(
-            "--suite packed: the packed suite is not built; build it with `python -m adqn.eval.build_packed` "
+            f"--suite {suite}: the {suite} suite is not built; build it with `{builder}` "
             "or run a case folder with --suite paper --cases DIR"
         )
     return folder
@@ -298,6 +305,7 @@ def _load_cases(args: argparse.Namespace, cell: Any) -> list[Any]:
         QUICK_CASES,
         QUICK_VPG_CASES,
         VPG_CASES_DIR,
+        Suite,
         check_workspace,
         load_cases,
         load_vpg_cases,
@@ -310,9 +318,10 @@ def _load_cases(args: argparse.Namespace, cell: Any) -> list[Any]:
         elif suite == "vpg":
             folder = args.vpg_cases or VPG_CASES_DIR
             cases += load_vpg_cases(folder, names=QUICK_VPG_CASES if args.quick else None)
-        else:  # the packed suite runs the paper's protocol on its own cases, labelled as its own suite
-            packed = load_cases(packed_case_folder())
-            cases += [replace(c, suite="packed") for c in (packed[:4] if args.quick else packed)]
+        else:  # packed and unseen run the paper's protocol on their own cases, labelled as their suite
+            own = load_cases(suite_case_folder(suite))
+            label = cast(Suite, suite)
+            cases += [replace(c, suite=label) for c in (own[:4] if args.quick else own)]
     check_workspace(cases, cell.workspace, table_height=cell.table_height)
     return cases
 

@@ -27,6 +27,8 @@ CASES_DIR = Path(__file__).parent / "cases"
 VPG_CASES_DIR = Path(__file__).parent / "vpg_cases"
 # Packed tray scenes where shifting matters (``python -m adqn.eval.build_packed``).
 PACKED_CASES_DIR = Path(__file__).parent / "packed_cases"
+# Clutter of shape families outside their training ranges (``python -m adqn.eval.build_unseen``).
+UNSEEN_CASES_DIR = Path(__file__).parent / "unseen_cases"
 # Training-split cases, paper-style and packed, for choosing checkpoints; the test suites never are.
 VALIDATION_CASES_DIR = Path(__file__).parent / "validation_cases"
 INDEX_FILE = "index.json"
@@ -37,7 +39,7 @@ GRIPPER_OPENING = 0.085  # m: the 2F-85's stroke
 QUICK_CASES = ("case-00-clutter", "case-01-adhesive", "case-02-stack", "case-03-clutter")
 QUICK_VPG_CASES = ("vpg-test-10-obj-00", "vpg-test-10-obj-05")
 
-Suite = Literal["paper", "vpg", "packed"]
+Suite = Literal["paper", "vpg", "packed", "unseen"]
 
 
 class CaseError(ValueError):

@@ -90,14 +90,22 @@ class GraspCounting(Protocol):
 # Packed training scenes are procedural blocks, the same for both object splits, so a seed of a packed
 # test or validation case (all below 100,000) would rebuild that case: training seeds start above.
 TRAINING_PACKED_SEED_FLOOR = 1_000_000
-SCENE_KINDS = ("clutter", "adhesive", "stack", "packed")
+SCENE_KINDS = ("clutter", "adhesive", "stack", "packed", "families")
 
 
 def scene_weights(config: TrainConfig, actions: int) -> NDArray[np.float64]:
     """The probability of each of SCENE_KINDS for an episode starting after ``actions`` actions."""
     ep = config.episode
     ramp = 1.0 if ep.packed_ramp_actions == 0 else min(1.0, actions / ep.packed_ramp_actions)
-    weights = np.array([ep.clutter_weight, ep.adhesive_weight, ep.stack_weight, ep.packed_weight * ramp])
+    weights = np.array(
+        [
+            ep.clutter_weight,
+            ep.adhesive_weight,
+            ep.stack_weight,
+            ep.packed_weight * ramp,
+            ep.shape_families_weight,
+        ]
+    )
     return weights / weights.sum()
 
 

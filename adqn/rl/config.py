@@ -55,6 +55,9 @@ class EpisodeConfig(BaseModel):
     max_consecutive_failures: int = Field(
         10, ge=1, description="reset after this many failed actions in a row"
     )
+    # Clutter of the procedural shape families' training ranges (adqn.sim.families: plates, dominoes,
+    # bars, spheres, cylinders on their side, cups); off by default, so the presets train as before.
+    shape_families_weight: float = Field(0.0, ge=0.0, description="weight of shape-family clutter scenes")
 
 
 class TrainConfig(BaseModel):

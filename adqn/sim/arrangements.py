@@ -17,6 +17,7 @@ import numpy as np
 import pybullet as p
 from numpy.typing import NDArray
 
+from adqn.sim.families import FamilyObject, draw_family_object
 from adqn.sim.objects import (
     VPG_BLOCKS,
     ObjectSpec,
@@ -32,9 +33,10 @@ from adqn.sim.objects import (
 from adqn.sim.scene import Scene, object_at, settle, validated
 from hardware.config import Workspace
 from hardware.pybullet.furniture import add_table, connect_direct
+from hardware.transforms import matrix_to_quat, quat_to_matrix
 
 SceneKind = Literal["clutter", "adhesive", "stack"]
-Library = Literal["mixed", "urdf", "blocks"]
+Library = Literal["mixed", "urdf", "blocks", "families"]
 RGBA = tuple[float, float, float, float]
 
 PALETTE: tuple[RGBA, ...] = (
@@ -148,13 +150,19 @@ class _Builder:
     def _colour(self) -> RGBA:
         return PALETTE[self.rng.integers(len(PALETTE))]
 
-    def drop(self, spec: ObjectSpec) -> None:
-        """Drop an object in a random orientation over the middle of the workspace, above everything."""
+    def drop(self, item: ObjectSpec | FamilyObject) -> None:
+        """Drop an object over the middle of the workspace, above everything: in a random orientation, or
+        a family object in its resting orientation turned by a random yaw."""
         ws, m = self.workspace, DROP_MARGIN
         x = self.rng.uniform(ws.x_min + m, ws.x_max - m)
         y = self.rng.uniform(ws.y_min + m, ws.y_max - m)
-        quat = self.rng.normal(size=4)  # a normalised Gaussian 4-vector is a uniform random rotation
-        quat /= np.linalg.norm(quat)
+        spec, rest = (item.spec, item.rest) if isinstance(item, FamilyObject) else (item, None)
+        if rest is None:
+            quat = self.rng.normal(size=4)  # a normalised Gaussian 4-vector is a uniform random rotation
+            quat /= np.linalg.norm(quat)
+        else:
+            turn = quat_to_matrix(_yaw_quat(self.rng.uniform(-math.pi, math.pi)))
+            quat = matrix_to_quat(turn @ quat_to_matrix(rest))
         tops = [p.getAABB(item.body, physicsClientId=self.client_id)[1][2] for item in self.placed]
         top = max([self.table, *tops])
         # Spawn, then lift so the object's lowest point clears everything placed so far.
@@ -282,7 +290,8 @@ def make_scene(
         workspace: where objects may rest; the cell's default workspace if None.
         table_height: table-top height in the base frame.
         library: what clutter (and objects that found no room in a row or stack) is drawn from: random
-            "urdf" objects, toy "blocks", or "mixed" (half and half).
+            "urdf" objects, toy "blocks", "mixed" (half and half), or the shape "families" of
+            :mod:`adqn.sim.families` (their training ranges for split "train", unseen ranges for "test").
         pool: objects to draw from instead (uniformly, with replacement), e.g. a user's own files.
 
     Raises:
@@ -299,8 +308,7 @@ def make_scene(
         add_table(client_id, height=table_height)
         builder = _Builder(client_id, rng, workspace, table_height)
         left = n if kind == "clutter" else n - builder.add_groups(kind, n)
-        draw = (lambda: pool[int(rng.integers(len(pool)))]) if pool else None
-        _top_up(builder, left, n, draw or (lambda: random_object(rng, split=split, library=library)))
+        _top_up(builder, left, n, _drawer(rng, split=split, library=library, pool=pool))
         settle(client_id, FINAL_SETTLE)
         data = {
             "name": f"{kind}-{n}-seed{seed}",
@@ -316,7 +324,18 @@ def make_scene(
         p.disconnect(physicsClientId=client_id)
 
 
-def _top_up(builder: _Builder, left: int, n: int, draw: Callable[[], ObjectSpec]) -> None:
+def _drawer(
+    rng: np.random.Generator, *, split: Split, library: Library, pool: Sequence[ObjectSpec]
+) -> Callable[[], ObjectSpec | FamilyObject]:
+    """What clutter draws each object from: the pool, the shape families or the library."""
+    if pool:
+        return lambda: pool[int(rng.integers(len(pool)))]
+    if library == "families":
+        return lambda: draw_family_object(rng, split, PALETTE[rng.integers(len(PALETTE))])
+    return lambda: random_object(rng, split=split, library=library)
+
+
+def _top_up(builder: _Builder, left: int, n: int, draw: Callable[[], ObjectSpec | FamilyObject]) -> None:
     """Drop ``left`` drawn objects, then more until ``n`` rest in the workspace (2 n drops in all)."""
     drops = 0
     while True:

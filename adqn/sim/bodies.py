@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pybullet as p
 
-from adqn.sim.shapes import arch_boxes, prism_mesh
+from adqn.sim.shapes import COMPOUND_BOXES, compound_boxes, prism_mesh
 from hardware.pybullet.boxes import box_compound_shapes
 
 RGBA = tuple[float, float, float, float]
@@ -30,7 +30,7 @@ def make_shapes(
 
     Args:
         client_id: PyBullet client.
-        kind: "mesh", "box", "cylinder", "prism" or "arch".
+        kind: "mesh", "box", "cylinder", "sphere", "prism", "arch" or "cup".
         scale: global scale.
         dimensions: the kind's dimensions before scale (see :class:`adqn.sim.objects.ObjectSpec`).
         rgba: colour.
@@ -43,8 +43,9 @@ def make_shapes(
         if visual_file is None or collision_file is None:
             raise ValueError("a mesh needs its visual and collision files")
         return _mesh_shapes(client_id, visual_file, collision_file, scale=s, rgba=rgba)
-    if kind == "arch":
-        return _arch_shapes(client_id, [d * s for d in dimensions], rgba)
+    if kind in COMPOUND_BOXES:
+        halves, centres = compound_boxes(kind, [d * s for d in dimensions])
+        return box_compound_shapes(client_id, halves, centres, rgba)
     if kind == "box":
         half = [d * s / 2 for d in dimensions]
         collision = p.createCollisionShape(p.GEOM_BOX, halfExtents=half, physicsClientId=client_id)
@@ -59,6 +60,12 @@ def make_shapes(
         )
         visual = p.createVisualShape(
             p.GEOM_CYLINDER, radius=radius, length=height, rgbaColor=colour, physicsClientId=client_id
+        )
+    elif kind == "sphere":
+        radius = dimensions[0] * s
+        collision = p.createCollisionShape(p.GEOM_SPHERE, radius=radius, physicsClientId=client_id)
+        visual = p.createVisualShape(
+            p.GEOM_SPHERE, radius=radius, rgbaColor=colour, physicsClientId=client_id
         )
     elif kind == "prism":
         vertices, indices, normals = prism_mesh(*(d * s for d in dimensions))
@@ -91,11 +98,6 @@ def _mesh_shapes(
         physicsClientId=client_id,
     )
     return int(collision), int(visual)
-
-
-def _arch_shapes(client_id: int, dimensions: list[float], rgba: RGBA) -> tuple[int, int]:
-    halves, centres = arch_boxes(*dimensions)
-    return box_compound_shapes(client_id, halves, centres, rgba)
 
 
 def override_urdf(

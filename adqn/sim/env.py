@@ -113,10 +113,14 @@ class SimEnv:
         self, *, kind: str = "clutter", objects: int = 10, seed: int = 0, scene: Scene | None = None
     ) -> None:
         """Clear the table and load ``scene``, or a freshly generated one of ``kind`` (clutter, adhesive,
-        stack, or packed: a tray scene, whose object count is its own)."""
+        stack, packed: a tray scene, whose object count is its own, or families: clutter of the
+        procedural shape families of :mod:`adqn.sim.families`)."""
         if scene is None and kind == "packed":
             # A walled tray of 5-9 blocks flush against each other and the walls (adqn.sim.packed).
             scene = make_packed_scene(seed, self.split, self.cell_config.workspace)  # type: ignore[arg-type]
+        if scene is None and kind == "families":
+            workspace = self.cell_config.workspace
+            scene = make_scene("clutter", objects, seed, self.split, workspace, library="families")  # type: ignore[arg-type]
         if scene is None:
             scene = make_scene(kind, objects, seed, self.split, self.cell_config.workspace)  # type: ignore[arg-type]
         for body in self.objects:

@@ -23,7 +23,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationInfo, model_validat
 from adqn.sim.bodies import add_rolling_friction, make_shapes, override_urdf
 from adqn.sim.collision_meshes import CONVEX_SUFFIX, build_convex_cache
 from adqn.sim.object_files import check_digest, load_urdf, resolve_object_file, urdf_file_geometry
-from adqn.sim.shapes import arch_boxes
+from adqn.sim.shapes import COMPOUND_BOXES, compound_boxes
 
 DATA_DIR = Path(__file__).parent / "data"
 VPG_BLOCKS = ("0", "1", "2", "3", "4", "6", "7", "8")
@@ -33,9 +33,9 @@ TRAIN_IDS: tuple[int, ...] = tuple(range(0, 900))
 TEST_IDS: tuple[int, ...] = tuple(range(900, 1000))
 Split = Literal["train", "test"]
 
-ObjectKind = Literal["urdf", "mesh", "box", "cylinder", "prism", "arch"]
+ObjectKind = Literal["urdf", "mesh", "box", "cylinder", "sphere", "prism", "arch", "cup"]
 # How many numbers ``dimensions`` holds per kind; urdf and mesh objects take their size from the file.
-DIMENSION_COUNT = {"urdf": 0, "mesh": 0, "box": 3, "cylinder": 2, "prism": 3, "arch": 3}
+DIMENSION_COUNT = dict(urdf=0, mesh=0, box=3, cylinder=2, sphere=1, prism=3, arch=3, cup=4)
 
 # Rescaling targets for random URDFs (m): largest side about 75 mm, and the middle side below 65 mm so the
 # narrower horizontal side fits the 85 mm jaws in whatever pose the object comes to rest.
@@ -61,10 +61,11 @@ class SceneError(ValueError):
 class ObjectSpec(BaseModel):
     """What one object is.
 
-    ``dimensions`` (m, before ``scale``): box (x, y, z) sides; cylinder (radius, height); prism (base
-    width x, length y, apex height z) of an isosceles triangle in x-z extruded along y; arch (span x,
-    depth y, height z). ``source``: a three-digit random-URDF id ("042") for ``urdf``, a mesh file
-    relative to the package data folder ("vpg_blocks/4.obj") for ``mesh``, empty otherwise.
+    ``dimensions`` (m, before ``scale``): box (x, y, z) sides; cylinder (radius, height); sphere
+    (radius,); prism (base width x, length y, apex height z) of an isosceles triangle in x-z extruded
+    along y; arch (span x, depth y, height z); cup, an open box (outer x, y, height z, wall thickness).
+    ``source``: a three-digit random-URDF id ("042") for ``urdf``, a mesh file relative to the package
+    data folder ("vpg_blocks/4.obj") for ``mesh``, empty otherwise.
     ``file``: instead of ``source``, a user's URDF or mesh (OBJ) file, relative to the scene file or
     absolute (held absolute once read); ``sha256`` pins its content and is filled in when empty. A scene
     may write ``{"urdf": "part.urdf"}`` or ``{"mesh": "part.obj"}`` for ``kind`` and ``file``. ``mass``,
@@ -111,6 +112,8 @@ class ObjectSpec(BaseModel):
             raise ValueError(f"a {self.kind} needs {count} dimensions, got {list(self.dimensions)}")
         if any(not (math.isfinite(d) and d > 0) for d in self.dimensions):
             raise ValueError(f"dimensions must be positive finite metres, got {list(self.dimensions)}")
+        if self.kind == "cup":
+            compound_boxes("cup", self.dimensions)  # refuses walls that leave no room inside
         if self.rgba is not None and any(not 0.0 <= c <= 1.0 for c in self.rgba):
             raise ValueError(f"rgba values must lie in [0, 1], got {list(self.rgba)}")
         if self.file:
@@ -300,6 +303,10 @@ def spec_extents(spec: ObjectSpec) -> NDArray[np.float64]:
     elif spec.kind == "cylinder":
         radius, height = spec.dimensions
         sides = np.array([2 * radius, 2 * radius, height])
+    elif spec.kind == "sphere":
+        sides = np.full(3, 2 * spec.dimensions[0])
+    elif spec.kind == "cup":
+        sides = np.array(spec.dimensions[:3], dtype=np.float64)
     else:
         sides = np.array(spec.dimensions, dtype=np.float64)
     return np.asarray(sides, dtype=np.float64) * spec.scale
@@ -315,8 +322,8 @@ def bottom_offset(spec: ObjectSpec) -> float:
         low = obj_vertices(collision_mesh_path(visual_mesh(spec)))[:, 2].min()
     elif spec.kind == "prism":
         low = -spec.dimensions[2] / 3
-    elif spec.kind == "arch":
-        halves, centres = arch_boxes(*spec.dimensions)
+    elif spec.kind in COMPOUND_BOXES:
+        halves, centres = compound_boxes(spec.kind, spec.dimensions)
         low = min(c[2] - h[2] for h, c in zip(halves, centres, strict=True))
     else:
         low = -spec_extents(spec)[2] / 2 / spec.scale

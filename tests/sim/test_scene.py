@@ -76,7 +76,7 @@ BAD_EDITS = {
     "outside the table": (("objects", 1, "position"), [1.5, 0.1, 0.025], "outside the table"),
     "below the table": (("objects", 0, "position"), [0.5, 0.0, -0.05], "below the table"),
     "NaN position": (("objects", 0, "position"), [float("nan"), 0.0, 0.02], "finite"),
-    "unknown kind": (("objects", 0, "spec", "kind"), "sphere", "objects[0].spec.kind"),
+    "unknown kind": (("objects", 0, "spec", "kind"), "torus", "objects[0].spec.kind"),
     "test object in train": (("objects", 1, "spec"), {"kind": "urdf", "source": "950"}, "test object"),
     "unknown field": (("objects", 0, "colour"), "red", "objects[0].colour"),
 }
