@@ -11,13 +11,13 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
-import open3d as o3d
 from numpy.typing import ArrayLike, NDArray
 
 from calibration import VerificationError, robot_side
 from calibration.detect import BoardDetector, project_points
 from calibration.result import HandEyeResult
 from calibration.samples import BoardObservation, CalibrationSample
+from hardware.planes import fit_plane
 from hardware.transforms import Matrix4, invert
 from hardware.types import RGBDFrame
 
@@ -70,7 +70,8 @@ def fit_table_plane(
     max_points: int = 60000,
     seed: int = 0,
 ) -> TablePlaneReport:
-    """Fit the table plane (Open3D RANSAC, then least squares on the inliers) and compare it.
+    """Fit the table plane (:func:`hardware.planes.fit_plane`: RANSAC, then least squares on the inliers)
+    and compare it.
 
     Args:
         source: a depth frame (its ``T_base_cam`` places it in the base frame) or N x 3 base-frame points.
@@ -89,15 +90,10 @@ def fit_table_plane(
     rng = np.random.default_rng(seed)
     if points.shape[0] > max_points:
         points = points[rng.choice(points.shape[0], max_points, replace=False)]
-    cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points))
-    o3d.utility.random.seed(seed)
-    _, inlier_idx = cloud.segment_plane(distance_threshold=distance_threshold, ransac_n=3, num_iterations=500)
-    inliers = points[np.asarray(inlier_idx, dtype=np.int64)]
-    if inliers.shape[0] < 50:
+    plane = fit_plane(points, threshold=distance_threshold, trials=500, seed=seed)
+    if plane is None or plane.inliers.sum() < 50:
         raise VerificationError("no table plane found in the depth points")
-    centroid = inliers.mean(axis=0)
-    _, _, vt = np.linalg.svd(inliers - centroid, full_matrices=False)
-    normal = vt[2] if vt[2][2] >= 0 else -vt[2]
+    inliers, centroid, normal = points[plane.inliers], plane.centroid, plane.normal
     if abs(normal[2]) < 0.5:
         raise VerificationError(f"the dominant plane is not horizontal (normal {normal.round(3).tolist()})")
     distances = (inliers - centroid) @ normal

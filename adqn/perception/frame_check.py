@@ -21,6 +21,7 @@ from numpy.typing import NDArray
 
 from adqn.perception.grid import HeightmapSpec
 from adqn.perception.heightmap import OBJECT_HEIGHT, make_heightmaps
+from hardware.planes import fit_plane
 from hardware.types import RGBDFrame
 
 # The table must lie within these of the model's table: the heightmap's height resolution is a few mm and
@@ -77,31 +78,18 @@ class FrameCheck:
 
 
 def fit_table(frame: RGBDFrame, *, seed: int = 0) -> TablePlane | None:
-    """The dominant plane of the frame's depth (RANSAC, then least squares on its inliers), or None."""
-    points_cam = _camera_points(frame)
+    """The dominant plane of the frame's depth (:func:`hardware.planes.fit_plane`), or None."""
+    rng = np.random.default_rng(seed)
+    points_cam = _camera_points(frame, rng, RANSAC_POINTS)
     if len(points_cam) < 100:
         return None
-    rng = np.random.default_rng(seed)
-    sample = points_cam[rng.choice(len(points_cam), size=min(RANSAC_POINTS, len(points_cam)), replace=False)]
-    best: NDArray[np.bool_] | None = None
-    for _ in range(RANSAC_TRIALS):
-        a, b, c = sample[rng.choice(len(sample), size=3, replace=False)]
-        normal = np.cross(b - a, c - a)
-        norm = float(np.linalg.norm(normal))
-        if norm < 1e-9:
-            continue
-        normal /= norm
-        inside = np.abs((sample - a) @ normal) < PLANE_INLIER
-        if best is None or inside.sum() > best.sum():
-            best = inside
-    if best is None:
+    # Oriented from the plane towards the camera (the origin of its frame).
+    camera = np.zeros(3)
+    plane = fit_plane(points_cam, threshold=PLANE_INLIER, trials=RANSAC_TRIALS, seed=seed, towards=camera)
+    if plane is None:
         return None
-    on_plane = sample[best]
-    centre = on_plane.mean(axis=0)
-    normal = np.linalg.svd(on_plane - centre, full_matrices=False)[2][-1]
+    normal, centre = plane.normal, plane.centroid
     distance = float(centre @ normal)
-    if distance > 0:  # orient the normal from the plane towards the camera (the origin)
-        normal, distance = -normal, -distance
     R, t = frame.T_base_cam[:3, :3], frame.T_base_cam[:3, 3]
     normal_base = R @ normal
     centre_base = R @ centre + t
@@ -112,7 +100,7 @@ def fit_table(frame: RGBDFrame, *, seed: int = 0) -> TablePlane | None:
         height=height,
         tilt_deg=tilt,
         camera_distance=-distance,
-        inliers=float(best.mean()),
+        inliers=float(plane.inliers.mean()),
     )
 
 
@@ -168,11 +156,15 @@ def _height_below(
     )
 
 
-def _camera_points(frame: RGBDFrame) -> NDArray[np.float64]:
+def _camera_points(frame: RGBDFrame, rng: np.random.Generator, most: int) -> NDArray[np.float64]:
+    """At most ``most`` valid depth pixels, drawn at random, back-projected into the camera frame."""
     K = frame.intrinsics
     depth = frame.depth
     with np.errstate(invalid="ignore"):
         rows, cols = np.nonzero(np.isfinite(depth) & (depth > 0))
+    if len(rows) > most:  # draw pixels before back-projecting: the fit needs no more
+        keep = rng.choice(len(rows), size=most, replace=False)
+        rows, cols = rows[keep], cols[keep]
     z = depth[rows, cols].astype(np.float64)
     return np.stack([(cols - K.cx) * z / K.fx, (rows - K.cy) * z / K.fy, z], axis=1)
 
