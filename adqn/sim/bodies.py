@@ -38,7 +38,6 @@ def make_shapes(
         collision_file: a mesh's collision OBJ file.
     """
     s = scale
-    colour = list(rgba)
     if kind == "mesh":
         if visual_file is None or collision_file is None:
             raise ValueError("a mesh needs its visual and collision files")
@@ -46,14 +45,19 @@ def make_shapes(
     if kind in COMPOUND_BOXES:
         halves, centres = compound_boxes(kind, [d * s for d in dimensions])
         return box_compound_shapes(client_id, halves, centres, rgba)
+    return _solid_shapes(client_id, kind, [d * s for d in dimensions], list(rgba))
+
+
+def _solid_shapes(client_id: int, kind: str, sides: list[float], colour: list[float]) -> tuple[int, int]:
+    """Collision and visual shapes of a single-shape kind from its scaled dimensions."""
     if kind == "box":
-        half = [d * s / 2 for d in dimensions]
+        half = [d / 2 for d in sides]
         collision = p.createCollisionShape(p.GEOM_BOX, halfExtents=half, physicsClientId=client_id)
         visual = p.createVisualShape(
             p.GEOM_BOX, halfExtents=half, rgbaColor=colour, physicsClientId=client_id
         )
     elif kind == "cylinder":
-        radius, height = (d * s for d in dimensions)
+        radius, height = sides
         # PyBullet names the cylinder's height ``height`` for collision shapes and ``length`` for visuals.
         collision = p.createCollisionShape(
             p.GEOM_CYLINDER, radius=radius, height=height, physicsClientId=client_id
@@ -62,13 +66,13 @@ def make_shapes(
             p.GEOM_CYLINDER, radius=radius, length=height, rgbaColor=colour, physicsClientId=client_id
         )
     elif kind == "sphere":
-        radius = dimensions[0] * s
+        radius = sides[0]
         collision = p.createCollisionShape(p.GEOM_SPHERE, radius=radius, physicsClientId=client_id)
         visual = p.createVisualShape(
             p.GEOM_SPHERE, radius=radius, rgbaColor=colour, physicsClientId=client_id
         )
     elif kind == "prism":
-        vertices, indices, normals = prism_mesh(*(d * s for d in dimensions))
+        vertices, indices, normals = prism_mesh(*sides)
         collision = p.createCollisionShape(p.GEOM_MESH, vertices=vertices, physicsClientId=client_id)
         visual = p.createVisualShape(
             p.GEOM_MESH,
