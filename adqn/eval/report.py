@@ -46,6 +46,7 @@ SUITE_TITLES = {
     "paper": "Test cases, paper protocol",
     "vpg": "VPG's hard cases",
     "packed": "Packed tray cases, paper protocol",
+    "unseen": "Unseen-shape cases, paper protocol",
 }
 
 
