@@ -109,7 +109,7 @@ class Execution:
 
 
 def plan_action(
-    cell: Cell, action: Action, *, q_start: ArrayLike | None = None, check: bool = True
+    cell: Cell, action: Action, *, q_start: ArrayLike | None = None, check: bool = True, blend: bool = False
 ) -> ActionPlan | Refusal:
     """Plan ``action`` from joints ``q_start`` (default: the arm's measured ones); nothing moves.
 
@@ -121,6 +121,8 @@ def plan_action(
             footprint, the fingertips above the table clearance, a grasp's opening within the jaws, and
             every waypoint reachable top-down at the yaw or its opposite. Their IK of the approach pose
             is the one the motion uses.
+        blend: plan a grasp as a fast cell's pick, through its via points without stopping and on to
+            the bin (:func:`~hardware.primitives.plan_grasp`).
 
     Returns:
         The plan, or why the action is refused (a planner error is a refusal, not an exception).
@@ -147,6 +149,7 @@ def plan_action(
                 width=_width(cell, action),
                 q_start=q0,
                 above=above,
+                blend=blend,
             )
         else:
             length = None if action.push is None else float(math.hypot(action.push[0], action.push[1]))

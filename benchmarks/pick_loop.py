@@ -1,8 +1,9 @@
 """Picks per hour of the pick loop over several 10-object test scenes: serial and pipelined, executed.
 
-Runs `adqn pick-loop` twice per seed for each decider (the scripted heuristic, an ONNX model, ...): with
-`--serial` and pipelined, one right after the other so both see the same machine load, and prints one
-table per decider and mode plus the phase breakdown per action. Motion is simulated at the cell's
+Runs `adqn pick-loop` three times per seed for each decider (the scripted heuristic, an ONNX model, ...):
+as before (`--serial --rest-to-rest`), with the fast cell's motion (`--serial`) and pipelined (the
+default), one right after the other so all see the same machine load, and prints one table per decider
+and mode plus the phase breakdown per action. Motion is simulated at the cell's
 configured limits; compute is measured here, so run the deciders in the same invocation to compare them.
 With --reports it only summarises reports an earlier run wrote.
 
@@ -26,12 +27,14 @@ COLUMNS = (
 )
 
 
-MODES = {"serial": ["--serial"], "pipelined": []}
+# before: the loop as it was (one step after another, every via point at rest); serial: the fast cell's
+# motion without pipelining; pipelined: both (the default).
+MODES = {"before": ["--serial", "--rest-to-rest"], "serial": ["--serial"], "pipelined": []}
 
 
 def run_decider(decider: str, seeds: list[int], objects: int, out: Path) -> dict[str, list[Path]]:
-    """Per seed, a serial and a pipelined pick-loop run one after the other (so both see the same load);
-    returns the report paths per mode."""
+    """Per seed, a run in each of :data:`MODES` one after the other (so all see the same load); returns
+    the report paths per mode."""
     who = ["--agent", decider] if decider in ("heuristic", "random") else ["--model", decider]
     reports: dict[str, list[Path]] = {mode: [] for mode in MODES}
     for seed in seeds:
@@ -65,7 +68,7 @@ def summarise(name: str, reports: list[Path]) -> str:
         [COLUMNS, "|---|---|---|---|---|---|---|---|---|---|"],
         [json.loads(p.read_text()) for p in reports],
     )
-    total: dict[str, Any] = {"picks": 0, "grasps": 0, "binned": 0, "objects": 0, "actions": 0}
+    total: dict[str, Any] = {"picks": 0, "grasps": 0, "binned": 0, "objects": 0, "actions": 0, "lost": 0}
     times = {"serial": 0.0, "pipelined": 0.0, "bound": 0.0}
     phases: dict[str, float] = {}
     for path, report in zip(reports, data, strict=True):
@@ -73,7 +76,8 @@ def summarise(name: str, reports: list[Path]) -> str:
         seconds = {mode: report[mode]["total_s"] for mode in times}
         rows.append(
             f"| {path.stem.removeprefix('seed')} | {n['picks']}/{n['grasps']} | "
-            f"{judge.get('in_bin', '-')}/{judge.get('objects', '-')} | {n['actions']} | "
+            f"{judge.get('in_bin', '-')}/{judge.get('objects', '-')} ({judge.get('lost', '-')} lost) | "
+            f"{n['actions']} | "
             + " | ".join(f"{seconds[m]:.1f} | {_per_hour(n['picks'], seconds[m]):.0f}" for m in times)
             + " |"
         )
@@ -81,13 +85,15 @@ def summarise(name: str, reports: list[Path]) -> str:
             total[key] += value
         total["binned"] += int(judge.get("in_bin", 0))
         total["objects"] += int(judge.get("objects", 0))
+        total["lost"] += int(judge.get("lost", 0))
         for mode in times:
             times[mode] += seconds[mode]
         for phase, values in report["phases"].items():
             phases[phase] = phases.get(phase, 0.0) + values["total_s"]
     success = f"{100 * total['picks'] / total['grasps']:.0f} %" if total["grasps"] else "-"
     rows.append(
-        f"| all | {total['picks']}/{total['grasps']} ({success}) | {total['binned']}/{total['objects']} | "
+        f"| all | {total['picks']}/{total['grasps']} ({success}) | {total['binned']}/{total['objects']} "
+        f"({total['lost']} lost) | "
         f"{total['actions']} | "
         + " | ".join(f"{times[m]:.1f} | **{_per_hour(total['picks'], times[m]):.0f}**" for m in times)
         + " |"

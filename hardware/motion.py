@@ -13,6 +13,7 @@ arm's published data gives none): 2.0 m/s^2 and 20 m/s^3 for the TCP, 1.5 rad/s,
 from __future__ import annotations
 
 import math
+from typing import Literal
 
 import numpy as np
 import pinocchio as pin
@@ -93,15 +94,31 @@ def _rest_to_rest(
     start: ArrayLike, goal: ArrayLike, *, velocity: ArrayLike, acceleration: ArrayLike, jerk: ArrayLike
 ) -> Trajectory:
     """Ruckig's time-optimal synchronised trajectory from rest to rest."""
+    return _time_optimal(start, goal, velocity=velocity, acceleration=acceleration, jerk=jerk)
+
+
+def _time_optimal(
+    start: ArrayLike,
+    goal: ArrayLike,
+    *,
+    velocity: ArrayLike,
+    acceleration: ArrayLike,
+    jerk: ArrayLike,
+    start_velocity: ArrayLike | None = None,
+    goal_velocity: ArrayLike | None = None,
+    start_acceleration: ArrayLike | None = None,
+    goal_acceleration: ArrayLike | None = None,
+) -> Trajectory:
+    """Ruckig's time-optimal synchronised trajectory between two states (at rest where not given)."""
     start_v, goal_v = np.asarray(start, float), np.asarray(goal, float)
     dofs = start_v.size
     inp = InputParameter(dofs)
     inp.current_position = start_v.tolist()
-    inp.current_velocity = [0.0] * dofs
-    inp.current_acceleration = [0.0] * dofs
+    inp.current_velocity = _or_zeros(start_velocity, dofs)
+    inp.current_acceleration = _or_zeros(start_acceleration, dofs)
     inp.target_position = goal_v.tolist()
-    inp.target_velocity = [0.0] * dofs
-    inp.target_acceleration = [0.0] * dofs
+    inp.target_velocity = _or_zeros(goal_velocity, dofs)
+    inp.target_acceleration = _or_zeros(goal_acceleration, dofs)
     inp.max_velocity = np.asarray(velocity, float).tolist()
     inp.max_acceleration = np.asarray(acceleration, float).tolist()
     inp.max_jerk = np.asarray(jerk, float).tolist()
@@ -110,6 +127,10 @@ def _rest_to_rest(
     if result not in (Result.Working, Result.Finished):
         raise RuntimeError(f"ruckig could not plan the move ({result}); check the limits are positive")
     return trajectory
+
+
+def _or_zeros(values: ArrayLike | None, dofs: int) -> list[float]:
+    return [0.0] * dofs if values is None else np.asarray(values, float).reshape(dofs).tolist()
 
 
 class MotionPlanner:
@@ -128,22 +149,56 @@ class MotionPlanner:
         self.model = model
         self.limits = limits
 
-    def move_joints(self, q_start: ArrayLike, q_goal: ArrayLike) -> JointTrajectory:
-        """Time-optimal rest-to-rest joint move, all joints synchronised to finish together.
+    def move_joints(
+        self,
+        q_start: ArrayLike,
+        q_goal: ArrayLike,
+        *,
+        start_velocity: ArrayLike | None = None,
+        goal_velocity: ArrayLike | None = None,
+        start_acceleration: ArrayLike | None = None,
+        goal_acceleration: ArrayLike | None = None,
+    ) -> JointTrajectory:
+        """Time-optimal joint move, all joints synchronised to finish together.
+
+        Args:
+            q_start: joint angles at the start, rad.
+            q_goal: joint angles at the end, rad.
+            start_velocity: joint velocities at the start (default: at rest), rad/s; a move that goes on
+                from where another one ends still moving.
+            goal_velocity: joint velocities at the end (default: at rest), rad/s; a via point passed
+                moving, to blend into the next motion.
+            start_acceleration, goal_acceleration: joint accelerations there (default: zero), rad/s^2,
+                so that a blend with a straight line, whose joints accelerate along its curve in joint
+                space, has no jump in acceleration.
 
         Raises:
             JointLimitError: if ``q_goal`` is outside the soft limits.
-            ValueError: if either vector is not 7 finite joint angles.
+            ValueError: if a vector is not 7 finite joint values or a velocity exceeds the limits.
         """
         start, goal = self.model.joint_vector(q_start), self.model.joint_vector(q_goal)
         self.model.check_joint_limits(goal)
         lim = self.limits
-        ruckig_traj = _rest_to_rest(
+        v_max = np.asarray(lim.max_velocity) * lim.velocity_scale
+        for name, given in (("start_velocity", start_velocity), ("goal_velocity", goal_velocity)):
+            if given is None:
+                continue
+            v = np.asarray(given, dtype=np.float64)
+            if v.shape != (7,) or not (np.isfinite(v).all() and (np.abs(v) <= v_max * (1 + 1e-9)).all()):
+                raise ValueError(
+                    f"{name} must be 7 finite values within the velocity limits, "
+                    f"got {np.round(v, 3).tolist()}"
+                )
+        ruckig_traj = _time_optimal(
             start,
             goal,
-            velocity=np.asarray(lim.max_velocity) * lim.velocity_scale,
+            velocity=v_max,
             acceleration=lim.max_acceleration,
             jerk=lim.max_jerk,
+            start_velocity=start_velocity,
+            goal_velocity=goal_velocity,
+            start_acceleration=start_acceleration,
+            goal_acceleration=goal_acceleration,
         )
         times = _sample_times(ruckig_traj.duration, lim.sample_period)
         samples = [ruckig_traj.at_time(float(t)) for t in times]
@@ -155,18 +210,29 @@ class MotionPlanner:
         )
 
     def move_linear(
-        self, q_start: ArrayLike, T_goal_tcp: ArrayLike, *, speed: float | None = None
+        self,
+        q_start: ArrayLike,
+        T_goal_tcp: ArrayLike,
+        *,
+        speed: float | None = None,
+        start_speed: float = 0.0,
+        end_speed: float = 0.0,
     ) -> JointTrajectory:
-        """Straight-line TCP motion (linear position, slerped orientation) from rest to rest.
+        """Straight-line TCP motion (linear position, slerped orientation), from rest to rest by default.
 
         Args:
             q_start: joint angles at the start, rad.
             T_goal_tcp: target TCP pose in the base frame.
             speed: TCP speed cap, m/s (default and maximum: ``limits.cartesian_speed``).
+            start_speed: TCP speed along the line at its start, m/s: a line entered moving, from a
+                motion that ends at its start with the matching joint velocities.
+            end_speed: TCP speed along the line at its end, m/s: a via point passed moving.
 
         Raises:
-            UnreachablePoseError: if IK fails somewhere along the line (the message says where).
-            ValueError: if the goal is not a rigid transform or ``speed`` is out of range.
+            UnreachablePoseError: if IK fails somewhere along the line (the message says where), or a
+                line with a speed at an end needs joint rates beyond the limits (it cannot be slowed
+                down without changing that speed).
+            ValueError: if the goal is not a rigid transform or a speed is out of range.
         """
         lim = self.limits
         cap = lim.cartesian_speed
@@ -195,6 +261,12 @@ class MotionPlanner:
         s_vel = s_limit(speed * scale, ANGULAR_SPEED * scale)
         s_acc = s_limit(CARTESIAN_ACCELERATION, ANGULAR_ACCELERATION)
         s_jerk = s_limit(CARTESIAN_JERK, ANGULAR_JERK)
+        ends = [v / length if length > 0 else 0.0 for v in (start_speed, end_speed)]
+        if not all(math.isfinite(v) and 0.0 <= v <= s_vel * (1 + 1e-9) for v in ends):
+            raise ValueError(
+                f"start and end speeds must be in [0, {speed * scale:.3f}] m/s along this line (the "
+                f"speed cap, and the rotation's), got {start_speed} and {end_speed}"
+            )
         slowdown = 1.0
         for _ in range(_MAX_RETIMES):
             traj = self._follow_line(
@@ -204,10 +276,16 @@ class MotionPlanner:
                 velocity=s_vel / slowdown,
                 acceleration=s_acc / slowdown**2,
                 jerk=s_jerk / slowdown**3,
+                ends=(ends[0], ends[1]),
             )
             excess = self._limit_excess(traj)
             if excess <= 1.0:
                 return traj
+            if any(ends):
+                raise UnreachablePoseError(
+                    f"the straight line to {np.round(T_goal[:3, 3], 4).tolist()} entered or left moving "
+                    f"needs joint rates {excess:.2f}x the limits"
+                )
             # Slowing time by k divides velocities by k, accelerations by k^2 and jerks by k^3.
             slowdown *= excess * 1.02
         raise UnreachablePoseError(
@@ -235,9 +313,19 @@ class MotionPlanner:
         velocity: float,
         acceleration: float,
         jerk: float,
+        ends: tuple[float, float] = (0.0, 0.0),
     ) -> JointTrajectory:
-        """IK samples along the line, timed by a rest-to-rest profile of s with these limits."""
-        profile = _rest_to_rest([0.0], [1.0], velocity=[velocity], acceleration=[acceleration], jerk=[jerk])
+        """IK samples along the line, timed by a profile of s with these limits and ``ends``: the rates
+        of s at its start and end (1/s; zero: at rest)."""
+        profile = _time_optimal(
+            [0.0],
+            [1.0],
+            velocity=[velocity],
+            acceleration=[acceleration],
+            jerk=[jerk],
+            start_velocity=[ends[0]],
+            goal_velocity=[ends[1]],
+        )
         times = _sample_times(profile.duration, self.limits.sample_period)
         p0, p1 = T_start[:3, 3], T_goal[:3, 3]
         rotvec = _log_rotation(T_start[:3, :3].T @ T_goal[:3, :3])
@@ -258,9 +346,15 @@ class MotionPlanner:
                 ) from err
             positions[i] = q
         # A non-trivial line always has at least the first and the last sample.
-        velocities = np.asarray(np.gradient(positions, times, axis=0), dtype=np.float64)
-        velocities[0] = velocities[-1] = 0.0  # the profile starts and ends at rest
-        accelerations = np.asarray(np.gradient(velocities, times, axis=0), dtype=np.float64)
+        # Second-order differences, also at the ends: a line entered or left moving hands its end state
+        # to a joint move, which must match it closely for the blend to stay within the jerk limits.
+        order: Literal[1, 2] = 2 if times.size > 2 else 1
+        velocities = np.asarray(np.gradient(positions, times, axis=0, edge_order=order), dtype=np.float64)
+        if ends[0] == 0.0:
+            velocities[0] = 0.0  # the profile starts at rest
+        if ends[1] == 0.0:
+            velocities[-1] = 0.0
+        accelerations = np.asarray(np.gradient(velocities, times, axis=0, edge_order=order), dtype=np.float64)
         return JointTrajectory(
             times=times, positions=positions, velocities=velocities, accelerations=accelerations
         )

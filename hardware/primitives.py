@@ -15,6 +15,7 @@ from enum import Enum
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from hardware.blending import plan_blended_pick
 from hardware.cell import Cell
 from hardware.errors import SafetyViolation, UnreachablePoseError
 from hardware.transforms import Matrix4, make_transform, top_down_rotation
@@ -181,8 +182,14 @@ def plan_grasp(
     width: float,
     q_start: ArrayLike | None = None,
     above: TopDownIK | None = None,
+    blend: bool = False,
 ) -> PrimitivePlan:
     """Plan a grasp: open, approach from above, descend, close, lift. Nothing moves.
+
+    With ``blend`` the pick is timed like a fast cell's (:mod:`hardware.blending`): the approach passes
+    the pre-grasp pose descending, the lift ends rising and the plan goes on with the carry to above the
+    bin (a last ``carry`` step, after which the jaws still have to be opened); where that cannot be
+    planned within the limits, the grasp is planned from rest to rest as without it.
 
     Args:
         cell: the cell to plan for.
@@ -192,9 +199,11 @@ def plan_grasp(
         width: opening before closing, m.
         q_start: joint angles the plan starts from (default: the arm's measured posture).
         above: the pre-grasp pose's IK already solved from ``q_start`` (it is not solved again).
+        blend: pass the via points moving and carry on to the bin.
 
     Raises:
-        UnreachablePoseError: if the pre-grasp, grasp or lift pose cannot be reached.
+        UnreachablePoseError: if the pre-grasp, grasp or lift pose (or with ``blend``, the drop pose)
+            cannot be reached.
         SafetyViolation: if the TCP target is below the table top.
         ValueError: if width is outside the gripper's stroke or an input is not finite.
     """
@@ -207,10 +216,14 @@ def plan_grasp(
         above = solve_top_down(cell, target + _up(config.approach_height), yaw, q0)
     yaw_used, q_pre = above.nearest()
     rotation = top_down_rotation(yaw_used)
-    approach = cell.planner.move_joints(q0, q_pre)
     grasp_pose = make_transform(rotation, target)
-    descend = cell.planner.move_linear(q_pre, grasp_pose)
     lift_pose = make_transform(rotation, target + _up(config.lift_height))
+    if blend:
+        blended = _blended_grasp(cell, q0, q_pre, grasp_pose, lift_pose, width)
+        if blended is not None:
+            return PrimitivePlan(steps=blended, yaw=yaw_used)
+    approach = cell.planner.move_joints(q0, q_pre)
+    descend = cell.planner.move_linear(q_pre, grasp_pose)
     lift = cell.planner.move_linear(descend.end, lift_pose)
     steps: tuple[Step, ...] = (
         GripperStep("open", GripperCommand.MOVE, width),
@@ -220,6 +233,34 @@ def plan_grasp(
         ArmStep("lift", lift, lift_pose),
     )
     return PrimitivePlan(steps=steps, yaw=yaw_used)
+
+
+def _blended_grasp(
+    cell: Cell,
+    q0: NDArray[np.float64],
+    q_pre: NDArray[np.float64],
+    grasp_pose: Matrix4,
+    lift_pose: Matrix4,
+    width: float,
+) -> tuple[Step, ...] | None:
+    """The steps of a blended pick, or None where its via points cannot be passed moving."""
+    try:
+        q_lift = cell.model.ik(lift_pose, q_pre)
+        _, q_drop = drop_joints(cell, q_lift)
+        pick = plan_blended_pick(
+            cell, q_start=q0, q_pre=q_pre, grasp_pose=grasp_pose, lift_pose=lift_pose, q_drop=q_drop
+        )
+    except (UnreachablePoseError, ValueError, RuntimeError):
+        return None  # e.g. a line near a singularity that must slow down: plan it from rest to rest
+    return (
+        GripperStep("open", GripperCommand.MOVE, width),
+        ArmStep("approach", pick.approach),
+        # Entered moving, the descent is not re-planned from rest when contact shifts the arm.
+        ArmStep("descend", pick.descend),
+        GripperStep("close", GripperCommand.GRASP),
+        ArmStep("lift", pick.lift),
+        ArmStep("carry", pick.carry),
+    )
 
 
 def execute_grasp(
@@ -251,20 +292,29 @@ def plan_place(cell: Cell, *, q_start: ArrayLike | None = None) -> PrimitivePlan
     Raises:
         UnreachablePoseError: if the drop pose above the bin cannot be reached.
     """
-    config = cell.config
     q0 = _start(cell, q_start)
-    bx, by, bz = config.bin_position
-    drop = np.array([bx, by, bz + config.bin_size[2] + DROP_CLEARANCE])
-    # Turn the wrist with the base, so the carry is mostly a joint-1 swing.
-    T_now = cell.model.fk_tcp(q0)
-    yaw_now = math.atan2(T_now[1, 0], T_now[0, 0])
-    swing = math.atan2(by, bx) - math.atan2(T_now[1, 3], T_now[0, 3])
-    yaw, q_drop = solve_top_down(cell, drop, yaw_now + swing, q0).nearest()
+    yaw, q_drop = drop_joints(cell, q0)
     steps = (
         ArmStep("carry", cell.planner.move_joints(q0, q_drop)),
         GripperStep("release", GripperCommand.OPEN),
     )
     return PrimitivePlan(steps=steps, yaw=yaw)
+
+
+def drop_joints(cell: Cell, q_from: NDArray[np.float64]) -> tuple[float, NDArray[np.float64]]:
+    """The wrist yaw and joints of the drop pose above the bin for a carry from ``q_from``.
+
+    Raises:
+        UnreachablePoseError: if the drop pose cannot be reached.
+    """
+    config = cell.config
+    bx, by, bz = config.bin_position
+    drop = np.array([bx, by, bz + config.bin_size[2] + DROP_CLEARANCE])
+    # Turn the wrist with the base, so the carry is mostly a joint-1 swing.
+    T_now = cell.model.fk_tcp(q_from)
+    yaw_now = math.atan2(T_now[1, 0], T_now[0, 0])
+    swing = math.atan2(by, bx) - math.atan2(T_now[1, 3], T_now[0, 3])
+    return solve_top_down(cell, drop, yaw_now + swing, q_from).nearest()
 
 
 def place_in_bin(cell: Cell, *, q_start: ArrayLike | None = None) -> PlaceResult:

@@ -112,6 +112,12 @@ def _stop_arguments(parser: argparse.ArgumentParser) -> None:
         "captured during the carry once the arm has left the fixed cameras' view and decided on in a worker "
         "thread while the arm moves on; the same checks, faster)",
     )
+    stop.add_argument(
+        "--rest-to-rest",
+        action="store_true",
+        help="stop the arm at every via point (default: a grasp passes the pre-grasp pose descending and "
+        "lifts straight into the carry to the bin, as a fast cell moves)",
+    )
 
 
 def _output_arguments(parser: argparse.ArgumentParser) -> None:
@@ -172,6 +178,7 @@ def run(args: argparse.Namespace) -> int:
             capture_time_per_frame=default_capture if args.capture_time is None else args.capture_time,
             min_coverage=args.min_coverage,
             pipeline=not args.serial,
+            blend=not args.rest_to_rest,
         )
         show = _progress(progress_line, quiet=args.quiet)
         if args.record is not None:  # the cycle folders, and run.rrd where rerun-sdk is installed

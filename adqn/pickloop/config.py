@@ -32,6 +32,9 @@ class LoopConfig:
         pipeline: capture the next observation during the carry, once the arm has left the fixed
             cameras' view, and decide on it in a worker thread while the arm carries and releases
             (False: one step after another, the loop to compare with).
+        blend: move like a fast cell: grasps pass the pre-grasp pose descending and lift straight into
+            the carry (:mod:`hardware.blending`), and jaws that can move while the arm does open during
+            the end of the carry above the bin; False: every segment from rest to rest, then the jaws.
     """
 
     cameras: tuple[str, ...] = ("overhead", "oblique")
@@ -47,6 +50,7 @@ class LoopConfig:
     max_idle_observations: int = 3
     object_height: float = OBJECT_HEIGHT
     pipeline: bool = True
+    blend: bool = True
 
     def __post_init__(self) -> None:
         if not self.cameras:

@@ -30,17 +30,20 @@ from hardware.errors import NOT_EXECUTABLE
 from hardware.primitives import (
     REPLAN_TOLERANCE,
     ArmStep,
+    GripperCommand,
+    GripperStep,
     Phase,
     PrimitivePlan,
     move_to_observation,
     place_in_bin,
     plan_place,
-    run_step,
 )
-from hardware.types import RGBDFrame
+from hardware.types import JointTrajectory, RGBDFrame
 
 logger = logging.getLogger(__name__)
 
+# The TCP is this far inside the bin's rim before the jaws may open over it.
+BIN_MARGIN = 0.04  # m
 # Parking above the bin reuses the carry to the bin; its phases are named for what they are here.
 RETREAT_PHASES = {"carry": "retreat", "release": "open"}
 
@@ -70,10 +73,11 @@ class Station:
     gripper: WatchedGripper
     guard: ViewGuard
     timer: MotionTimer
+    blend: bool = False
 
     @classmethod
-    def wrap(cls, cell: Cell, cameras: tuple[str, ...]) -> Station:
-        """The station of ``cell`` observed by ``cameras``."""
+    def wrap(cls, cell: Cell, cameras: tuple[str, ...], *, blend: bool = False) -> Station:
+        """The station of ``cell`` observed by ``cameras``; with ``blend`` its grasps are blended picks."""
         arm, gripper = RecordingArm(cell.arm), WatchedGripper(cell.gripper)
         seen = Cell(
             config=cell.config,
@@ -85,7 +89,8 @@ class Station:
             cameras=cell.cameras,
         )
         guard = ViewGuard(cell, cameras)
-        return cls(cell=seen, arm=arm, gripper=gripper, guard=guard, timer=MotionTimer(cell, guard))
+        timer = MotionTimer(cell, guard)
+        return cls(cell=seen, arm=arm, gripper=gripper, guard=guard, timer=timer, blend=blend)
 
     def timed(self, phases: list[Phase], cycle: CycleRecord, *, clear: bool) -> bool:
         """Record ``phases`` (with what the arm executed meanwhile); whether the arm ends out of view."""
@@ -190,8 +195,9 @@ def decide(agent: Agent, observation: Observation, cycle: CycleRecord, *, top_k:
     return proposal
 
 
-# Called once the carry has left every fixed camera's view: seconds into the carry, the joints it ends at.
-OnClear = Callable[[float, NDArray[np.float64]], None]
+# Called once the carry has left every fixed camera's view: seconds into the carry, the joints it ends
+# at, and whether the jaws held an object after the lift.
+OnClear = Callable[[float, NDArray[np.float64], bool], None]
 
 
 def act(
@@ -222,7 +228,8 @@ def act(
                 plan = first[1]
         if plan is None:
             start = time.perf_counter()
-            plan = plan_action(station.cell, action, q_start=station.arm.joint_positions())
+            q_now = station.arm.joint_positions()
+            plan = plan_action(station.cell, action, q_start=q_now, blend=station.blend)
             cycle.phases.append(PhaseRecord("check", PhaseKind.COMPUTE, time.perf_counter() - start))
         if isinstance(plan, Refusal):
             logger.debug("cycle %d: action %d refused: %s", cycle.index, rank, plan.describe())
@@ -249,6 +256,11 @@ def _execute(
     clear = not station.guard.in_view(station.arm.joint_positions())
     grasp = plan.action.primitive is Primitive.GRASP
     station.gripper.before_open = None
+    steps, carry = plan.motion.steps, None
+    if grasp and isinstance(steps[-1], ArmStep) and steps[-1].name == "carry":
+        # A blended pick: the jaws are read as the lift hands over to the carry, which runs on from there.
+        carry = steps[-1]
+        plan = replace(plan, motion=replace(plan.motion, steps=steps[:-1]))
     run = execute_plan(station.cell, plan)
     if run.refusal is not None:
         return run.refusal
@@ -256,26 +268,39 @@ def _execute(
     if not grasp:
         cycle.outcome = Outcome.SHIFTED
         return None
-    return _verify_and_place(station, cycle, clear=clear, on_clear=on_clear)
+    return _verify_and_place(station, cycle, clear=clear, on_clear=on_clear, carry=carry)
 
 
 def _verify_and_place(
-    station: Station, cycle: CycleRecord, *, clear: bool, on_clear: OnClear | None
+    station: Station,
+    cycle: CycleRecord,
+    *,
+    clear: bool,
+    on_clear: OnClear | None,
+    carry: ArmStep | None = None,
 ) -> Stop | None:
-    """After a grasp: read the jaws; release a miss, carry a hold to the bin and check it went in."""
+    """After a grasp: read the jaws; release a miss, carry a hold to the bin and check it went in.
+
+    With ``carry`` (a blended pick, the arm still rising) the carry runs whatever the jaws hold, and a
+    miss opens them above the bin: the arm cannot stop where it is, and the next pick starts there.
+    """
     start = time.perf_counter()
     state = station.gripper.state()
     cycle.phases.append(PhaseRecord("verify", PhaseKind.VERIFY, time.perf_counter() - start))
     cycle.gripper_width = state.width
-    if not state.object_detected:
+    held = state.object_detected
+    if not held and carry is None:
         station.timed([Phase("release", station.gripper.open())], cycle, clear=clear)
         cycle.outcome = Outcome.MISSED
         return None
     try:
-        place = plan_place(station.cell)
+        place = plan_place(station.cell) if carry is None else _carry_plan(carry)
     except NOT_EXECUTABLE as err:
         return Stop(StopReason.MOTION_REFUSED, f"holding an object but cannot reach the bin: {err}")
-    _carry_and_release(station, cycle, place, clear=clear, on_clear=on_clear)
+    _carry_and_release(station, cycle, place, clear=clear, on_clear=on_clear, held=held)
+    if not held:
+        cycle.outcome = Outcome.MISSED
+        return None
     # The jaws were read over the bin just before they opened: still holding means it went in.
     at_bin = station.gripper.before_open
     if at_bin is not None and not at_bin.object_detected:
@@ -286,27 +311,79 @@ def _verify_and_place(
     return None
 
 
+def _carry_plan(carry: ArmStep) -> PrimitivePlan:
+    """A blended pick's carry and the opening above the bin after it."""
+    return PrimitivePlan(steps=(carry, GripperStep("release", GripperCommand.OPEN)), yaw=0.0)
+
+
 def _carry_and_release(
-    station: Station, cycle: CycleRecord, place: PrimitivePlan, *, clear: bool, on_clear: OnClear | None
+    station: Station,
+    cycle: CycleRecord,
+    place: PrimitivePlan,
+    *,
+    clear: bool,
+    on_clear: OnClear | None,
+    held: bool,
 ) -> None:
-    """Carry to the bin and open; with ``on_clear``, the carry pauses for no time where the arm has left
-    the cameras' view, so that the next observation is captured there while the arm moves on."""
+    """Carry to the bin and open there.
+
+    The carry pauses for no time where the arm has left the cameras' view, so that ``on_clear``
+    captures the next observation there while the arm moves on, and where jaws that can move during
+    an arm motion start to open above the bin, so that they are open as the carry ends.
+    """
     carry = place.steps[0]
     assert isinstance(carry, ArmStep)  # plan_place's first step is the carry
-    cut = None if on_clear is None else station.timer.clear_from(carry.trajectory)
-    if on_clear is not None and cut is not None and cut <= 0.0:  # out of view all the way
-        on_clear(0.0, carry.trajectory.end)
-    if on_clear is None or cut is None or not 0.0 < cut < carry.trajectory.duration:
-        station.timed([run_step(station.cell, step) for step in place.steps], cycle, clear=clear)
-        return
-    before, after = split_at(carry.trajectory, cut)
-    station.arm.execute(before)
-    on_clear(cut, carry.trajectory.end)
-    station.arm.execute(after)
+    trajectory = carry.trajectory
+    events: list[tuple[float, Callable[[], object]]] = []
+    cut = None if on_clear is None else station.timer.clear_from(trajectory)
+    if on_clear is not None and cut is not None:
+        events.append((cut, lambda: on_clear(cut, trajectory.end, held)))
+    opening = _opening_start(station, trajectory)
+    started: list[float] = []
+    if opening is not None:
+        events.append((opening, lambda: started.append(station.gripper.start_open() or 0.0)))
+    _run_with_events(station, trajectory, sorted(events, key=lambda event: event[0]))
     station.arm.drain()
-    phases = [
-        Phase("carry", carry.trajectory.duration),
-        *(run_step(station.cell, s) for s in place.steps[1:]),
-    ]
-    records, _ = station.timer.records(phases, [carry.trajectory], clear=clear)
+    rest = station.gripper.open()  # the rest of an opening under way, or all of it
+    overlap = trajectory.duration - opening if opening is not None and started else 0.0
+    phases = [Phase("carry", trajectory.duration), Phase("release", overlap + rest)]
+    records, _ = station.timer.records(phases, [trajectory], clear=clear)
+    records[-1] = replace(records[-1], overlap=overlap)
     cycle.phases += records
+
+
+def _run_with_events(
+    station: Station, trajectory: JointTrajectory, events: list[tuple[float, Callable[[], object]]]
+) -> None:
+    """Execute ``trajectory``, calling each event's callback when the arm is that far into it (s)."""
+    done, rest = 0.0, trajectory
+    for at, callback in events:
+        if at - done > 0.0 and at < trajectory.duration:
+            try:
+                before, rest = split_at(rest, at - done)
+            except ValueError:  # within a sample of an end: no motion to cut off
+                before = None
+            if before is not None:
+                station.arm.execute(before)
+                done += before.duration
+        callback()
+    if rest.duration > 0.0 or done == 0.0:
+        station.arm.execute(rest)
+
+
+def _opening_start(station: Station, trajectory: JointTrajectory) -> float | None:
+    """Seconds into the carry at which to start opening the jaws so that they are open as it ends,
+    but not before the TCP is above the bin's opening; None if the jaws cannot move while the arm does
+    or the station moves from rest to rest."""
+    if not station.blend or getattr(station.gripper.inner, "start_move", None) is None:
+        return None
+    config = station.cell.config
+    state = station.gripper.state()
+    needed = (station.gripper.max_width - state.width) / config.gripper.speed
+    (bx, by, _), (sx, sy, _) = config.bin_position, config.bin_size
+    times = trajectory.times - trajectory.times[0]
+    for i in range(len(times)):
+        x, y = station.cell.model.fk_tcp(trajectory.positions[i])[:2, 3]
+        if abs(x - bx) <= sx / 2 - BIN_MARGIN and abs(y - by) <= sy / 2 - BIN_MARGIN:
+            return float(max(times[i], trajectory.duration - needed))
+    return None

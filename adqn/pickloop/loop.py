@@ -27,6 +27,7 @@ from adqn.agents import Agent, Observation, RankedActions
 from adqn.agents.memory import RememberingAgent
 from adqn.execution import ActionPlan
 from adqn.perception.grid import HeightmapSpec
+from adqn.pickloop.bound import PickBound
 from adqn.pickloop.config import D435_FRAME_TIME, LoopConfig
 from adqn.pickloop.cycle import (
     OnClear,
@@ -118,7 +119,7 @@ class PickLoop:
         missing = [name for name in config.cameras if name not in cell.cameras]
         if missing:
             raise ValueError(f"the cell has no camera {missing}; it has {sorted(cell.cameras)}")
-        self.station = Station.wrap(cell, config.cameras)
+        self.station = Station.wrap(cell, config.cameras, blend=config.blend)
         self.agent = agent if isinstance(agent, RememberingAgent) else RememberingAgent(agent)
         self.config = config
         self.judge = judge
@@ -130,11 +131,12 @@ class PickLoop:
         self._streaks = Streaks()
         # Pipelining needs fixed cameras: a camera on the arm sees only from the observation posture.
         self._worker = (
-            DecisionWorker(self.station.cell, self.agent, self.spec, top_k=config.top_k)
+            DecisionWorker(self.station.cell, self.agent, self.spec, top_k=config.top_k, blend=config.blend)
             if config.pipeline and not self.station.guard.on_arm
             else None
         )
         self._prefetch: Prefetch | None = None
+        self._bound = PickBound(cell)
         self._recorded = False
 
     def request_stop(self) -> None:
@@ -280,10 +282,10 @@ class PickLoop:
     def _on_clear(self, cycle: CycleRecord) -> OnClear:
         """Capture the next observation where the carry has left the cameras' view; decide in the worker."""
 
-        def capture(into_carry: float, q_end: NDArray[np.float64]) -> None:
+        def capture(into_carry: float, q_end: NDArray[np.float64], held: bool) -> None:
             assert self._worker is not None and cycle.action is not None
-            # The grasp held: the failure memory knows before the next decision is made.
-            self.agent.record(cycle.action, True)
+            # The failure memory learns how the grasp went before the next decision is made.
+            self.agent.record(cycle.action, held)
             self._recorded = True
             at = self.timeline.cursor + sum(p.duration for p in cycle.phases if p.start is None) + into_carry
             start = time.perf_counter()
@@ -297,6 +299,14 @@ class PickLoop:
         return capture
 
     def _finish(self, cycle: CycleRecord, proposal: RankedActions | None) -> None:
+        moved = self.station.timer.waypoints
+        if cycle.outcome in (Outcome.PICKED, Outcome.DROPPED) and {"approach", "descend", "carry"} <= set(
+            moved
+        ):
+            cycle.optimal = self._bound.cycle(
+                cycle, start=moved["approach"][0], grasp=moved["descend"][1], drop=moved["carry"][1]
+            )
+        moved.clear()
         if proposal is not None:
             cycle.timings = dict(proposal.timings)
         if self.judge is not None:

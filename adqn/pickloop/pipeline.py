@@ -93,14 +93,17 @@ class DecisionWorker:
         agent: the decider.
         spec: the heightmap grid.
         top_k: ranked actions asked for.
+        blend: plan grasps as blended picks.
     """
 
-    def __init__(self, cell: Cell, agent: Agent, spec: HeightmapSpec, *, top_k: int) -> None:
+    def __init__(
+        self, cell: Cell, agent: Agent, spec: HeightmapSpec, *, top_k: int, blend: bool = False
+    ) -> None:
         # IK and FK write into the model's data: the worker gets a model (and planner) of its own.
         model = copy.copy(cell.model)
         model.data = model.model.createData()
         self._cell = replace(cell, model=model, planner=MotionPlanner(model, cell.config.motion))
-        self._agent, self._spec, self._top_k = agent, spec, top_k
+        self._agent, self._spec, self._top_k, self._blend = agent, spec, top_k, blend
         self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="decide")
 
     def submit(self, frames: list[RGBDFrame], q_start: NDArray[np.float64]) -> Future[Decision]:
@@ -126,7 +129,7 @@ class DecisionWorker:
         if isinstance(proposal, RankedActions):
             start = time.perf_counter()
             for rank, action in enumerate(proposal.actions):
-                plan = plan_action(self._cell, action, q_start=q_start)
+                plan = plan_action(self._cell, action, q_start=q_start, blend=self._blend)
                 if isinstance(plan, Refusal):
                     decision.rejections.append(Rejection(rank, plan.describe()))
                     continue

@@ -187,9 +187,11 @@ def _timing_model(result: LoopResult, totals: Totals) -> dict[str, str]:
         "on a real cell wall time, whose excess over total_s is overhead no phase accounts for",
         "serial": "the sum of every phase, what the same phases take one after another",
         "pipelined": pipelined,
-        "bound": "every motion re-planned at velocity_scale 1 under the arm's joint limits (straight lines "
-        "keep the planner's Cartesian limits), gripper moves at the 2F-85's full speed, zero capture, "
-        "compute and verification",
+        "bound": "per pick the time-optimal cycle (adqn.pickloop.bound): ruckig's joint moves from where "
+        "the approach started to the grasp and from there to the drop pose at the Rizon 4's full limits "
+        "(velocity scale 1), the jaw moves at the 2F-85's full stroke speed, zero capture, compute and "
+        "verification; other cycles (misses, shifts, re-observations) count their motions and jaw moves "
+        "at full speed",
     }
 
 

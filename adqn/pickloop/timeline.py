@@ -67,6 +67,8 @@ class PhaseRecord:
             rendering time), else None.
         start: seconds on the run's cell timeline at which it started; None until the timeline places
             it after the phase before it (set beforehand only for a phase that ran beside others).
+        overlap: seconds at its start that ran beside the phase before it (jaws that began to open
+            during the carry): the timeline places it that much earlier.
     """
 
     name: str
@@ -76,6 +78,7 @@ class PhaseRecord:
     clear_from: float | None = None
     wall: float | None = None
     start: float | None = None
+    overlap: float = 0.0
 
     def to_dict(self) -> dict[str, object]:
         """Plain-JSON form."""
@@ -87,6 +90,7 @@ class PhaseRecord:
             "clear_from_s": self.clear_from,
             "wall_s": self.wall,
             "start_s": self.start,
+            "overlap_s": self.overlap,
         }
 
 
@@ -117,6 +121,8 @@ class CycleRecord:
         timings: what the decider reported of its own stages (s), e.g. the server's inference.
         rechecked: the decision made during the previous carry was made again on a fresh frame, since
             the scene had changed where it acts.
+        optimal: a pick's time-optimal cycle (:mod:`adqn.pickloop.bound`), s; None: the cycle's bound
+            is the sum of its phases' bounds.
     """
 
     index: int
@@ -132,6 +138,7 @@ class CycleRecord:
     detail: str | None = None
     timings: dict[str, float] = field(default_factory=dict)
     rechecked: bool = False
+    optimal: float | None = None
 
     @property
     def duration(self) -> float:
@@ -140,7 +147,9 @@ class CycleRecord:
 
     @property
     def bound(self) -> float:
-        """Duration at the physical bound, s."""
+        """Duration at the physical bound, s: a pick's time-optimal cycle, else its phases' bounds."""
+        if self.optimal is not None:
+            return self.optimal
         return float(sum(phase.bound for phase in self.phases))
 
     @property
@@ -199,8 +208,9 @@ class Timeline:
         end = self.cursor
         for phase in cycle.phases:
             if phase.start is None:
-                phase = replace(phase, start=self.cursor)
-                self.cursor += phase.duration
+                start = self.cursor - phase.overlap
+                phase = replace(phase, start=start)
+                self.cursor = max(self.cursor, start + phase.duration)
             end = max(end, float(phase.start or 0.0) + phase.duration)
             placed.append(phase)
         cycle.phases = placed

@@ -64,11 +64,25 @@ class WatchedGripper(GripperWrapper):
     def __init__(self, gripper: Gripper) -> None:
         super().__init__(gripper)
         self.before_open: GripperState | None = None
+        self._opening = False
 
     def open(self, *, speed: float | None = None) -> float:
-        """Read the state, then open fully; returns the time the opening took (s)."""
-        self.before_open = self.inner.state()
+        """Read the state (unless an opening is under way), then open fully; returns the time the
+        opening took (s)."""
+        if not self._opening:
+            self.before_open = self.inner.state()
+        self._opening = False
         return self.inner.open(speed=speed)
+
+    def start_open(self) -> float | None:
+        """Read the state and start opening fully without waiting, where the gripper can (its
+        ``start_move``); the time the opening takes (s), or None where it cannot."""
+        start_move = getattr(self.inner, "start_move", None)
+        if start_move is None:
+            return None
+        self.before_open = self.inner.state()
+        self._opening = True
+        return float(start_move(self.inner.max_width))
 
 
 class ViewGuard:
@@ -118,6 +132,8 @@ class MotionTimer:
         self._model = cell.model
         self._guard = guard
         self._speed_factor = cell.config.gripper.speed / GRIPPER_MAX_SPEED
+        # Where each named motion of the current cycle started and ended (the pick's bound needs them).
+        self.waypoints: dict[str, tuple[NDArray[np.float64], NDArray[np.float64]]] = {}
         # The planner is deterministic: at velocity scale 1 the executed motions already are the bound.
         self._full: MotionPlanner | None = (
             None
@@ -177,6 +193,7 @@ class MotionTimer:
 
     def motion(self, name: str, trajectory: JointTrajectory) -> PhaseRecord:
         """The record of one executed motion."""
+        self.waypoints[name] = (trajectory.start, trajectory.end)
         return PhaseRecord(
             name,
             PhaseKind.MOTION,

@@ -163,6 +163,40 @@ class SimGripper(Gripper):
         self._command(target, force)
         return steps * TIME_STEP
 
+    def start_move(self, width: float, *, speed: float | None = None) -> float:
+        """Start driving the jaws to ``width`` and return at once: they move at ``speed`` while physics
+        steps (while the arm runs a trajectory), as a real gripper's command does.
+
+        Returns:
+            The time the move takes at that speed, s.
+
+        Raises:
+            DeviceNotConnectedError: if the gripper is not connected.
+            ValueError: if width or speed is outside the gripper's range.
+        """
+        if not self.is_connected:
+            raise DeviceNotConnectedError("the simulated gripper is not connected; call connect() first")
+        self._check_width(width)
+        speed = self.config.speed if speed is None else speed
+        if not 0.0 < speed <= self.config.speed:
+            raise ValueError(f"gripper speed must be in (0, {self.config.speed}] m/s, got {speed}")
+        self._target_width = width
+        distance = max(abs(width / 2 - q) for q in self._jaw_positions())
+        for joint in self.finger_joints:
+            # The servo's velocity cap holds each jaw to half the width's rate, as move() ramps it.
+            p.setJointMotorControl2(
+                self.arm.body,
+                joint,
+                p.POSITION_CONTROL,
+                targetPosition=width / 2,
+                force=self._force,
+                positionGain=SERVO_GAIN,
+                velocityGain=1.0,
+                maxVelocity=0.5 * speed,
+                physicsClientId=self.world.client,
+            )
+        return 2 * distance / speed
+
     def grasp(self, *, speed: float | None = None, force: float | None = None) -> float:
         """Close until the jaws stall on an object or close fully.
 

@@ -8,18 +8,26 @@ from collections.abc import Iterator
 import numpy as np
 import pybullet as p
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from hardware.config import CellConfig
 from hardware.errors import SafetyViolation, UnreachablePoseError
+from hardware.motion import check_limits
 from hardware.primitives import (
+    ArmStep,
+    PrimitivePlan,
     execute_grasp,
     execute_shift,
     move_home,
     move_to_observation,
     place_in_bin,
+    plan_grasp,
+    run_step,
 )
 from hardware.pybullet.cell import SimCell, build_sim_cell
 from hardware.pybullet.world import TIME_STEP
+from hardware.safety import SafeArm, SafetyConfig
 
 HALF = 0.025
 
@@ -27,6 +35,14 @@ HALF = 0.025
 @pytest.fixture
 def cell() -> Iterator[SimCell]:
     with build_sim_cell(CellConfig()) as sim:
+        yield sim
+
+
+@pytest.fixture(scope="module")
+def bin_cell() -> Iterator[SimCell]:
+    """A cell whose arm waits above the bin, where the loop's picks start."""
+    with build_sim_cell(CellConfig()) as sim:
+        place_in_bin(sim)
         yield sim
 
 
@@ -126,3 +142,57 @@ def test_home_observation_and_bin_moves(cell: SimCell) -> None:
     assert home.phase("home").duration > 0
     with pytest.raises(KeyError, match="phases"):
         home.phase("lift")
+
+
+def blended_motions(plan: PrimitivePlan) -> list[ArmStep]:
+    return [step for step in plan.steps if isinstance(step, ArmStep)]
+
+
+def test_a_blended_grasp_passes_its_via_points_moving_and_lifts_into_the_carry(cell: SimCell) -> None:
+    add_block(cell, (0.60, -0.05))
+    place_in_bin(cell)  # where every pick of the loop starts
+    rest = plan_grasp(cell, position=[0.60, -0.05, 0.02], yaw=0.0, width=0.085)
+    plan = plan_grasp(cell, position=[0.60, -0.05, 0.02], yaw=0.0, width=0.085, blend=True)
+    assert [step.name for step in plan.steps] == ["open", "approach", "descend", "close", "lift", "carry"]
+    approach, descend, lift, carry = (step.trajectory for step in blended_motions(plan))
+    # The pre-grasp pose and the lift's end are passed moving, each in the state the next motion starts in.
+    for before, after in ((approach, descend), (lift, carry)):
+        np.testing.assert_allclose(before.end, after.start, atol=1e-9)
+        np.testing.assert_allclose(before.velocities[-1], after.velocities[0], atol=1e-9)
+        assert float(np.abs(after.velocities[0]).max()) > 0.1
+    assert np.abs(descend.velocities[-1]).max() < 1e-12 and np.abs(carry.velocities[-1]).max() < 1e-12
+    rest_arm = sum(step.trajectory.duration for step in blended_motions(rest))
+    assert approach.duration + descend.duration + lift.duration < rest_arm
+    # It picks: the jaws hold the block after the lift, and the carry ends above the bin.
+    for step in plan.steps[:-1]:
+        run_step(cell, step)
+    assert cell.gripper.state().object_detected
+    run_step(cell, plan.steps[-1])
+    assert cell.world.bin.contains_xy(cell.model.fk_tcp(cell.arm.joint_positions())[:3, 3])
+
+
+@settings(max_examples=15, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(
+    x=st.floats(0.36, 0.808),
+    y=st.floats(-0.224, 0.224),
+    z=st.floats(0.005, 0.10),
+    yaw=st.floats(-math.pi, math.pi),
+    width=st.floats(0.0, 0.085),
+)
+def test_no_sample_of_a_blended_grasp_leaves_the_safety_limits(
+    bin_cell: SimCell, x: float, y: float, z: float, yaw: float, width: float
+) -> None:
+    cell = bin_cell
+    try:
+        plan = plan_grasp(cell, position=[x, y, z], yaw=yaw, width=width, blend=True)
+    except UnreachablePoseError:
+        return  # refused before anything moves: nothing to check
+    # The layer the factory puts in front of every backend's arm, with its default limits.
+    safety = SafeArm(cell.arm, SafetyConfig(), model=cell.model, table_height=cell.config.table_height)
+    motions = [step.trajectory for step in blended_motions(plan)]
+    whole = motions[0]
+    for motion in motions:
+        safety.check_trajectory(motion)  # raises SafetyViolation naming the sample
+        whole = whole.then(motion) if motion is not motions[0] else whole
+    # Joint velocity, acceleration and jerk stay within the limits across the blends as well.
+    assert check_limits(whole, cell.config.motion, rel_tol=0.05) == []

@@ -55,7 +55,10 @@ def test_the_heuristic_clears_three_objects_and_the_report_adds_up(tmp_path: Pat
     # Motion and gripper times are what the simulated clock really ran (each within a 1/240 s step).
     physical = [p for c in report["cycles"] for p in c["phases"] if p["kind"] in ("motion", "gripper")]
     assert report["physical_s"] == pytest.approx(sum(p["duration_s"] for p in physical))
-    assert abs(report["cell_clock_s"] - report["physical_s"]) <= len(physical) / 240
+    # The jaws open during the end of each carry: that much of the release ran beside the motion.
+    beside = sum(p["overlap_s"] for p in physical)
+    assert beside > 0.0
+    assert abs(report["cell_clock_s"] - (report["physical_s"] - beside)) <= len(physical) / 240
     assert report["serial"]["total_s"] == pytest.approx(report["total_s"])
     assert report["picks_per_hour"] == pytest.approx(n["picks"] / report["pipelined"]["total_s"] * 3600)
     assert report["bound"]["total_s"] < report["pipelined"]["total_s"] < report["serial"]["total_s"]
@@ -127,20 +130,31 @@ class MissFirst:
         return RankedActions([action])
 
 
-def test_a_grasp_that_closes_on_nothing_is_counted_and_the_loop_goes_on() -> None:
+@pytest.mark.parametrize("blend", [False, True])
+def test_a_grasp_that_closes_on_nothing_is_counted_and_the_loop_goes_on(blend: bool) -> None:
     with sim_env(objects=1, seed=2) as env:
         # Behind the safety layer, as on a real cell: every motion, the retreat included, must pass it.
         safe = SafeArm(env.cell.arm, SafetyConfig(), model=env.cell.model)
         cell = cell_view(env.cell, arm=safe)
-        loop = PickLoop(cell, MissFirst(), LoopConfig(cameras=OVERHEAD), judge=SimJudge(env))
+        config = LoopConfig(cameras=OVERHEAD, blend=blend)
+        loop = PickLoop(cell, MissFirst(), config, judge=SimJudge(env))
         result = loop.run()
     cycles = result.timeline.cycles
     assert cycles[0].outcome is Outcome.MISSED
     assert cycles[0].gripper_width is not None and cycles[0].gripper_width < 0.004
-    assert [p.name for p in cycles[0].phases][-2:] == ["verify", "release"]
-    # Out of the camera's view (parked above the bin) before looking again.
-    assert [p.name for p in cycles[1].phases][:3] == ["retreat", "open", "capture"]
-    assert cycles[1].phases[0].clear_from is not None
+    if blend:
+        # Read as the lift hands over to the carry, the empty jaws ride on to the bin and open there;
+        # the next observation was captured on the way, once the arm had left the camera's view.
+        assert [p.name for p in cycles[0].phases][-3:] == ["verify", "carry", "release"]
+        assert cycles[0].phases[-2].clear_from is not None
+        assert cycles[1].phases[0].name == "capture"
+        assert cycles[1].phases[0].start is not None
+        assert cycles[1].phases[0].start < result.timeline.ends[0]
+    else:
+        assert [p.name for p in cycles[0].phases][-2:] == ["verify", "release"]
+        # Out of the camera's view (parked above the bin) before looking again.
+        assert [p.name for p in cycles[1].phases][:3] == ["retreat", "open", "capture"]
+        assert cycles[1].phases[0].clear_from is not None
     assert result.timeline.count(Outcome.PICKED) == 1
     assert result.stop_reason is StopReason.CLEAR
     # The heuristic's own grasps may slip too (contact physics): every miss counts, the planted one first.
@@ -249,8 +263,11 @@ def test_with_the_wrist_camera_the_arm_observes_from_its_pose_and_nothing_overla
     cycle = result.timeline.cycles[-1]
     assert cycle.outcome is Outcome.PICKED
     assert [p.name for p in cycle.phases][:2] == ["observe", "capture"]
+    # No capture or compute ran beside the motion; only the jaws opened during the carries' ends.
+    phases = [phase for cycle in result.timeline.cycles for phase in cycle.phases]
+    assert all(phase.overlap == 0.0 for phase in phases if phase.name != "release")
     totals = result.timeline.totals()
-    assert totals.pipelined == totals.serial and totals.hidden == 0.0
+    assert totals.hidden == pytest.approx(sum(phase.overlap for phase in phases))
 
 
 def test_with_no_decider_named_the_shipped_model_runs(caplog: pytest.LogCaptureFixture) -> None:

@@ -63,7 +63,10 @@ def test_pipelined_and_serial_loops_clear_the_same_scene_with_the_same_picks() -
     assert overlapped
     totals = pipelined.timeline.totals()
     assert totals.pipelined < totals.serial
-    assert serial.timeline.totals().pipelined == pytest.approx(serial.timeline.totals().serial)
+    # In the serial loop only the jaws' opening during each carry's end overlaps.
+    serial_totals = serial.timeline.totals()
+    opened_moving = sum(p.overlap for c in serial.timeline.cycles for p in c.phases)
+    assert serial_totals.pipelined == pytest.approx(serial_totals.serial - opened_moving)
     # No capture saw the arm or the held object: nothing reaches the top of the height range (the arm
     # over the workspace reads as 0.30 m), the tallest test object stands well below it.
     assert max(heights.tallest) < 0.2

@@ -230,6 +230,7 @@ def test_the_heuristic_run_of_four_objects_is_unchanged(tmp_path: Path) -> None:
         str(report_path),
         "--quiet",
         "--serial",
+        "--rest-to-rest",
     ]
     assert run_cli(argv) == 0
     report = json.loads(report_path.read_text())
@@ -270,6 +271,6 @@ def test_refusals_shifts_and_misses_are_unchanged() -> None:
         safety = SafeArm(
             env.cell.arm, SafetyConfig(), model=env.cell.model, table_height=env.cell.config.table_height
         )
-        config = LoopConfig(cameras=("overhead",), max_actions=4, pipeline=False)
+        config = LoopConfig(cameras=("overhead",), max_actions=4, pipeline=False, blend=False)
         result = PickLoop(cell_view(env.cell, arm=safety), Mixed(), config).run()
     _assert_same(_cycles(build_report(result)), MIXED_4)
