@@ -197,6 +197,7 @@ def draw_overlay(
         colour = GRASP_COLOR if action.primitive is Primitive.GRASP else SHIFT_COLOR
         centre = (int(np.rint(uv[0])), int(np.rint(uv[1])))
         cv2.circle(image, centre, max(3, 9 - 2 * rank), colour, 2)
+        cv2.circle(image, centre, 1, colour, -1)  # the point itself: a ring alone leaves it unmarked
         cv2.putText(
             image, str(rank + 1), (centre[0] + 8, centre[1] - 8), cv2.FONT_HERSHEY_SIMPLEX, 0.5, colour, 1
         )

@@ -31,7 +31,12 @@ class StrictModel(BaseModel):
 
 
 class Workspace(StrictModel):
-    """Axis-aligned box in the base frame where objects are picked (metres)."""
+    """Box in the base frame where objects are picked (metres), turned by ``yaw`` about its centre.
+
+    ``yaw`` (rad, about base +z) lays the heightmap's grid square over a bin or table that is not aligned
+    with the base axes: the bounds are the footprint before the turn. The grasp server turns its grid by
+    it; the simulator's scenes use the unturned box.
+    """
 
     x_min: float = 0.36
     x_max: float = 0.808
@@ -39,6 +44,9 @@ class Workspace(StrictModel):
     y_max: float = 0.224
     z_min: float = 0.0
     z_max: float = 0.30
+    yaw: float = Field(
+        0.0, ge=-math.pi, le=math.pi, description="turn of the footprint about its centre, rad"
+    )
 
     @model_validator(mode="after")
     def _ordered(self) -> Workspace:
@@ -56,6 +64,11 @@ class Workspace(StrictModel):
     def contains(self, point: NDArray[np.float64], margin: float = 0.0) -> bool:
         """Whether an (x, y) or (x, y, z) point lies inside the footprint shrunk by ``margin``."""
         x, y = float(point[0]), float(point[1])
+        if self.yaw:  # into the unturned footprint, about its centre
+            centre_x, centre_y = float(self.center[0]), float(self.center[1])
+            c, s = math.cos(self.yaw), math.sin(self.yaw)
+            dx, dy = x - centre_x, y - centre_y
+            x, y = centre_x + c * dx + s * dy, centre_y - s * dx + c * dy
         return (
             self.x_min + margin <= x <= self.x_max - margin
             and self.y_min + margin <= y <= self.y_max - margin

@@ -7,6 +7,7 @@ status), deps (what routes are handed), routes (one router per resource); servin
 from __future__ import annotations
 
 import logging
+import math
 import time
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
@@ -29,6 +30,7 @@ from server.identity import IdentityMiddleware, redact_access_log
 from server.metrics import MetricsMiddleware, ServerMetrics
 from server.routes import grasps, health, model, ui
 from server.settings import ServerSettings
+from server.workspace import ServedWorkspace, workspace_of
 
 logger = logging.getLogger(__name__)
 
@@ -85,7 +87,9 @@ async def _lifespan(app: FastAPI) -> AsyncIterator[None]:
         partial(select_predictor, settings.model, settings.backend, threads=settings.threads)
     )
     predictor = selection.predictor
-    _log_model(selection)
+    workspace = workspace_of(settings.cell, predictor.card.heightmap_spec)
+    predictor.place(workspace.spec)
+    _log_model(selection, workspace)
     cameras = load_calibrations(settings.calibration)
     if settings.calibration:
         logger.info("calibrated cameras: %s (%s)", cameras.names(), ", ".join(settings.calibration))
@@ -95,6 +99,7 @@ async def _lifespan(app: FastAPI) -> AsyncIterator[None]:
         predictor=predictor,
         cameras=cameras,
         limiter=inference_limiter(settings),
+        workspace=workspace,
     )
     allowed = settings.host_allow_list()
     if allowed is not None:
@@ -113,7 +118,7 @@ async def _lifespan(app: FastAPI) -> AsyncIterator[None]:
         app.state.serving = None
 
 
-def _log_model(selection: Selection) -> None:
+def _log_model(selection: Selection, workspace: ServedWorkspace) -> None:
     """What an operator checks first when answers look wrong: which model, on what, over which grid."""
     predictor: Predictor = selection.predictor
     card = predictor.card
@@ -136,17 +141,19 @@ def _log_model(selection: Selection) -> None:
     spec = predictor.spec
     rows, cols = spec.shape
     logger.info(
-        "workspace: x %.3f..%.3f m, y %.3f..%.3f m, table at z %.3f m; heightmap %d x %d at %.1f mm, "
-        "%d rotations",
+        "workspace: x %.3f..%.3f m, y %.3f..%.3f m, turned %.1f deg, table at z %.3f m; heightmap %d x %d "
+        "at %.1f mm, %d rotations (from %s)",
         spec.x_min,
         spec.x_max,
         spec.y_min,
         spec.y_max,
+        math.degrees(workspace.yaw),
         spec.table_height,
         rows,
         cols,
         spec.resolution * 1000,
         predictor.num_rotations,
+        workspace.cell or "the model card",
     )
 
 

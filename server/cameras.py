@@ -31,10 +31,12 @@ class CameraCalibrations:
     Attributes:
         fixed: T_base_cam of each eye-to-hand camera.
         flange: T_flange_cam of each eye-in-hand camera.
+        files: the calibration file of each camera.
     """
 
     fixed: dict[str, Matrix4] = field(default_factory=dict)
     flange: dict[str, Matrix4] = field(default_factory=dict)
+    files: dict[str, Path] = field(default_factory=dict)
 
     def names(self) -> str:
         """The cameras for messages: ``overhead (fixed), wrist (flange)`` or ``none``."""
@@ -100,6 +102,7 @@ def load_calibrations(entries: Sequence[str | Path]) -> CameraCalibrations:
     """
     fixed: dict[str, Matrix4] = {}
     flange: dict[str, Matrix4] = {}
+    files: dict[str, Path] = {}
     for entry in entries:
         name, path = _split(str(entry))
         try:
@@ -114,7 +117,8 @@ def load_calibrations(entries: Sequence[str | Path]) -> CameraCalibrations:
             flange[name] = np.asarray(record.T, dtype=np.float64)
         else:
             raise ValueError(f"calibration file {path} has mode {record.mode!r}: eye_in_hand or eye_to_hand")
-    return CameraCalibrations(fixed=fixed, flange=flange)
+        files[name] = path
+    return CameraCalibrations(fixed=fixed, flange=flange, files=files)
 
 
 def _split(entry: str) -> tuple[str, Path]:

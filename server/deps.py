@@ -16,6 +16,7 @@ from adqn.inference.predictor import Predictor
 from server.cameras import CameraCalibrations
 from server.metrics import ServerMetrics
 from server.settings import ServerSettings
+from server.workspace import ServedWorkspace
 
 
 @dataclass
@@ -26,11 +27,13 @@ class ServingState:
         predictor: the one ONNX predictor; safe to call from several threads at once.
         cameras: the calibrated cameras (none when the server was started without calibration files).
         limiter: bounds the inference threads (``settings.workers``).
+        workspace: the grid served over (the cell's, or the model card's) and where it lies.
     """
 
     predictor: Predictor
     cameras: CameraCalibrations
     limiter: anyio.CapacityLimiter
+    workspace: ServedWorkspace
 
 
 class NotReadyError(RuntimeError):
@@ -71,6 +74,11 @@ def get_cameras(serving: Annotated[ServingState, Depends(get_serving)]) -> Camer
     return serving.cameras
 
 
+def get_workspace(serving: Annotated[ServingState, Depends(get_serving)]) -> ServedWorkspace:
+    """The workspace the server serves over; the predictor's grid is its ``spec``."""
+    return serving.workspace
+
+
 def get_inference_limiter(serving: Annotated[ServingState, Depends(get_serving)]) -> anyio.CapacityLimiter:
     """The limiter every CPU-bound job of a request (decoding, inference, drawing) runs under."""
     return serving.limiter
@@ -80,4 +88,5 @@ SettingsDep = Annotated[ServerSettings, Depends(get_settings)]
 MetricsDep = Annotated[ServerMetrics, Depends(get_metrics)]
 PredictorDep = Annotated[Predictor, Depends(get_predictor)]
 CamerasDep = Annotated[CameraCalibrations, Depends(get_cameras)]
+WorkspaceDep = Annotated[ServedWorkspace, Depends(get_workspace)]
 InferenceLimiterDep = Annotated[anyio.CapacityLimiter, Depends(get_inference_limiter)]

@@ -7,6 +7,7 @@ from typing import Annotated, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, PrivateAttr, field_validator, model_validator
 
+from adqn.inference.model_card import ModelCard
 from server.poses import check_pose
 
 MAX_VIEWS = 8
@@ -282,6 +283,39 @@ class HeightmapSpecOut(BaseModel):
     max_height: float
     rows: int
     cols: int
+
+
+class PlacementOut(BaseModel):
+    """Where the workspace lies over the cell's table or bin, in the base frame."""
+
+    x: float = Field(description="centre of the workspace footprint (m)")
+    y: float = Field(description="centre of the workspace footprint (m)")
+    yaw: float = Field(description="the grid's turn about that centre (rad, about base +z)")
+
+
+class WorkspaceOut(HeightmapSpecOut):
+    """The workspace the server serves over: bounds (before the turn), table height, grid, placement."""
+
+    placement: PlacementOut
+    cell: str | None = Field(description="the cell config it comes from; None: the model card's workspace")
+
+
+class CameraOut(BaseModel):
+    """A camera calibrated on the server (``adqn serve --calibration``)."""
+
+    name: str = Field(description="what a view names in 'camera'")
+    kind: Literal["eye-to-hand", "eye-in-hand"] = Field(
+        description="eye-to-hand: fixed, T_base_cam from the file; eye-in-hand: on the flange, views send "
+        "T_base_flange"
+    )
+    file: str = Field(description="the calibration file")
+
+
+class ServedModelOut(ModelCard):
+    """The served model's card, with the workspace and the cameras it is served with."""
+
+    workspace: WorkspaceOut
+    cameras: list[CameraOut] = Field(default_factory=list)
 
 
 class ViewOut(BaseModel):

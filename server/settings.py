@@ -43,6 +43,9 @@ class ServerSettings(BaseSettings):
             (see :mod:`server.cameras`; in ``ADQN_CALIBRATION`` separated by commas): an eye-to-hand file
             lets requests name its fixed camera instead of sending ``T_base_cam``, an eye-in-hand file
             lets them send the flange pose.
+        cell: the cell config YAML (``adqn serve --cell``) whose workspace (bounds, yaw) and table height
+            the server serves over; it must have the model's trained heightmap size. None: the model
+            card's own workspace.
         threads: intra-op threads of the inference backend (None: the runtime's default).
         backend: what runs the model: ``ort`` (onnxruntime fp32), ``openvino`` (the ``fast`` extra),
             ``int8`` (the model's NAME-int8.onnx variant), ``cuda`` (onnxruntime's GPU providers), or
@@ -81,6 +84,7 @@ class ServerSettings(BaseSettings):
     api_key_file: Path | None = None
     allowed_hosts: list[str] = Field(default_factory=list)
     calibration: Annotated[list[str], NoDecode] = Field(default_factory=list)
+    cell: Path | None = None
     threads: int | None = Field(None, ge=1)
     backend: Literal["auto", "ort", "openvino", "int8", "cuda"] = "ort"
     workers: int = Field(1, ge=1)
@@ -121,6 +125,18 @@ class ServerSettings(BaseSettings):
         if isinstance(value, (list, tuple)):
             return [str(entry) for entry in value]
         return value
+
+    @field_validator("cell")
+    @classmethod
+    def _cell_loads(cls, path: Path | None) -> Path | None:
+        if path is None:
+            return None
+        if not path.is_file():
+            raise ValueError(f"{path} does not exist: give a cell YAML (see hardware/examples/cell.yaml)")
+        from hardware.real_config import load_cell_config
+
+        load_cell_config(path)  # a typo in the file fails here, not after the model has loaded
+        return path
 
     @field_validator("api_key_file")
     @classmethod

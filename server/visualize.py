@@ -1,5 +1,7 @@
 """The server's pictures of a prediction: /v1/grasps/visualize and the operator page's decisions.
 
+On a view's camera image, the picture is ``adqn check-frame``'s overlay (:func:`adqn.viz.draw_overlay`).
+
 One mosaic, composed from the project's drawing functions (adqn.viz): the colour heightmap with the top
 actions numbered by rank beside the depth heightmap, above a shift and a grasp Q panel. The two pictures
 differ only in the Q maps they are given and how much of the colour heightmap shows through them.
@@ -17,8 +19,11 @@ from numpy.typing import NDArray
 
 from adqn.actions import Action, Primitive
 from adqn.inference.predictor import Prediction
+from adqn.perception.frame_check import check_frame
+from adqn.perception.grid import HeightmapSpec
 from adqn.perception.heightmap import Heightmaps
-from adqn.viz import colorize, draw_actions, heightmap_image
+from adqn.viz import colorize, draw_actions, draw_overlay, heightmap_image
+from hardware.types import RGBDFrame
 
 MIN_PANEL_SIDE = 256
 
@@ -43,6 +48,14 @@ def render_prediction(prediction: Prediction, *, top_n: int = 5) -> NDArray[np.u
         for primitive, q in ((Primitive.SHIFT, prediction.shift_q), (Primitive.GRASP, prediction.grasp_q))
     ]
     return render_mosaic(prediction.heightmaps, prediction.actions[:top_n], panels, q_opacity=1.0)
+
+
+def render_on_camera(
+    frame: RGBDFrame, spec: HeightmapSpec, actions: Sequence[Action], *, top_n: int = 5
+) -> NDArray[np.uint8]:
+    """The view's colour image with the workspace, the top actions where they lie in it and the frame
+    check's verdict: ``adqn check-frame``'s overlay, projected as the answer's image pixels are."""
+    return draw_overlay(frame, spec, check_frame(frame, spec), actions[:top_n])
 
 
 def render_mosaic(

@@ -28,6 +28,7 @@ FLAGS = {
     "api_key_file": "--api-key-file",
     "allowed_hosts": "--allowed-host",
     "calibration": "--calibration",
+    "cell": "--cell",
     "threads": "--threads",
     "processes": "--workers",
     "backend": "--backend",
@@ -77,6 +78,14 @@ def register(subparsers: Any) -> None:
         "the file's name without suffix): an eye-to-hand file lets requests name the fixed camera "
         '("camera": NAME) instead of sending T_base_cam; an eye-in-hand file lets them send T_base_flange',
     )
+    parser.add_argument(
+        "--cell",
+        type=Path,
+        default=None,
+        metavar="FILE",
+        help="cell YAML whose workspace (bounds, yaw over the bin) and table height the heightmap covers; "
+        "it must have the model's trained heightmap size (default: the model card's workspace)",
+    )
     parser.add_argument("--threads", type=int, default=None, help="inference threads (default: all cores)")
     parser.add_argument(
         "--workers",
@@ -124,10 +133,17 @@ def run(args: argparse.Namespace) -> int:
         from server.preflight import check_model_card
         from server.runner import run_server
 
-        check_model_card(settings.model)
+        card = check_model_card(settings.model)
     except ModelFileError as err:
         sock.close()
         raise UserError(f"{_name('model', given)} {err}") from err
+    try:
+        from server.workspace import workspace_of
+
+        workspace_of(settings.cell, card.heightmap_spec)
+    except ValueError as err:
+        sock.close()
+        raise UserError(f"{_name('cell', given)} {err}") from err
     try:
         from adqn.inference.backends import BackendUnavailableError
         from adqn.inference.parity import ParityError

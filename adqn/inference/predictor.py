@@ -83,6 +83,23 @@ class BasePredictor(ABC):
         """The heightmap grid the model was trained on; every input must use it."""
         return self._spec
 
+    def place(self, spec: HeightmapSpec) -> None:
+        """Serve over a cell's own workspace (bounds, table height) on the grid the model was trained on.
+
+        The network sees heights above the table on a grid of cells; where that grid lies in the base
+        frame is the cell's, so only its size and resolution must match. Call before serving.
+
+        Raises:
+            ModelMismatchError: if ``spec`` has another size or resolution than the trained grid.
+        """
+        trained = self._spec
+        if spec.shape != trained.shape or not np.isclose(spec.resolution, trained.resolution):
+            raise ModelMismatchError(
+                f"a {spec.height} x {spec.width} grid at {spec.resolution * 1000:g} mm is not the trained "
+                f"{trained.height} x {trained.width} at {trained.resolution * 1000:g} mm"
+            )
+        self._spec = spec
+
     def predict(
         self,
         frames: Sequence[RGBDFrame],

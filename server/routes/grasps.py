@@ -6,11 +6,11 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from functools import partial
-from typing import Annotated, Any, TypeVar
+from typing import Annotated, Any, Literal, TypeVar
 
 import anyio
 import numpy as np
-from fastapi import APIRouter, Depends, File, Form, Request, UploadFile
+from fastapi import APIRouter, Depends, File, Form, Query, Request, UploadFile
 from fastapi.responses import Response
 from numpy.typing import NDArray
 from pydantic import Json
@@ -25,7 +25,14 @@ from server.admission import DEADLINE_KEY, ApiKeyDep
 from server.cameras import CameraCalibrations
 from server.decisions import DecisionsDep
 from server.decode import InputError, UploadedPart, build_frames
-from server.deps import CamerasDep, InferenceLimiterDep, MetricsDep, PredictorDep, SettingsDep
+from server.deps import (
+    CamerasDep,
+    InferenceLimiterDep,
+    MetricsDep,
+    PredictorDep,
+    SettingsDep,
+    WorkspaceDep,
+)
 from server.errors import shorten
 from server.plausibility import (
     check_camera_sees_workspace,
@@ -49,7 +56,8 @@ from server.schemas import (
 )
 from server.settings import ServerSettings
 from server.trust import frame_problems, image_pixels, request_warnings, view_reports
-from server.visualize import encode_png, render_prediction
+from server.visualize import encode_png, render_on_camera, render_prediction
+from server.workspace import ServedWorkspace
 
 T = TypeVar("T")
 Mask = NDArray[np.bool_]
@@ -78,6 +86,10 @@ META_DOC = (
     "JSON: {intrinsics: {fx, fy, cx, cy, width, height}, depth_scale, T_base_cam | T_base_flange | camera, "
     "roi, top_k, primitives, min_score} for one view, or {views: [{intrinsics, depth_scale, T_base_cam | "
     "T_base_flange | camera, roi}, ...], top_k, ...} for several, in the order of the color/depth parts"
+)
+ON_DOC = (
+    "heightmap: the heightmaps and Q maps (the grid's rows along base +y, columns along +x); camera: the "
+    "colour image of the view given by `view`, as the camera saw it"
 )
 ROI_DOC = (
     "region-of-interest mask per view whose roi is 'mask': 8-bit grey PNG, non-zero keeps; in view order"
@@ -118,6 +130,7 @@ class GraspInference:
         limiter: the worker threads every CPU-bound step runs on (:func:`server.admission.inference_limiter`).
         settings: the server's limits (top_k, pixel budget, coverage, deadline).
         deadline: when the request stops being worth starting (anyio's clock), or None.
+        workspace: the grid served over; views are turned into its frame, actions back out of it.
     """
 
     predictor: Predictor
@@ -125,6 +138,7 @@ class GraspInference:
     limiter: anyio.CapacityLimiter
     settings: ServerSettings
     deadline: float | None
+    workspace: ServedWorkspace
 
     async def in_turn(self, job: Callable[[], T]) -> T:
         """Run ``job`` on an inference thread when its turn in the queue comes, before the deadline."""
@@ -161,7 +175,11 @@ class GraspInference:
         served_primitives(meta, self.predictor.card.method)
         views = meta.view_list()
         check_pixel_budget(views, budget=limits.max_request_pixels)
-        poses = [self.cameras.camera_pose(view, index=index) for index, view in enumerate(views)]
+        # In the grid's frame from here on (the base frame itself unless the workspace is turned).
+        poses = [
+            self.workspace.to_grid(self.cameras.camera_pose(view, index=index))
+            for index, view in enumerate(views)
+        ]
         for index, (view, pose) in enumerate(zip(views, poses, strict=True)):
             check_camera_sees_workspace(index, view.intrinsics, pose, self.predictor.spec)
         color_parts = [await _read(f"color {i}", part) for i, part in enumerate(colors)]
@@ -263,12 +281,18 @@ def get_grasp_inference(
     cameras: CamerasDep,
     limiter: InferenceLimiterDep,
     settings: SettingsDep,
+    workspace: WorkspaceDep,
 ) -> GraspInference:
     """The request's :class:`GraspInference`, from the predictor, cameras, limiter and settings, with
     the deadline the admission middleware set."""
     deadline = request.scope.get("state", {}).get(DEADLINE_KEY)
     return GraspInference(
-        predictor=predictor, cameras=cameras, limiter=limiter, settings=settings, deadline=deadline
+        predictor=predictor,
+        cameras=cameras,
+        limiter=limiter,
+        settings=settings,
+        deadline=deadline,
+        workspace=workspace,
     )
 
 
@@ -292,7 +316,7 @@ async def post_grasps(
     prediction = answer.prediction
     metrics.observe_stages(prediction.timings)
     card = inference.predictor.card
-    spec = card.heightmap_spec
+    spec = inference.workspace.spec
     timings = dict(prediction.timings, total=time.perf_counter() - start)
     encoding = time.perf_counter()
     pixels = image_pixels(prediction.actions, answer.frames)
@@ -300,7 +324,9 @@ async def post_grasps(
         model=ModelRef(id=card.model_id, sha256=card.onnx_sha256, version=__version__),
         timings=TimingsOut.model_validate(timings),
         actions=[
-            _action_out(rank, action, table_height=spec.table_height, pixels=pixels[rank])
+            _action_out(
+                rank, inference.workspace.to_base(action), table_height=spec.table_height, pixels=pixels[rank]
+            )
             for rank, action in enumerate(prediction.actions)
         ],
         heightmap_spec=HeightmapSpecOut(**spec.model_dump(), rows=spec.height, cols=spec.width),
@@ -322,7 +348,7 @@ async def post_grasps(
     "/visualize",
     response_class=Response,
     responses={**ERROR_RESPONSES, 200: {"content": {"image/png": {}}, "description": "the picture"}},
-    summary="Draw the heightmap, Q maps and top actions",
+    summary="Draw the top actions on the heightmaps and Q maps, or on a view's camera image",
 )
 async def post_visualize(
     inference: GraspInferenceDep,
@@ -331,11 +357,22 @@ async def post_visualize(
     depth: DepthParts,
     meta: MetaPart,
     roi: RoiParts = None,
+    on: Annotated[Literal["heightmap", "camera"], Query(description=ON_DOC)] = "heightmap",
+    view: Annotated[int, Query(ge=0, description="with on=camera: the view whose image is drawn on")] = 0,
 ) -> Response:
-    """A PNG of the colour and depth heightmaps with the best Q map of each primitive and the top actions."""
-    prediction = (await inference.predict(meta, color, depth, roi, checks=False)).prediction
+    """A PNG of the colour and depth heightmaps with the best Q map of each primitive and the top actions
+    (``on=heightmap``), or of one view's colour image with the workspace, the top actions where they lie
+    in it and the frame check's verdict (``on=camera``, as ``adqn check-frame --overlay`` draws it)."""
+    if on == "camera" and view >= len(meta.view_list()):
+        raise InputError(f"view {view} was asked to be drawn on, but the request has {len(meta.view_list())}")
+    answer = await inference.predict(meta, color, depth, roi, checks=False)
+    prediction = answer.prediction
     metrics.observe_stages(prediction.timings)
-    png = await inference.in_turn(lambda: encode_png(render_prediction(prediction)))
+    if on == "camera":
+        frame, spec = answer.frames[view], inference.workspace.spec
+        png = await inference.in_turn(lambda: encode_png(render_on_camera(frame, spec, prediction.actions)))
+    else:
+        png = await inference.in_turn(lambda: encode_png(render_prediction(prediction)))
     return Response(content=png, media_type="image/png")
 
 

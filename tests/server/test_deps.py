@@ -14,8 +14,9 @@ from adqn.inference.predictor import Predictor
 from hardware.types import RGBDFrame
 from server.app import create_app
 from server.cameras import CameraCalibrations
-from server.deps import get_cameras, get_inference_limiter, get_predictor, get_settings
+from server.deps import get_cameras, get_inference_limiter, get_predictor, get_settings, get_workspace
 from server.settings import ServerSettings
+from server.workspace import ServedWorkspace
 from tests.server.conftest import API_KEY, grasp_request
 
 
@@ -34,12 +35,13 @@ def test_an_overridden_predictor_is_served_without_the_lifespan(
 ) -> None:
     app = create_app(ServerSettings(model=model_path))
     app.dependency_overrides[get_predictor] = lambda: predictor
+    app.dependency_overrides[get_cameras] = lambda: CameraCalibrations()
+    app.dependency_overrides[get_workspace] = lambda: ServedWorkspace(spec=predictor.spec)
     model = _call(app, "GET", "/v1/model")
     assert model.status_code == 200 and model.json()["onnx_sha256"] == predictor.card.onnx_sha256
-    # The grasp route also needs the calibration and the worker limiter, which come from the lifespan too.
+    # The grasp route also needs the worker limiter, which comes from the lifespan too.
     files, data = grasp_request(scene, top_k=3)
     assert _call(app, "POST", "/v1/grasps", files=files, data=data).status_code == 503
-    app.dependency_overrides[get_cameras] = lambda: CameraCalibrations()
     app.dependency_overrides[get_inference_limiter] = lambda: anyio.CapacityLimiter(1)
     response = _call(app, "POST", "/v1/grasps", files=files, data=data)
     assert response.status_code == 200, response.text
@@ -50,6 +52,8 @@ def test_an_overridden_predictor_is_served_without_the_lifespan(
 def test_overridden_settings_decide_the_api_key(model_path: Path, predictor: Predictor) -> None:
     app = create_app(ServerSettings(model=model_path))
     app.dependency_overrides[get_predictor] = lambda: predictor
+    app.dependency_overrides[get_cameras] = lambda: CameraCalibrations()
+    app.dependency_overrides[get_workspace] = lambda: ServedWorkspace(spec=predictor.spec)
     app.dependency_overrides[get_settings] = lambda: ServerSettings(model=model_path, api_key=API_KEY)
     refused = _call(app, "GET", "/v1/model")
     assert refused.status_code == 401 and "missing API key" in refused.json()["detail"]

@@ -110,7 +110,18 @@ def test_visualize_returns_a_png(http: httpx.Client, scene: list[RGBDFrame]) -> 
 def test_model_card_health_and_readiness(http: httpx.Client, predictor: Predictor) -> None:
     card = http.get("/v1/model")
     assert card.status_code == 200
-    assert card.json() == predictor.card.model_dump(mode="json")
+    served = card.json()
+    # The card as exported, and beside it the workspace served over (here the card's own grid).
+    assert {key: served[key] for key in type(predictor.card).model_fields} == predictor.card.model_dump(
+        mode="json"
+    )
+    assert served["workspace"]["cell"] is None
+    assert {
+        key: served["workspace"][key] for key in ("x_min", "x_max", "y_min", "y_max", "table_height")
+    } == {
+        key: getattr(predictor.card.heightmap_spec, key)
+        for key in ("x_min", "x_max", "y_min", "y_max", "table_height")
+    }
     assert http.get("/healthz").json() == {"status": "ok"}
     ready = http.get("/readyz")
     assert ready.status_code == 200 and ready.json() == {"status": "ready"}
