@@ -32,6 +32,7 @@ SETTLED = 0.0002  # m per jaw: close enough to the target to call a move finishe
 # Jaws held apart from their target by more than this (total width) are on an object.
 OBJECT_GAP = 0.002  # m
 MAX_SETTLE_TIME = 0.5  # s beyond distance / speed before a move gives up waiting
+UNCAPPED = 1e3  # m/s: a velocity cap no jaw reaches
 
 
 @dataclass(frozen=True)
@@ -73,6 +74,7 @@ class SimGripper(Gripper):
         self._target_width = self._measured_width()
         self._force = config.force
         self._connected = False
+        self._capped = False
 
     @property
     def max_width(self) -> float:
@@ -133,6 +135,7 @@ class SimGripper(Gripper):
             raise ValueError(f"gripper speed must be in (0, {self.config.speed}] m/s, got {speed}")
         if not 0.0 < force <= 235.0:
             raise ValueError(f"grip force must be in (0, 235] N, got {force}")
+        self._uncap()
         self._target_width = width
         self._force = force
         target = width / 2
@@ -195,7 +198,25 @@ class SimGripper(Gripper):
                 maxVelocity=0.5 * speed,
                 physicsClientId=self.world.client,
             )
+        self._capped = True
         return 2 * distance / speed
+
+    def _uncap(self) -> None:
+        """Lift the servo's velocity cap a started move left (PyBullet keeps it across commands): a
+        capped jaw lags the ramp less than a stall needs, so a grasp would never see its stall."""
+        if not self._capped:
+            return
+        for joint in self.finger_joints:
+            p.setJointMotorControl2(
+                self.arm.body,
+                joint,
+                p.POSITION_CONTROL,
+                targetPosition=self._target_width / 2,
+                force=self._force,
+                maxVelocity=UNCAPPED,
+                physicsClientId=self.world.client,
+            )
+        self._capped = False
 
     def grasp(self, *, speed: float | None = None, force: float | None = None) -> float:
         """Close until the jaws stall on an object or close fully.

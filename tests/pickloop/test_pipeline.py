@@ -31,9 +31,9 @@ class Heights:
         return None
 
 
-def run(*, pipeline: bool, recorder: Heights | None = None) -> LoopResult:
+def run(*, pipeline: bool, blend: bool = True, recorder: Heights | None = None) -> LoopResult:
     with sim_env(objects=3, seed=1) as env:
-        config = LoopConfig(pipeline=pipeline, max_actions=8)
+        config = LoopConfig(pipeline=pipeline, blend=blend, max_actions=8)
         return PickLoop(env.cell, HeuristicAgent(), config, recorder=recorder).run()
 
 
@@ -45,11 +45,21 @@ def picks(result: LoopResult) -> list[tuple[str, list[float]]]:
     ]
 
 
+def closes(result: LoopResult) -> list[float]:
+    return [p.duration for c in result.timeline.cycles for p in c.phases if p.name == "close"]
+
+
 def test_pipelined_and_serial_loops_clear_the_same_scene_with_the_same_picks() -> None:
     heights = Heights()
     serial, pipelined = run(pipeline=False), run(pipeline=True, recorder=heights)
     assert serial.stop_reason.value == pipelined.stop_reason.value == "clear"
     assert picks(pipelined) == picks(serial)
+    # The jaws close on each object as they do when they never moved during a carry (a velocity cap
+    # left over from such an opening once hid every stall and ran each close to its time-out).
+    rest = run(pipeline=False, blend=False)
+    assert picks(rest) == picks(serial)
+    for result in (serial, pipelined):
+        assert closes(result) == pytest.approx(closes(rest), abs=0.02)
     assert serial.timeline.count(Outcome.PICKED) == pipelined.timeline.count(Outcome.PICKED) >= 2
     # The pipelined loop observed during the carries: phases overlapped, and it took less cell time.
     overlapped = [
