@@ -71,7 +71,12 @@ def summarise(name: str, reports: list[Path]) -> str:
     total: dict[str, Any] = {"picks": 0, "grasps": 0, "binned": 0, "objects": 0, "actions": 0, "lost": 0}
     times = {"serial": 0.0, "pipelined": 0.0, "bound": 0.0}
     phases: dict[str, float] = {}
+    physical = 0.0  # motion and jaw time as executed (the jaws' opening during the carry counted once)
+    opened_moving = 0.0  # the jaws' opening during the carries
     for path, report in zip(reports, data, strict=True):
+        overlap = sum(p.get("overlap_s", 0.0) for c in report["cycles"] for p in c["phases"])
+        physical += report["physical_s"] - overlap
+        opened_moving += overlap
         n, judge = report["counts"], report.get("judge") or {}
         seconds = {mode: report[mode]["total_s"] for mode in times}
         rows.append(
@@ -103,7 +108,7 @@ def summarise(name: str, reports: list[Path]) -> str:
         f"{phase} {seconds / actions:.2f}" for phase, seconds in sorted(phases.items(), key=lambda kv: -kv[1])
     )
     share = {m: times["bound"] / times[m] if times[m] > 0 else 0.0 for m in ("serial", "pipelined")}
-    hidden = times["serial"] - times["pipelined"]
+    hidden = times["serial"] - times["pipelined"] - opened_moving
     compute = sum(phases.get(name, 0.0) for name in ("capture", "perception", "inference", "check"))
     return "\n".join(
         [
@@ -111,9 +116,12 @@ def summarise(name: str, reports: list[Path]) -> str:
             "",
             *rows,
             "",
-            f"Bound / executed {100 * share['pipelined']:.0f} %. Hidden behind motion "
+            f"Bound / executed {100 * share['pipelined']:.0f} %. Jaws opened during the carries "
+            f"{opened_moving:.1f} s. Hidden behind motion "
             f"{hidden:.1f} s of {compute:.1f} s capture and compute "
             f"({100 * hidden / compute if compute > 0 else 0:.0f} %). "
+            f"Motion and jaws as executed {physical:.1f} s ({physical / max(total['picks'], 1):.2f} s "
+            f"per pick: {_per_hour(total['picks'], physical):.0f} picks/h with compute fully hidden). "
             f"Per action (sum of phases, {times['serial'] / actions:.2f} s): {breakdown}.",
         ]
     )
