@@ -69,3 +69,24 @@ def plan_blended_pick(
         lift.end, q_drop, start_velocity=lift.velocities[-1], start_acceleration=lift.accelerations[-1]
     )
     return BlendedPick(approach=approach, descend=descend, lift=lift, carry=carry)
+
+
+def from_measured(trajectory: JointTrajectory, q_now: NDArray[np.float64]) -> JointTrajectory:
+    """``trajectory`` started where the arm measurably is: the offset from its first sample fades out
+    linearly over its duration, so it still ends exactly where planned.
+
+    A motion that starts moving (after a via point, or a carry cut where a capture was taken) begins where
+    the servo's lag at speed has left the arm, a little behind the plan; a joint controller refuses a
+    start far from the measured posture, and re-planning from rest would brake the arm.
+    """
+    offset = np.asarray(q_now, dtype=np.float64) - trajectory.start
+    duration = trajectory.duration
+    if duration <= 0.0 or not np.any(offset):
+        return trajectory
+    fade = 1.0 - (trajectory.times - trajectory.times[0]) / duration
+    return JointTrajectory(
+        times=trajectory.times,
+        positions=trajectory.positions + fade[:, None] * offset,
+        velocities=trajectory.velocities - offset / duration,
+        accelerations=trajectory.accelerations,
+    )

@@ -15,7 +15,7 @@ from enum import Enum
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from hardware.blending import plan_blended_pick
+from hardware.blending import from_measured, plan_blended_pick
 from hardware.cell import Cell
 from hardware.errors import SafetyViolation, UnreachablePoseError
 from hardware.transforms import Matrix4, make_transform, top_down_rotation
@@ -399,7 +399,8 @@ def run_step(cell: Cell, step: Step) -> Phase:
     """Run one planned step on the cell and time it.
 
     A straight-line segment is re-planned from the measured joints if contact (an object under the
-    fingers, a stalled grasp) has moved the arm off its planned start.
+    fingers, a stalled grasp) has moved the arm off its planned start; a motion that starts moving is
+    started from where the servo's lag has left the arm (:func:`~hardware.blending.from_measured`).
 
     Raises:
         UnreachablePoseError: if such a re-plan cannot reach the goal.
@@ -412,10 +413,12 @@ def run_step(cell: Cell, step: Step) -> Phase:
             return Phase(step.name, cell.gripper.grasp())
         return Phase(step.name, cell.gripper.open())
     trajectory = step.trajectory
-    if step.line_goal is not None:
-        q_now = cell.arm.joint_positions()
-        if float(np.max(np.abs(q_now - trajectory.start))) > REPLAN_TOLERANCE:
+    q_now = cell.arm.joint_positions()
+    if float(np.max(np.abs(q_now - trajectory.start))) > REPLAN_TOLERANCE:
+        if step.line_goal is not None:
             trajectory = cell.planner.move_linear(q_now, step.line_goal)
+        elif np.any(trajectory.velocities[0]):  # started moving: the arm lags the plan a little
+            trajectory = from_measured(trajectory, q_now)
     return _run(cell, step.name, trajectory)
 
 

@@ -25,6 +25,7 @@ from adqn.pickloop.outcome import Stop, StopReason
 from adqn.pickloop.pipeline import DECIDER_ERRORS, decision_stop, split_at
 from adqn.pickloop.timeline import CycleRecord, Outcome, PhaseKind, PhaseRecord, Rejection
 from adqn.pickloop.timing import MotionTimer, RecordingArm, ViewGuard, WatchedGripper, capture_record
+from hardware.blending import from_measured
 from hardware.cell import Cell
 from hardware.errors import NOT_EXECUTABLE
 from hardware.primitives import (
@@ -364,11 +365,16 @@ def _run_with_events(
             except ValueError:  # within a sample of an end: no motion to cut off
                 before = None
             if before is not None:
-                station.arm.execute(before)
+                station.arm.execute(_resumed(station, before, done))
                 done += before.duration
         callback()
     if rest.duration > 0.0 or done == 0.0:
-        station.arm.execute(rest)
+        station.arm.execute(_resumed(station, rest, done))
+
+
+def _resumed(station: Station, piece: JointTrajectory, into: float) -> JointTrajectory:
+    """A piece of a cut carry: one that goes on from a cut starts where the servo's lag left the arm."""
+    return piece if into == 0.0 else from_measured(piece, station.arm.joint_positions())
 
 
 def _opening_start(station: Station, trajectory: JointTrajectory) -> float | None:
