@@ -11,6 +11,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from hardware.blending import from_measured
 from hardware.config import CellConfig
 from hardware.errors import SafetyViolation, UnreachablePoseError
 from hardware.motion import check_limits
@@ -196,3 +197,16 @@ def test_no_sample_of_a_blended_grasp_leaves_the_safety_limits(
         whole = whole.then(motion) if motion is not motions[0] else whole
     # Joint velocity, acceleration and jerk stay within the limits across the blends as well.
     assert check_limits(whole, cell.config.motion, rel_tol=0.05) == []
+
+
+def test_a_motion_started_moving_begins_where_the_arm_lags_and_ends_as_planned(cell: SimCell) -> None:
+    planned = cell.planner.move_joints(cell.config.home_joints, cell.config.rest_joints)
+    lag = np.full(7, -0.02)  # the servo a little behind the plan at speed
+    started = from_measured(planned, planned.start + lag)
+    np.testing.assert_allclose(started.start, planned.start + lag)
+    np.testing.assert_allclose(started.end, planned.end)
+    # Its velocities still describe its positions (the fade adds a constant rate).
+    steps = np.diff(started.positions, axis=0) / np.diff(started.times)[:, None]
+    middle = (started.velocities[1:] + started.velocities[:-1]) / 2
+    assert float(np.abs(steps - middle).max()) < 0.05
+    assert from_measured(planned, planned.start) is planned
