@@ -373,8 +373,10 @@ def _run_with_events(
 
 
 def _resumed(station: Station, piece: JointTrajectory, into: float) -> JointTrajectory:
-    """A piece of a cut carry: one that goes on from a cut starts where the servo's lag left the arm."""
-    return piece if into == 0.0 else from_measured(piece, station.arm.joint_positions())
+    """A piece of a carry: one that starts moving (after a cut, or a blended lift) starts where the
+    servo's lag left the arm."""
+    moving = into > 0.0 or bool(np.any(piece.velocities[0]))
+    return from_measured(piece, station.arm.joint_positions()) if moving else piece
 
 
 def _opening_start(station: Station, trajectory: JointTrajectory) -> float | None:
