@@ -57,12 +57,15 @@ class ArmStep:
     """One planned arm motion.
 
     A straight-line segment keeps its goal pose (``line_goal``) so that it can be re-planned from the
-    measured joints when contact has moved the arm off the planned start; a joint move has none.
+    measured joints when contact has moved the arm off the planned start; a joint move has none. A step
+    of a blended pick (``resume``) is instead started from the measured joints with the offset faded out
+    over it, since re-planning it would break the blend with the motion before or after it.
     """
 
     name: str
     trajectory: JointTrajectory
     line_goal: Matrix4 | None = None
+    resume: bool = False
 
 
 Step = GripperStep | ArmStep
@@ -254,12 +257,12 @@ def _blended_grasp(
         return None  # e.g. a line near a singularity that must slow down: plan it from rest to rest
     return (
         GripperStep("open", GripperCommand.MOVE, width),
-        ArmStep("approach", pick.approach),
-        # Entered moving, the descent is not re-planned from rest when contact shifts the arm.
-        ArmStep("descend", pick.descend),
+        ArmStep("approach", pick.approach, resume=True),
+        # Entered or left moving, the lines are not re-planned from rest when contact shifts the arm.
+        ArmStep("descend", pick.descend, resume=True),
         GripperStep("close", GripperCommand.GRASP),
-        ArmStep("lift", pick.lift),
-        ArmStep("carry", pick.carry),
+        ArmStep("lift", pick.lift, resume=True),
+        ArmStep("carry", pick.carry, resume=True),
     )
 
 
@@ -417,7 +420,7 @@ def run_step(cell: Cell, step: Step) -> Phase:
     if float(np.max(np.abs(q_now - trajectory.start))) > REPLAN_TOLERANCE:
         if step.line_goal is not None:
             trajectory = cell.planner.move_linear(q_now, step.line_goal)
-        elif np.any(trajectory.velocities[0]):  # started moving: the arm lags the plan a little
+        elif step.resume:  # the arm lags the plan at speed, or contact moved it while the jaws closed
             trajectory = from_measured(trajectory, q_now)
     return _run(cell, step.name, trajectory)
 
