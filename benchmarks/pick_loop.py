@@ -108,7 +108,8 @@ def summarise(name: str, reports: list[Path]) -> str:
         f"{phase} {seconds / actions:.2f}" for phase, seconds in sorted(phases.items(), key=lambda kv: -kv[1])
     )
     share = {m: times["bound"] / times[m] if times[m] > 0 else 0.0 for m in ("serial", "pipelined")}
-    hidden = times["serial"] - times["pipelined"] - opened_moving
+    # What ran beside the motion minus the arm's wait for a late decision (a wait is on the timeline).
+    hidden = times["serial"] - times["pipelined"] - opened_moving - phases.get("wait", 0.0)
     compute = sum(phases.get(name, 0.0) for name in ("capture", "perception", "inference", "check"))
     return "\n".join(
         [
