@@ -1,7 +1,7 @@
 """Picks per hour of the pick loop over several 10-object test scenes: serial and pipelined, executed.
 
 Runs `adqn pick-loop` three times per seed for each decider (the scripted heuristic, an ONNX model, ...):
-as before (`--serial --rest-to-rest`), with the fast cell's motion (`--serial`) and pipelined (the
+as before (`--serial`), with the fast cell's motion (`--serial --blend`) and pipelined (`--blend`, the
 default), one right after the other so all see the same machine load, and prints one table per decider
 and mode plus the phase breakdown per action. Motion is simulated at the cell's
 configured limits; compute is measured here, so run the deciders in the same invocation to compare them.
@@ -29,7 +29,7 @@ COLUMNS = (
 
 # before: the loop as it was (one step after another, every via point at rest); serial: the fast cell's
 # motion without pipelining; pipelined: both (the default).
-MODES = {"before": ["--serial", "--rest-to-rest"], "serial": ["--serial"], "pipelined": []}
+MODES = {"before": ["--serial"], "serial": ["--serial", "--blend"], "pipelined": ["--blend"]}
 
 
 def run_decider(decider: str, seeds: list[int], objects: int, out: Path) -> dict[str, list[Path]]:

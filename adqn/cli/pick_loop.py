@@ -113,10 +113,11 @@ def _stop_arguments(parser: argparse.ArgumentParser) -> None:
         "thread while the arm moves on; the same checks, faster)",
     )
     stop.add_argument(
-        "--rest-to-rest",
+        "--blend",
         action="store_true",
-        help="stop the arm at every via point (default: a grasp passes the pre-grasp pose descending and "
-        "lifts straight into the carry to the bin, as a fast cell moves)",
+        help="move like a fast cell: a grasp passes the pre-grasp pose descending and lifts straight into "
+        "the carry to the bin (default: the arm stops at every via point; blended grasps lost the learned "
+        "policy grasp success in BENCHMARKS.md's pick loop, so they are not the default yet)",
     )
 
 
@@ -178,7 +179,7 @@ def run(args: argparse.Namespace) -> int:
             capture_time_per_frame=default_capture if args.capture_time is None else args.capture_time,
             min_coverage=args.min_coverage,
             pipeline=not args.serial,
-            blend=not args.rest_to_rest,
+            blend=args.blend,
         )
         show = _progress(progress_line, quiet=args.quiet)
         if args.record is not None:  # the cycle folders, and run.rrd where rerun-sdk is installed

@@ -34,7 +34,8 @@ class LoopConfig:
             (False: one step after another, the loop to compare with).
         blend: move like a fast cell: grasps pass the pre-grasp pose descending and lift straight into
             the carry (:mod:`hardware.blending`), and jaws that can move while the arm does open during
-            the end of the carry above the bin; False: every segment from rest to rest, then the jaws.
+            the end of the carry above the bin; False (default): every segment from rest to rest, then the
+            jaws - blended grasps lost the learned policy grasp success (BENCHMARKS.md, pick loop).
     """
 
     cameras: tuple[str, ...] = ("overhead", "oblique")
@@ -50,7 +51,7 @@ class LoopConfig:
     max_idle_observations: int = 3
     object_height: float = OBJECT_HEIGHT
     pipeline: bool = True
-    blend: bool = True
+    blend: bool = False
 
     def __post_init__(self) -> None:
         if not self.cameras:

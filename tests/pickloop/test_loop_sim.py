@@ -35,7 +35,7 @@ def run_cli(argv: list[str]) -> int:
 
 def test_the_heuristic_clears_three_objects_and_the_report_adds_up(tmp_path: Path) -> None:
     report_path, record = tmp_path / "run" / "report.json", tmp_path / "record"
-    argv = ["--objects", "3", "--seed", "1", "--agent", "heuristic", "--report", str(report_path)]
+    argv = ["--objects", "3", "--seed", "1", "--agent", "heuristic", "--blend", "--report", str(report_path)]
     assert run_cli([*argv, "--record", str(record), "--quiet"]) == 0
     report = json.loads(report_path.read_text())
     assert report["stop_reason"] == "clear"

@@ -230,7 +230,6 @@ def test_the_heuristic_run_of_four_objects_is_unchanged(tmp_path: Path) -> None:
         str(report_path),
         "--quiet",
         "--serial",
-        "--rest-to-rest",
     ]
     assert run_cli(argv) == 0
     report = json.loads(report_path.read_text())
