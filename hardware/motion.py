@@ -267,6 +267,19 @@ class MotionPlanner:
                 f"start and end speeds must be in [0, {speed * scale:.3f}] m/s along this line (the "
                 f"speed cap, and the rotation's), got {start_speed} and {end_speed}"
             )
+        return self._retimed_line(start, T_start, T_goal, (s_vel, s_acc, s_jerk), (ends[0], ends[1]))
+
+    def _retimed_line(
+        self,
+        start: NDArray[np.float64],
+        T_start: NDArray[np.float64],
+        T_goal: NDArray[np.float64],
+        s_limits: tuple[float, float, float],
+        ends: tuple[float, float],
+    ) -> JointTrajectory:
+        """The line at the path parameter's velocity, acceleration and jerk limits ``s_limits``, slowed
+        down until every joint keeps its limits; a line entered or left moving (``ends``) cannot be."""
+        s_vel, s_acc, s_jerk = s_limits
         slowdown = 1.0
         for _ in range(_MAX_RETIMES):
             traj = self._follow_line(
@@ -276,7 +289,7 @@ class MotionPlanner:
                 velocity=s_vel / slowdown,
                 acceleration=s_acc / slowdown**2,
                 jerk=s_jerk / slowdown**3,
-                ends=(ends[0], ends[1]),
+                ends=ends,
             )
             excess = self._limit_excess(traj)
             if excess <= 1.0:

@@ -47,6 +47,13 @@ def register(subparsers: Any) -> None:
         "ADQN_* environment variables.",
     )
     parser.add_argument("--model", type=Path, default=None, help="ONNX model (default: models/adqn.onnx)")
+    _access_arguments(parser)
+    _cell_arguments(parser)
+    parser.set_defaults(func=run)
+
+
+def _access_arguments(parser: argparse.ArgumentParser) -> None:
+    """Where the server listens and whom it answers."""
     parser.add_argument("--host", default=None, help="bind address (default 127.0.0.1)")
     parser.add_argument("--port", type=int, default=None, help="TCP port, 1-65535 (default 8000)")
     parser.add_argument(
@@ -69,6 +76,10 @@ def register(subparsers: Any) -> None:
         help="off loopback: a Host name clients use for this server (repeat; default: the bind address, "
         "localhost and this machine's names)",
     )
+
+
+def _cell_arguments(parser: argparse.ArgumentParser) -> None:
+    """The cell the answers are for (cameras, workspace) and what runs the model."""
     parser.add_argument(
         "--calibration",
         action="append",
@@ -102,7 +113,6 @@ def register(subparsers: Any) -> None:
         "gate, timed at start), ort (default), openvino (needs the fast extra), int8 (NAME-int8.onnx beside "
         "the model), cuda (onnxruntime-gpu)",
     )
-    parser.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:

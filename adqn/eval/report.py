@@ -1,8 +1,7 @@
 """Benchmark reports: Table 2 of the paper, VPG's metrics, per-case breakdown, JSON, CSV and pictures.
 
-Everything is written under one folder: ``report.md`` (the tables), ``results.json`` (all numbers and how
-they were made), ``metrics.csv`` and ``per_case.csv``, ``runs.jsonl`` (every run and action),
-``methods.png`` (bar chart per suite) and ``strip.png`` (heightmaps of a few runs with the actions taken).
+Written under one folder: ``report.md`` (tables), ``results.json`` (all numbers, how they were made),
+``metrics.csv``, ``per_case.csv``, ``runs.jsonl`` (every run and action), ``methods.png``, ``strip.png``.
 """
 
 from __future__ import annotations

@@ -212,7 +212,8 @@ class _TablePredictor:
         self.asked.append(tuple(kwargs["primitives"]))
         time.sleep(0.01)
         actions = [_action(Primitive(p), 0.5, 0.0) for p in kwargs["primitives"]][: kwargs["top_k"]]
-        return argparse.Namespace(actions=actions, timings={"inference": 0.01})
+        q = np.zeros((16, *SPEC.shape), np.float32)  # the unrotated maps a predictor answers with
+        return argparse.Namespace(actions=actions, timings={"inference": 0.01}, shift_q=q, grasp_q=q)
 
 
 def test_predictor_agent_measures_inference_and_honours_primitives() -> None:
