@@ -20,7 +20,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from adqn.perception.grid import HeightmapSpec
-from adqn.perception.heightmap import OBJECT_HEIGHT, make_heightmaps
+from adqn.perception.heightmap import OBJECT_HEIGHT, cloud_heightmaps
+from adqn.perception.pointcloud import PointCloud, frame_to_points
 from hardware.planes import fit_plane
 from hardware.types import RGBDFrame
 
@@ -111,9 +112,10 @@ def check_frame(frame: RGBDFrame, spec: HeightmapSpec) -> FrameCheck:
         valid = np.isfinite(depth) & (depth > 0)
     median = float(np.median(depth[valid])) if valid.any() else 0.0
     table = fit_table(frame)
-    heightmaps = make_heightmaps([frame], spec)
+    cloud = PointCloud(*frame_to_points(frame))  # once, for the heightmap and the tall cells
+    heightmaps = cloud_heightmaps(cloud, spec)
     object_cells = int((heightmaps.valid & (heightmaps.depth > OBJECT_HEIGHT)).sum())
-    tall_cells = _tall_cells(frame, spec)
+    tall_cells = _tall_cells(cloud.points, spec)
     problems = _problems(frame, spec, valid, table, heightmaps.coverage, tall_cells)
     return FrameCheck(
         valid_depth=float(valid.mean()),
@@ -169,11 +171,8 @@ def _camera_points(frame: RGBDFrame, rng: np.random.Generator, most: int) -> NDA
     return np.stack([(cols - K.cx) * z / K.fx, (rows - K.cy) * z / K.fy, z], axis=1)
 
 
-def _tall_cells(frame: RGBDFrame, spec: HeightmapSpec) -> int:
+def _tall_cells(points: NDArray[np.float64], spec: HeightmapSpec) -> int:
     """Workspace cells whose observed surface stands above the heightmap's height range (an arm, a wall)."""
-    from adqn.perception.pointcloud import frame_to_points
-
-    points, _ = frame_to_points(frame)
     inside = (
         (points[:, 0] >= spec.x_min)
         & (points[:, 0] < spec.x_max)

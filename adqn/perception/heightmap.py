@@ -120,7 +120,15 @@ def make_heightmaps(
         raise ValueError("make_heightmaps needs at least one RGB-D frame")
     if hole_radius_px < 0:
         raise ValueError(f"hole_radius_px must be >= 0, got {hole_radius_px}")
-    color, valid, depth = _project(fuse_frames(frames), spec)
+    return cloud_heightmaps(fuse_frames(frames), spec, fill_holes=fill_holes, hole_radius_px=hole_radius_px)
+
+
+def cloud_heightmaps(
+    cloud: PointCloud, spec: HeightmapSpec, *, fill_holes: bool = True, hole_radius_px: int = 2
+) -> Heightmaps:
+    """:func:`make_heightmaps` of a base-frame point cloud already fused (for a caller that needs the
+    points too)."""
+    color, valid, depth = _project(cloud, spec)
     if fill_holes and hole_radius_px > 0 and valid.any():
         _fill_small_holes(color, valid, depth, radius=hole_radius_px)
     return Heightmaps(color=color, valid=valid, depth=depth, spec=spec)
