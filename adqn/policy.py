@@ -115,7 +115,8 @@ class QChoice:
     row: int
     col: int
     q: float
-    explored: bool = False  # drawn at random by epsilon-greedy, not the greedy choice
+    explored: bool = False  # drawn at random by epsilon-greedy (or demonstrated), not the greedy choice
+    demonstrated: bool = False  # a privileged oracle's choice in training (adqn.rl.demonstrations)
 
 
 def greedy(

@@ -18,8 +18,10 @@ import numpy as np
 import torch
 
 from adqn.distributed.episode import ActedStep, EpisodeRecorder, FinishedEpisode
+from adqn.policy import QChoice
 from adqn.rl.collect import Collector, Seen, Step
 from adqn.rl.config import TrainConfig
+from adqn.rl.demonstrations import demonstrator_for
 from adqn.rl.learner import QLearner
 from adqn.rl.reward import RewardModel
 
@@ -66,7 +68,14 @@ class CellActor:
         self.recorder = EpisodeRecorder()
         rng = np.random.default_rng(seed)
         # The actor's own reward model only fills the recorder's field; the learner rewards every action.
-        self.collector = Collector(cfg, self.env, self.recorder, RewardModel(cfg.reward), rng)
+        self.collector = Collector(
+            cfg,
+            self.env,
+            self.recorder,
+            RewardModel(cfg.reward),
+            rng,
+            demonstrator=demonstrator_for(cfg, self.env),
+        )
         self.version = -1
         self.acted = 0
 
@@ -101,7 +110,7 @@ class CellActor:
         step = collector.act(choice, seen)
         collector.count(step)
         self.acted += 1
-        self.recorder.acted.append(self._acted(seen, step, choice.explored, epsilon, started))
+        self.recorder.acted.append(self._acted(seen, step, choice, epsilon, started))
         if collector.state.needs_reset:  # an object was lost: the episode ends without an s'
             collector.end_episode()
             return self._report(finished=True, took_action=True)
@@ -121,7 +130,7 @@ class CellActor:
             pid=os.getpid(),
         )
 
-    def _acted(self, seen: Seen, step: Step, explored: bool, epsilon: float, started: float) -> ActedStep:
+    def _acted(self, seen: Seen, step: Step, choice: QChoice, epsilon: float, started: float) -> ActedStep:
         action, outcome = step.action, step.outcome
         return ActedStep(
             primitive=action.primitive.value,
@@ -129,7 +138,8 @@ class CellActor:
             col=int(action.col),
             rotation=int(action.rotation),
             q=float(action.score),
-            explored=bool(explored),
+            explored=bool(choice.explored),
+            demonstrated=bool(choice.demonstrated),
             max_shift_q=float(seen.q.shift_q.max()),
             max_grasp_q=float(seen.q.grasp_q.max()),
             success=bool(outcome.success),

@@ -67,6 +67,7 @@ class ActedStep:
     rotation: int
     q: float
     explored: bool
+    demonstrated: bool
     max_shift_q: float
     max_grasp_q: float
     success: bool

@@ -254,6 +254,7 @@ class ActorLearner(Trainer):
             "rotation": acted.rotation,
             "q": acted.q,
             "explored": acted.explored,
+            "demonstrated": acted.demonstrated,
             "max_shift_q": acted.max_shift_q,
             "max_grasp_q": acted.max_grasp_q,
             "reward": float(reward),

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
-from typing import Protocol, runtime_checkable
+from typing import TYPE_CHECKING, Protocol, get_args, runtime_checkable
 
 import numpy as np
 from numpy.typing import NDArray
@@ -25,9 +25,12 @@ from adqn.policy import (
     state_value,
     to_action,
 )
-from adqn.rl.config import TrainConfig
+from adqn.rl.config import SceneKind, TrainConfig
 from adqn.rl.replay import StoredObservation
 from adqn.rl.reward import RewardModel
+
+if TYPE_CHECKING:
+    from adqn.rl.demonstrations import Demonstrator
 
 
 class StepOutcome(Protocol):
@@ -90,7 +93,7 @@ class GraspCounting(Protocol):
 # Packed training scenes are procedural blocks, the same for both object splits, so a seed of a packed
 # test or validation case (all below 100,000) would rebuild that case: training seeds start above.
 TRAINING_PACKED_SEED_FLOOR = 1_000_000
-SCENE_KINDS = ("clutter", "adhesive", "stack", "packed", "families")
+SCENE_KINDS: tuple[str, ...] = get_args(SceneKind)
 
 
 def scene_weights(config: TrainConfig, actions: int) -> NDArray[np.float64]:
@@ -157,7 +160,11 @@ class Step:
 
 
 class Collector:
-    """Acts in ``env`` and stores transitions in ``replay``; ``rng`` is the run's one generator."""
+    """Acts in ``env`` and stores transitions in ``replay``; ``rng`` is the run's one generator.
+
+    ``demonstrator``: where the run takes demonstrations, the oracle that stands in for epsilon-greedy in
+    some actions (:mod:`adqn.rl.demonstrations`).
+    """
 
     def __init__(
         self,
@@ -166,8 +173,11 @@ class Collector:
         replay: TransitionSink,
         rewards: RewardModel,
         rng: np.random.Generator,
+        *,
+        demonstrator: Demonstrator | None = None,
     ) -> None:
         self.config = config
+        self.demonstrator = demonstrator
         self.env = env
         self.replay = replay
         self.rewards = rewards
@@ -221,7 +231,13 @@ class Collector:
         )
 
     def choose(self, seen: Seen, epsilon: float) -> QChoice:
-        """a_t: epsilon-greedy over the Q maps (the method's primitives)."""
+        """a_t: the demonstrator's cell when it takes this action, else epsilon-greedy over the Q maps."""
+        if self.demonstrator is not None:
+            shown = self.demonstrator.choose(
+                seen.heightmaps, seen.q, actions=self.state.actions, scene=self.state.scene_kind, rng=self.rng
+            )
+            if shown is not None:
+                return shown
         primitives = self.config.primitives
         if self.config.method == "dqn":
             # Baseline 3: the primitive is drawn at random; only the pixel and yaw are learned.

@@ -60,6 +60,35 @@ class EpisodeConfig(BaseModel):
     shape_families_weight: float = Field(0.0, ge=0.0, description="weight of shape-family clutter scenes")
 
 
+SceneKind = Literal["clutter", "adhesive", "stack", "packed", "families"]
+
+
+class DemonstrationConfig(BaseModel):
+    """Actions a privileged oracle (adqn.agents.oracles) takes in place of epsilon-greedy's.
+
+    In packed trays nearly every push the untrained network tries frees nothing, so the replay holds too
+    few rewarded shifts to learn from. With probability ``fraction`` (falling linearly to 0 over
+    ``until_actions``; 0 keeps it constant) an action in a scene of ``scenes`` is the oracle's: a grasp that
+    fits or a push that frees one (``oracle-shift``; ``oracle-grasp`` for grasp-only). The oracle reads
+    object poses, but what is stored is only the Q-map cell it chose and what came of it: the network's
+    inputs stay heightmaps, and the policy is evaluated without it.
+    """
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    fraction: float = Field(0.0, ge=0.0, le=1.0, description="probability an action is the oracle's")
+    until_actions: int = Field(0, ge=0, description="actions over which fraction falls to 0 (0: constant)")
+    scenes: tuple[SceneKind, ...] = ("packed",)
+
+    def probability(self, actions: int, scene: str) -> float:
+        """The chance that the next action, after ``actions`` in a ``scene`` scene, is the oracle's."""
+        if scene not in self.scenes:
+            return 0.0
+        if self.until_actions == 0:
+            return self.fraction
+        return self.fraction * max(0.0, 1.0 - actions / self.until_actions)
+
+
 class TrainConfig(BaseModel):
     """Everything the trainer needs; built once from a preset plus overrides."""
 
@@ -108,6 +137,7 @@ class TrainConfig(BaseModel):
     seed: int = 0
     episode: EpisodeConfig = EpisodeConfig()
     reward: RewardConfig = RewardConfig()
+    demonstrations: DemonstrationConfig = DemonstrationConfig()
     heightmap: HeightmapSpec = HeightmapSpec()
     cameras: tuple[str, ...] = ("overhead", "oblique")
     model: ModelConfig | None = Field(None, description="the network; None takes the preset's")

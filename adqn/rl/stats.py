@@ -26,7 +26,15 @@ class RunStats:
         return float(np.mean(self.recent_grasps)) if self.recent_grasps else 0.0
 
     def record(
-        self, state: TrainState, seen: Seen, step: Step, loss: float | None, *, explored: bool, epsilon: float
+        self,
+        state: TrainState,
+        seen: Seen,
+        step: Step,
+        loss: float | None,
+        *,
+        explored: bool,
+        epsilon: float,
+        demonstrated: bool = False,
     ) -> None:
         """Log the action just counted in ``state``."""
         action, outcome = step.action, step.outcome
@@ -40,6 +48,7 @@ class RunStats:
             "rotation": action.rotation,
             "q": float(action.score),
             "explored": explored,
+            "demonstrated": demonstrated,
             "max_shift_q": float(seen.q.shift_q.max()),
             "max_grasp_q": float(seen.q.grasp_q.max()),
             # Each head's best Q over the cells the policy may choose: what the shift-or-grasp choice

@@ -26,6 +26,7 @@ from adqn.progress import Progress
 from adqn.rl.checkpointing import COMPUTE_FIELDS, RunCheckpoints, restore_rng_state, rng_state, snapshot_name
 from adqn.rl.collect import Collector, StepOutcome, TrainingEnv, TrainState
 from adqn.rl.config import TrainConfig, epsilon_at
+from adqn.rl.demonstrations import demonstrator_for
 from adqn.rl.learner import QLearner
 from adqn.rl.provenance import source_commit, train_command
 from adqn.rl.replay import ReplayBuffer
@@ -50,7 +51,9 @@ class Trainer:
         self.learner = QLearner(config.network, config)
         self.replay = ReplayBuffer(run_dir / "replay", config.replay_capacity)
         self.rewards = RewardModel(config.reward)
-        self.collector = Collector(config, env, self.replay, self.rewards, self.rng)
+        self.collector = Collector(
+            config, env, self.replay, self.rewards, self.rng, demonstrator=demonstrator_for(config, env)
+        )
         self.updates = Updates(config, self.learner, self.replay, self.rng)
         self.stats = RunStats(self.checkpoints.log_path)
         # Every commit that trained this run, oldest first (a run resumed across sessions may see several).
@@ -103,7 +106,15 @@ class Trainer:
             step = self.collector.act(choice, seen)
             loss = self.updates.learn()
             self.collector.count(step)
-            self.stats.record(self.state, seen, step, loss, explored=choice.explored, epsilon=self.epsilon)
+            self.stats.record(
+                self.state,
+                seen,
+                step,
+                loss,
+                explored=choice.explored,
+                epsilon=self.epsilon,
+                demonstrated=choice.demonstrated,
+            )
             self._show(bar, started, started_actions)
         bar.close()
         self.save()
