@@ -12,7 +12,7 @@ import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from types import TracebackType
-from typing import Any
+from typing import Any, Literal
 
 import httpx
 import numpy as np
@@ -180,12 +180,18 @@ class GraspClient:
         top_k: int = 10,
         cameras: Sequence[str | None] | None = None,
         rois: Sequence[Sequence[tuple[float, float]] | None] | None = None,
+        on: Literal["heightmap", "camera"] = "heightmap",
+        view: int = 0,
     ) -> bytes:
-        """PNG of the heightmaps, Q maps and top actions for ``frames`` (``cameras``, ``rois`` as for
-        :meth:`grasps`)."""
+        """PNG of the top actions for ``frames`` (``cameras``, ``rois`` as for :meth:`grasps`).
+
+        ``on="heightmap"``: the heightmaps and Q maps with the actions drawn on them; ``on="camera"``: the
+        actions drawn on view ``view``'s colour image, where an operator recognises the scene.
+        """
         views = view_fields(len(frames), cameras, rois)
+        params: dict[str, str | int] = {"on": on, "view": view}
         return self._request(
-            "/v1/grasps/visualize", frames, top_k=top_k, primitives=None, views=views
+            "/v1/grasps/visualize", frames, top_k=top_k, primitives=None, views=views, params=params
         ).content
 
     def model_card(self) -> dict[str, Any]:
@@ -220,6 +226,7 @@ class GraspClient:
         primitives: Sequence[str | Primitive] | None,
         min_score: float | None = None,
         views: Sequence[dict[str, Any]] | None = None,
+        params: dict[str, str | int] | None = None,
     ) -> httpx.Response:
         files, meta = encode_frames(frames)
         for view, extra in zip(meta["views"], views or [], strict=False):
@@ -230,7 +237,7 @@ class GraspClient:
         if primitives is not None:
             meta["primitives"] = [Primitive(p).value for p in primitives]
         data = {"meta": json.dumps(meta)}
-        return self._send(lambda: self._http.post(path, files=files, data=data))
+        return self._send(lambda: self._http.post(path, files=files, data=data, params=params))
 
     def _check_model(self, sha256: str | None, model_id: str | None) -> None:
         """Pin the first model seen; raise if a later answer comes from another one."""

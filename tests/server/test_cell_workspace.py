@@ -22,7 +22,7 @@ import numpy as np
 import pytest
 import yaml
 
-from adqn.client import encode_frames
+from adqn.client import GraspClient, encode_frames
 from adqn.inference.predictor import Predictor
 from adqn.viz import GRASP_COLOR, SHIFT_COLOR
 from hardware.transforms import Matrix4, make_transform
@@ -145,6 +145,8 @@ def test_visualize_on_the_camera_draws_the_top_action_where_it_lies(
             "/v1/grasps/visualize", params={"on": "camera", "view": 1}, files=parts, data=data
         )
         beyond = http.post("/v1/grasps/visualize", params={"on": "camera", "view": 2}, files=parts, data=data)
+    with GraspClient(cell_server.base_url) as client:  # the client asks for the same picture
+        assert client.visualize(moved, top_k=1, on="camera", view=1) == picture.content
     assert picture.status_code == 200 and picture.headers["content-type"] == "image/png"
     image = cv2.cvtColor(
         cv2.imdecode(np.frombuffer(picture.content, np.uint8), cv2.IMREAD_COLOR), cv2.COLOR_BGR2RGB
