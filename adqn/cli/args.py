@@ -72,3 +72,14 @@ def _checkpoint_source_problem(path: Path) -> str | None:
     if not path.exists():
         return f"no such file or folder: {path}"
     return checkpoint_problem(path)
+
+
+def perturb_arg(value: str) -> str:
+    """A ``--perturb KEY=VALUE`` item of :mod:`adqn.sim.perturb`, checked now (returned as given)."""
+    from adqn.sim.perturb import PerturbationError, parse_perturbations
+
+    try:
+        parse_perturbations([value])
+    except PerturbationError as err:
+        raise argparse.ArgumentTypeError(str(err)) from None
+    return value

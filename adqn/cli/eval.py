@@ -13,7 +13,7 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any, cast
 
-from adqn.cli.args import existing_dir, model_source
+from adqn.cli.args import existing_dir, model_source, perturb_arg
 from adqn.cli.main import UserError
 
 SCRIPTED = ("random", "heuristic", "oracle-grasp", "oracle-shift")
@@ -134,7 +134,16 @@ def _add_parallel_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _add_suite_arguments(parser: argparse.ArgumentParser) -> None:
-    """``--suite`` and ``--timing-repeats``."""
+    """``--suite``, ``--timing-repeats`` and ``--perturb``."""
+    parser.add_argument(
+        "--perturb",
+        action="append",
+        type=perturb_arg,
+        default=[],
+        metavar="KEY=VALUE",
+        help="a cell unlike what it believes, drawn per run seed (repeatable): camera_mm, camera_deg "
+        "(calibration), depth_noise, depth_holes (x D435), height_mm, tilt_deg, brightness, color_cast",
+    )
     parser.add_argument(
         "--suite",
         choices=SUITE_CHOICES,
@@ -201,6 +210,7 @@ def run(args: argparse.Namespace) -> int:
     """Check the inputs, run the protocol, write the report."""
     from adqn.eval.protocol import ProtocolConfig, evaluate
     from adqn.eval.report import write_report
+    from adqn.sim.perturb import PerturbationError, parse_perturbations
     from hardware.config import CellConfig
 
     if args.runs < 1 or args.workers < 1 or args.strip_cases < 0 or args.timing_repeats < 0:
@@ -213,6 +223,10 @@ def run(args: argparse.Namespace) -> int:
         raise UserError("--vpg-only needs --vpg-cases (the shipped cases) or --vpg-cases DIR")
     # Every input is checked before the first run starts.
     methods = parse_methods(args.method, args.model)
+    try:
+        perturbation = parse_perturbations(args.perturb)
+    except PerturbationError as err:  # a key given twice; each item was checked while parsing
+        raise UserError(f"--perturb: {err}") from err
     cell = CellConfig()
     cases = _load_cases(args, cell)
     methods = _prepare(methods, cases)
@@ -222,6 +236,7 @@ def run(args: argparse.Namespace) -> int:
         top_k=args.top_k,
         strip_cases=args.strip_cases,
         threads=max(1, (os.cpu_count() or 1) // args.workers),
+        perturbation=None if perturbation.is_neutral else perturbation,
     )
     inference, how = _time_inference(args, methods, cases, config, cell)
     start = time.perf_counter()
@@ -355,12 +370,16 @@ def _run_info(
     args: argparse.Namespace, config: Any, methods: list[Any], cases: list[Any], wall: float
 ) -> dict[str, Any]:
     """How the benchmark was run, for results.json."""
+    from adqn.sim.perturb import Perturbation
+
+    perturbed = config.perturbation or Perturbation()
     return {
         "command_line": shlex.join(["adqn", *sys.argv[1:]]),
         "arguments": {k: str(v) for k, v in vars(args).items() if k != "func"},
         "wall_time_s": wall,
         "workers": args.workers,
-        "config": {**vars(config), "cameras": list(config.cameras)},
+        "config": {**vars(config), "cameras": list(config.cameras), "perturbation": perturbed.changes()},
+        "perturbation": perturbed.describe(),
         "methods": [method_info(m) for m in methods],
         "cases": [
             {"name": c.name, "suite": c.suite, "objects": c.objects, "limit": c.action_limit} for c in cases

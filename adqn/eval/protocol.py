@@ -27,6 +27,7 @@ from adqn.perception.grid import HeightmapSpec
 from adqn.perception.heightmap import make_heightmaps
 from adqn.progress import Progress
 from adqn.sim.env import SimEnv, StepResult
+from adqn.sim.perturb import Perturbation
 from hardware.config import CellConfig
 
 
@@ -43,6 +44,8 @@ class ProtocolConfig:
         strip_cases: the first run of this many cases per method keeps pictures for the image strip.
         strip_steps: pictures kept per such run.
         threads: inference threads per worker (None: the runtime's default).
+        perturbation: the cell differs from what it believes (:mod:`adqn.sim.perturb`), drawn per run
+            from the run's seed; None: as configured.
     """
 
     runs: int = 10
@@ -53,6 +56,7 @@ class ProtocolConfig:
     strip_cases: int = 3
     strip_steps: int = 6
     threads: int | None = None
+    perturbation: Perturbation | None = None
 
     def __post_init__(self) -> None:
         if self.runs < 1:
@@ -175,11 +179,18 @@ def _execute_all(tasks: Sequence[RunTask], workers: int) -> Iterator[RunOutcome]
 
 
 def execute(task: RunTask) -> RunOutcome:
-    """One run in a fresh simulated cell whose cameras draw noise from the run's seed."""
+    """One run in a fresh simulated cell whose cameras draw noise (and any perturbation) from the run's
+    seed."""
     method = task.method
     spec = method.spec or HeightmapSpec.from_workspace(task.cell.workspace)
     env = SimEnv(
-        task.cell, spec, cameras=task.config.cameras, split="test", seed=task.seed, carry_to_bin=True
+        task.cell,
+        spec,
+        cameras=task.config.cameras,
+        split="test",
+        seed=task.seed,
+        carry_to_bin=True,
+        perturbation=task.config.perturbation,
     )
     try:
         agent = make_agent(method, seed=task.seed, threads=task.config.threads)

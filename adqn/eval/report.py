@@ -331,16 +331,16 @@ def write_report(
     Args:
         outcomes: the runs, as :func:`adqn.eval.protocol.evaluate` returns them.
         out: the output folder (created).
-        info: how the run was made (command, configuration, wall time), copied into results.json.
+        info: how the run was made (command, configuration, wall time, perturbation), into results.json.
         inference: each method's decision time timed apart from the runs (see :func:`summarize`).
         inference_how: how those were measured, in words (said under each Table 2).
     """
     out.mkdir(parents=True, exist_ok=True)
-    results = summarize(outcomes, inference=inference)
-    cases = per_case(outcomes)
+    results, cases = summarize(outcomes, inference=inference), per_case(outcomes)
     suites: list[Suite] = list(dict.fromkeys(r.suite for r in results))
     written: list[Path] = []
-    sections = ["# Benchmark", ""]
+    perturbed = info.get("perturbation") or "none"  # adqn.sim.perturb: what the cell got wrong
+    sections = ["# Benchmark", "", f"Perturbed cell (`adqn eval --perturb`): {perturbed}.", ""]
     for suite in suites:
         mine = [r for r in results if r.suite == suite]
         n_cases = len({c.case for c in cases if c.suite == suite})

@@ -22,6 +22,7 @@ from adqn.sim.arrangements import make_scene
 from adqn.sim.facts import held_object
 from adqn.sim.graspable import graspable_objects
 from adqn.sim.packed import make_packed_scene
+from adqn.sim.perturb import Perturbation, ViewErrors, perturb_cell
 from adqn.sim.scene import Scene, load_scene
 from adqn.sim.tray import spawn_tray
 from hardware.config import CellConfig
@@ -74,6 +75,9 @@ class SimEnv:
         seed: seed of the cameras' noise.
         carry_to_bin: carry picked objects to the bin (evaluation, pick loop) instead of removing them
             once lifted (training: same outcome, less simulated motion).
+        perturbation: a cell that differs from what it believes (:mod:`adqn.sim.perturb`), drawn from
+            ``seed``; None: the cell as configured.
+        randomise: domain randomisation: every reset draws a fresh perturbation up to these levels.
     """
 
     cell_config: CellConfig
@@ -82,16 +86,23 @@ class SimEnv:
     split: str = "train"
     seed: int = 0
     carry_to_bin: bool = False
+    perturbation: Perturbation | None = None
+    randomise: Perturbation | None = None
     cell: SimCell = field(init=False)
     objects: list[int] = field(init=False, default_factory=list)
     scene: Scene | None = field(init=False, default=None)
     tray: int | None = field(init=False, default=None)
+    view_errors: dict[str, ViewErrors] = field(init=False, default_factory=dict)
 
     def __post_init__(self) -> None:
         for name in self.cameras:
             self.cell_config.camera(name)  # unknown camera names fail here, before the world is built
         self.cell = build_sim_cell(self.cell_config, seed=self.seed)
         self.cell.connect()
+        if self.perturbation is not None and not self.perturbation.is_neutral:
+            self.view_errors = perturb_cell(
+                self.cell, self.perturbation, cameras=self.cameras, seed=self.seed
+            )
         self._rest()
 
     @property
@@ -131,6 +142,9 @@ class SimEnv:
             self.tray = None
         self.cell.reset_robot()
         self._rest(teleport=True)
+        if self.randomise is not None:
+            drawn = self.randomise.sample(np.random.default_rng([self.seed, seed]))
+            self.view_errors = perturb_cell(self.cell, drawn, cameras=self.cameras, seed=self.seed + seed)
         if scene.tray is not None:
             self.tray = spawn_tray(self.client, scene.tray, scene.workspace, table_height=scene.table_height)
         self.objects = load_scene(self.client, scene)
@@ -149,8 +163,9 @@ class SimEnv:
 
     # -- observation ----------------------------------------------------------------------------
     def capture(self) -> list[RGBDFrame]:
-        """One frame from each observing camera."""
-        return [self.cell.cameras[name].capture() for name in self.cameras]
+        """One frame from each observing camera, as a perturbed cell would deliver it if it is one."""
+        frames = [self.cell.cameras[name].capture() for name in self.cameras]
+        return [self.view_errors[f.camera].apply(f) if f.camera in self.view_errors else f for f in frames]
 
     def observe(self) -> Heightmaps:
         """Heightmaps fused from the observing cameras (the arm is parked out of view)."""

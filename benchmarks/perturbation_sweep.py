@@ -1,0 +1,146 @@
+"""Robustness to a real cell's errors: one model's success as the simulated cell drifts from what it
+believes (``adqn eval --perturb``, :mod:`adqn.sim.perturb`).
+
+Levels: none (the baseline, run in the same sweep); calibration error 1 mm / 0.5 deg, 3 mm / 1 deg and
+5 mm / 2 deg (paired), 3 mm and 1 deg apart; depth noise 2x and 3x the D435 model (and 2x noise with 2x
+holes); both cameras tilted a further 15 and 30 deg from vertical about their aim point. Every level runs
+``adqn eval`` once per suite, with the same cases and seeds (so the same scenes, noise draws and error
+directions per run), and the table gives each level's success rate (objects picked / objects to pick),
+grasp efficiency (picks / actions) and the success rate's drop from the baseline, in points.
+
+Run: ``python benchmarks/perturbation_sweep.py --out runs/perturbation-sweep [--full] [--runs 1]``
+(``--quick`` subsets of each suite unless ``--full``; not part of the test suite). Writes ``sweep.md``
+and ``sweep.json`` under ``--out``, and each level's own ``adqn eval`` report beside them.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+LEVELS: dict[str, tuple[str, ...]] = {
+    "none": (),
+    "1 mm / 0.5 deg": ("camera_mm=1", "camera_deg=0.5"),
+    "3 mm / 1 deg": ("camera_mm=3", "camera_deg=1"),
+    "5 mm / 2 deg": ("camera_mm=5", "camera_deg=2"),
+    "3 mm": ("camera_mm=3",),
+    "1 deg": ("camera_deg=1",),
+    "noise 2x": ("depth_noise=2",),
+    "noise 3x": ("depth_noise=3",),
+    "noise 2x, holes 2x": ("depth_noise=2", "depth_holes=2"),
+    "tilt 15 deg": ("tilt_deg=15",),
+    "tilt 30 deg": ("tilt_deg=30",),
+}
+GOAL_LEVELS = ("3 mm / 1 deg", "noise 2x")
+GOAL_POINTS = 3.0
+
+
+def main() -> int:
+    """Run every level on every suite, then write the table."""
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--model", default="models/adqn.onnx", help="the model under test")
+    parser.add_argument("--out", type=Path, required=True, help="folder for the sweep")
+    parser.add_argument("--suites", nargs="+", default=["paper", "packed"], help="suites to run")
+    parser.add_argument("--levels", nargs="+", default=list(LEVELS), choices=list(LEVELS), metavar="LEVEL")
+    parser.add_argument("--runs", type=int, default=1, help="runs per case (with --full)")
+    parser.add_argument("--full", action="store_true", help="every case of each suite, not --quick")
+    parser.add_argument("--workers", type=int, default=1)
+    args = parser.parse_args()
+    if "none" not in args.levels:
+        parser.error("--levels must include none: drops are measured against it in the same sweep")
+    rows: list[Row] = []
+    for suite in args.suites:
+        for level in args.levels:
+            rows.append(run_level(args, suite, level))
+            write_table(rows, args.out)  # a partial sweep is kept if a later level is cut short
+    print((args.out / "sweep.md").read_text())
+    return 0
+
+
+@dataclass
+class Row:
+    """One level on one suite, as its results.json reports it."""
+
+    suite: str
+    level: str
+    perturb: str
+    recorded: str  # what adqn eval wrote into results.json
+    runs: int
+    objects: int
+    picked: float
+    success: float  # %
+    grasp_efficiency: float  # % of actions that picked
+    actions: int
+    lost: int
+    wall_s: float
+    drop_points: float = 0.0
+
+
+def run_level(args: argparse.Namespace, suite: str, level: str) -> Row:
+    """One ``adqn eval`` at one level on one suite; its figures from results.json."""
+    out = args.out / suite / level.replace(" ", "").replace("/", "-").replace(",", "_")
+    command = [sys.executable, "-m", "adqn.cli.main", "eval", "--model", f"adqn={args.model}"]
+    command += ["--suite", suite, "--out", str(out), "--workers", str(args.workers), "--seed", "0"]
+    command += ["--timing-repeats", "0", "--strip-cases", "0", "--no-progress"]
+    command += ["--runs", str(args.runs)] if args.full else ["--quick"]
+    for item in LEVELS[level]:
+        command += ["--perturb", item]
+    start = time.perf_counter()
+    subprocess.run(command, check=True, stdout=subprocess.DEVNULL)
+    wall = time.perf_counter() - start
+    document = json.loads((out / "results.json").read_text())
+    result = document["results"][0]
+    return Row(
+        suite=suite,
+        level=level,
+        perturb=" ".join(LEVELS[level]) or "none",
+        recorded=document["perturbation"],
+        runs=result["runs"],
+        objects=result["objects_total"],
+        picked=result["objects_picked_per_runset"],
+        success=100.0 * result["success_rate"],
+        grasp_efficiency=100.0 * result["grasp_efficiency"],
+        actions=result["actions"],
+        lost=result["objects_lost"],
+        wall_s=wall,
+    )
+
+
+def write_table(rows: list[Row], out: Path) -> None:
+    """sweep.json and sweep.md: per suite, each level against that suite's baseline."""
+    out.mkdir(parents=True, exist_ok=True)
+    baseline = {r.suite: r.success for r in rows if r.level == "none"}
+    lines = [
+        "| Suite | Level (`--perturb`) | Runs | Objects picked | Success (%) | Drop (points) "
+        "| Grasp eff. (%) | Actions | Lost | Wall (s) |",
+        "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|",
+    ]
+    for r in rows:
+        r.drop_points = baseline[r.suite] - r.success
+        lines.append(
+            f"| {r.suite} | {r.level} (`{r.perturb}`) | {r.runs} | {r.picked:g} / {r.objects} "
+            f"| {r.success:.1f} | {r.drop_points:+.1f} | {r.grasp_efficiency:.1f} | {r.actions} "
+            f"| {r.lost} | {r.wall_s:.0f} |"
+        )
+    lines += ["", *_goal_lines(rows)]
+    (out / "sweep.md").write_text("\n".join(lines) + "\n")
+    (out / "sweep.json").write_text(json.dumps([asdict(r) for r in rows], indent=2) + "\n")
+
+
+def _goal_lines(rows: list[Row]) -> list[str]:
+    """Whether the issue's goal (at most 3 points lost at 3 mm / 1 deg and at 2x noise) is met."""
+    return [
+        f"- {r.suite}, {r.level}: drop {r.drop_points:+.1f} points, "
+        + ("met" if r.drop_points <= GOAL_POINTS else "missed")
+        for r in rows
+        if r.level in GOAL_LEVELS
+    ]
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
