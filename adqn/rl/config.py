@@ -13,7 +13,7 @@ from __future__ import annotations
 
 from typing import Literal
 
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 from adqn.model.config import MODEL_PRESETS, ModelConfig
 from adqn.perception.grid import HeightmapSpec
@@ -144,6 +144,20 @@ class TrainConfig(BaseModel):
     remove_picked_objects: bool = Field(
         True, description="training removes a held object instead of carrying it to the bin (same outcome)"
     )
+    domain_randomisation: dict[str, float] = Field(
+        default_factory=dict,
+        description="each episode in a cell drawn anew up to these `adqn eval --perturb` levels (adqn.sim."
+        'perturb), e.g. {"camera_mm": 3, "camera_deg": 1, "depth_noise": 2}; empty: off',
+    )
+
+    @field_validator("domain_randomisation")
+    @classmethod
+    def _known_perturbations(cls, value: dict[str, float]) -> dict[str, float]:
+        if value:  # the simulator is imported only by a run that randomises
+            from adqn.sim.perturb import Perturbation
+
+            Perturbation.from_mapping(value)  # unknown keys and ranges refused with the valid ones
+        return value
 
     @model_validator(mode="after")
     def _consistent(self) -> TrainConfig:

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from adqn.rl.config import TrainConfig
 from adqn.sim.env import SimEnv
+from adqn.sim.perturb import Perturbation
 from hardware.config import CellConfig
 
 
@@ -16,7 +17,8 @@ def training_env(config: TrainConfig, *, seed: int | None = None) -> SimEnv:
     """A simulated cell for ``config``'s training run (close it when done).
 
     Args:
-        config: the run's config (heightmap grid, cameras, whether picked objects go to the bin).
+        config: the run's config (heightmap grid, cameras, whether picked objects go to the bin, domain
+            randomisation: a fresh perturbation of the cell each episode up to its levels).
         seed: seeds the cameras' noise; None takes the run's seed (an actor passes its own).
 
     Returns:
@@ -29,4 +31,7 @@ def training_env(config: TrainConfig, *, seed: int | None = None) -> SimEnv:
         split="train",
         seed=config.seed if seed is None else seed,
         carry_to_bin=not config.remove_picked_objects,
+        randomise=Perturbation.from_mapping(config.domain_randomisation)
+        if config.domain_randomisation
+        else None,
     )
