@@ -67,6 +67,7 @@ class GraspResponse:
         warnings: what may make the actions wrong (empty when the server found nothing).
         image_pixels: per action, its (u, v) in each view's colour image, None where it lies behind the
             camera.
+        views: how the server used each view (its ``camera``, ``pose_from``, ``depth_scale``, ``roi``).
     """
 
     model_id: str
@@ -77,6 +78,7 @@ class GraspResponse:
     coverage: float = 1.0
     warnings: list[str] = field(default_factory=list)
     image_pixels: list[list[tuple[float, float] | None]] = field(default_factory=list)
+    views: list[dict[str, Any]] = field(default_factory=list)
 
 
 class GraspClient:
@@ -171,6 +173,7 @@ class GraspClient:
             coverage=float(body.get("coverage", 1.0)),
             warnings=[str(line) for line in body.get("warnings", [])],
             image_pixels=[image_pixels(a) for a in body["actions"]],
+            views=[dict(view) for view in body.get("views", [])],
         )
 
     def visualize(

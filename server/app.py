@@ -90,9 +90,15 @@ async def _lifespan(app: FastAPI) -> AsyncIterator[None]:
     workspace = workspace_of(settings.cell, predictor.card.heightmap_spec)
     predictor.place(workspace.spec)
     _log_model(selection, workspace)
-    cameras = load_calibrations(settings.calibration)
-    if settings.calibration:
-        logger.info("calibrated cameras: %s (%s)", cameras.names(), ", ".join(settings.calibration))
+    cameras = load_calibrations(settings.calibration, cell=settings.cell)
+    if settings.calibration or cameras.nominal:
+        nominal = ", ".join(sorted(cameras.nominal))
+        logger.info(
+            "cameras: %s (calibration files: %s%s)",
+            cameras.names(),
+            ", ".join(map(str, settings.calibration)) or "none",
+            f"; at the cell file's nominal pose: {nominal}" if nominal else "",
+        )
     logger.info("address: %s", app.state.base_url or f"http://{url_host(settings.host)}:{settings.port}")
     await anyio.to_thread.run_sync(predictor.warm_up, settings.warmup_runs)
     app.state.serving = ServingState(

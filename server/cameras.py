@@ -5,6 +5,10 @@ file holds a fixed camera's T_base_cam: a request names that camera (``"camera":
 sending the pose. An eye-in-hand file holds T_flange_cam: a request sends the flange pose at capture time,
 naming the camera when the server knows several. ``NAME=FILE`` names a camera; a bare ``FILE`` is named
 after the file (``overhead.yaml`` -> ``overhead``).
+
+The cameras a cell file (``adqn serve --cell``) lists are known by name too, at their nominal (as mounted,
+not measured) poses: a calibration file of the same name replaces one, and every answer that used a
+nominal pose warns, since a few millimetres of mount error move every grasp by as much.
 """
 
 from __future__ import annotations
@@ -31,12 +35,14 @@ class CameraCalibrations:
     Attributes:
         fixed: T_base_cam of each eye-to-hand camera.
         flange: T_flange_cam of each eye-in-hand camera.
-        files: the calibration file of each camera.
+        files: the calibration file (or cell file) of each camera.
+        nominal: the cameras whose pose is a cell file's nominal mount, not a calibration.
     """
 
     fixed: dict[str, Matrix4] = field(default_factory=dict)
     flange: dict[str, Matrix4] = field(default_factory=dict)
     files: dict[str, Path] = field(default_factory=dict)
+    nominal: frozenset[str] = frozenset()
 
     def names(self) -> str:
         """The cameras for messages: ``overhead (fixed), wrist (flange)`` or ``none``."""
@@ -73,7 +79,17 @@ class CameraCalibrations:
         """Where :meth:`camera_pose` takes the view's pose from (the response's ``pose_from``)."""
         if view.T_base_cam is not None:
             return "request"
-        return "calibration" if view.camera in self.fixed else "flange and calibration"
+        nominal = self.nominal_camera(view)
+        if view.camera in self.fixed:
+            return "cell file" if nominal else "calibration"
+        return "flange and cell file" if nominal else "flange and calibration"
+
+    def nominal_camera(self, view: ViewIn) -> str | None:
+        """The camera whose nominal cell-file pose ``view`` is placed with (None: sent or calibrated)."""
+        if view.T_base_cam is not None:
+            return None
+        name = view.camera if view.camera is not None else next(iter(self.flange), None)
+        return name if name in self.nominal else None
 
     def _flange_mount(self, camera: str | None, index: int) -> Matrix4:
         if camera is not None:
@@ -91,25 +107,28 @@ class CameraCalibrations:
         return next(iter(self.flange.values()))
 
 
-def load_calibrations(entries: Sequence[str | Path]) -> CameraCalibrations:
+def load_calibrations(entries: Sequence[str | Path], *, cell: Path | None = None) -> CameraCalibrations:
     """The cameras of ``--calibration`` entries (``FILE`` or ``NAME=FILE``), read by the hardware layer's
-    one calibration-file reader.
+    one calibration-file reader, over those the ``cell`` file lists at their nominal poses.
 
     A file that names no mode is taken as eye-in-hand, as the hardware layer does.
 
     Raises:
         ValueError: if a file is missing or unreadable, a name is not a plain name or is given twice.
     """
-    fixed: dict[str, Matrix4] = {}
-    flange: dict[str, Matrix4] = {}
-    files: dict[str, Path] = {}
+    fixed, flange, files = _cell_cameras(cell)
+    nominal = set(files)
     for entry in entries:
         name, path = _split(str(entry))
         try:
             record = read_calibration(path)
         except FileNotFoundError as err:
             raise ValueError(f"{err}, or leave out --calibration / ADQN_CALIBRATION") from err
-        if name in fixed or name in flange:
+        if name in nominal:  # measured replaces nominal
+            nominal.discard(name)
+            fixed.pop(name, None)
+            flange.pop(name, None)
+        elif name in fixed or name in flange:
             raise ValueError(f"camera {name!r} is calibrated twice: give each file its own NAME=FILE")
         if record.mode == "eye_to_hand":
             fixed[name] = record.camera_pose()
@@ -118,7 +137,22 @@ def load_calibrations(entries: Sequence[str | Path]) -> CameraCalibrations:
         else:
             raise ValueError(f"calibration file {path} has mode {record.mode!r}: eye_in_hand or eye_to_hand")
         files[name] = path
-    return CameraCalibrations(fixed=fixed, flange=flange, files=files)
+    return CameraCalibrations(fixed=fixed, flange=flange, files=files, nominal=frozenset(nominal))
+
+
+def _cell_cameras(cell: Path | None) -> tuple[dict[str, Matrix4], dict[str, Matrix4], dict[str, Path]]:
+    """(fixed, flange, files) of the cameras ``cell`` lists itself (not the defaults it falls back on)."""
+    fixed: dict[str, Matrix4] = {}
+    flange: dict[str, Matrix4] = {}
+    if cell is None:
+        return fixed, flange, {}
+    from hardware.real_config import load_cell_config
+
+    config = load_cell_config(cell)
+    listed = config.cameras if "cameras" in config.model_fields_set else []
+    for mount in listed:
+        (fixed if mount.mount == "fixed" else flange)[mount.name] = mount.T_mount_cam
+    return fixed, flange, {mount.name: cell for mount in listed}
 
 
 def _split(entry: str) -> tuple[str, Path]:

@@ -20,7 +20,7 @@ Matrix4 = Annotated[
     Field(description="4x4 row-major rigid transform (metres); the last row is [0, 0, 0, 1]"),
 ]
 PrimitiveName = Literal["shift", "grasp"]
-PoseSource = Literal["request", "calibration", "flange and calibration"]
+PoseSource = Literal["request", "calibration", "flange and calibration", "cell file", "flange and cell file"]
 CameraName = Annotated[str, Field(min_length=1, max_length=64, pattern=r"^[A-Za-z0-9_.-]+$")]
 ImagePoint = Annotated[list[float], Field(min_length=2, max_length=2)]
 MAX_ROI_POINTS = 1000

@@ -61,10 +61,20 @@ def _cropped(frame: RGBDFrame, keep: NDArray[np.bool_] | None) -> RGBDFrame:
     )
 
 
-def request_warnings(meta: GraspRequestMeta, depths: Sequence[UploadedPart]) -> list[str]:
-    """What the server assumed or changed in the request: repaired poses, defaulted depth scales."""
+def request_warnings(
+    meta: GraspRequestMeta, depths: Sequence[UploadedPart], cameras: CameraCalibrations
+) -> list[str]:
+    """What the server assumed or changed in the request: repaired poses, defaulted depth scales, nominal
+    camera poses."""
     warnings = meta.pose_warnings()
     for index, (view, depth) in enumerate(zip(meta.view_list(), depths, strict=True)):
+        nominal = cameras.nominal_camera(view)
+        if nominal is not None:
+            warnings.append(
+                f"view {index}: camera {nominal!r} is placed at its nominal pose from the cell file, not a "
+                f"measured one: calibrate it (adqn calibrate) and start the server with --calibration "
+                f"{nominal}=FILE"
+            )
         if is_png(depth) and "depth_scale" not in view.model_fields_set:
             warnings.append(
                 f"view {index}: depth_scale not given, so {view.depth_scale:g} m per unit of its 16-bit "

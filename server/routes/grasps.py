@@ -206,7 +206,7 @@ class GraspInference:
             heightmaps, top_k=meta.top_k, primitives=primitives, min_score=meta.min_score
         )
         predicted = time.perf_counter()
-        warnings = request_warnings(meta, parts.depths)
+        warnings = request_warnings(meta, parts.depths, self.cameras)
         warnings += (
             self._frame_warnings(frames, keep, heightmaps) if checks else _coverage(heightmaps, frames)
         )

@@ -12,16 +12,18 @@ from pathlib import Path
 import httpx
 import numpy as np
 import pytest
+import yaml
 
 from adqn.client import GraspClient, GraspRequestError, encode_frames
 from calibration.pairs import solve_pose_pairs
 from calibration.synthetic import HandEyeScenario, eye_to_hand_scenario, make_pose_pairs, scenario_poses
 from hardware.calibration_file import read_calibration
-from hardware.config import CellConfig
+from hardware.config import CameraMount, CellConfig
 from hardware.types import RGBDFrame
 from server.cameras import load_calibrations
 from server.runner import BackgroundServer
 from server.settings import ServerSettings
+from tests.inference import TINY_SPEC
 from tests.server.cell_frames import render_scenes
 from tests.server.conftest import T_FLANGE_CAM, serve
 
@@ -127,3 +129,57 @@ def test_adqn_serve_takes_repeated_calibration_flags(oblique_file: Path, model_p
     argv = ["serve", "--model", str(model_path), "--calibration", str(oblique_file)]
     args = build_parser().parse_args([*argv, "--calibration", f"side={oblique_file}"])
     assert build_settings(args).calibration == [str(oblique_file), f"side={oblique_file}"]
+
+
+def _cell_with_cameras(path: Path, cameras: list[CameraMount] | None) -> Path:
+    """A cell YAML over the tiny model's workspace, listing ``cameras`` (None: no cameras key)."""
+    workspace = {
+        "x_min": TINY_SPEC.x_min,
+        "x_max": TINY_SPEC.x_max,
+        "y_min": TINY_SPEC.y_min,
+        "y_max": TINY_SPEC.y_max,
+        "z_min": 0.0,
+        "z_max": 0.3,
+    }
+    data: dict[str, object] = {"workspace": workspace, "table_height": 0.0}
+    if cameras is not None:
+        data["cameras"] = [camera.model_dump(mode="json") for camera in cameras]
+    path.write_text(yaml.safe_dump(data))
+    return path
+
+
+def test_a_camera_the_cell_file_lists_is_served_by_name_at_its_nominal_pose_with_a_warning(
+    frames: list[RGBDFrame], tmp_path: Path
+) -> None:
+    cell = _cell_with_cameras(tmp_path / "cell.yaml", [CellConfig().camera("oblique")])
+    running = serve(cell=cell, max_request_bytes=16 << 20)
+    try:
+        with GraspClient(running.base_url) as client:
+            named = client.grasps(frames, top_k=5, cameras=[None, "oblique"])
+            sent = client.grasps(frames, top_k=5)
+            listed = client.model_card()["cameras"]
+    finally:
+        running.stop()
+    assert [a.to_dict() for a in named.actions] == [a.to_dict() for a in sent.actions]
+    assert [(v["camera"], v["pose_from"]) for v in named.views] == [
+        (None, "request"),
+        ("oblique", "cell file"),
+    ]
+    assert any("'oblique' is placed at its nominal pose from the cell file" in w for w in named.warnings)
+    assert not any("nominal" in w for w in sent.warnings)
+    assert [(c["name"], c["kind"]) for c in listed] == [("oblique", "eye-to-hand")]
+
+
+def test_a_calibration_file_replaces_the_cell_file_s_nominal_camera(
+    oblique_file: Path, tmp_path: Path
+) -> None:
+    nominal = CellConfig().camera("oblique")
+    cell = _cell_with_cameras(tmp_path / "cell.yaml", [nominal])
+    cameras = load_calibrations([oblique_file], cell=cell)
+    assert not cameras.nominal and cameras.files["oblique"] == oblique_file
+    assert np.array_equal(cameras.fixed["oblique"], read_calibration(oblique_file).camera_pose())
+    assert not np.array_equal(cameras.fixed["oblique"], nominal.T_mount_cam)
+    assert load_calibrations([], cell=cell).nominal == {"oblique"}
+    # A cell file that lists no cameras adds none (not the defaults it falls back on).
+    bare = load_calibrations([], cell=_cell_with_cameras(tmp_path / "bare.yaml", None))
+    assert not bare.fixed and not bare.flange
