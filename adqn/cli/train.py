@@ -54,6 +54,14 @@ def register(subparsers: Any) -> None:
     )
     parser.add_argument("--seed", type=int, default=None, help="random seed (default: the preset's)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    parser.add_argument(
+        "--record-every",
+        type=int,
+        default=0,
+        metavar="N",
+        help="write every N-th episode as a Rerun recording under OUT/recordings (needs the view extra; "
+        "`adqn view` opens it); 0: none",
+    )
     _add_actor_arguments(parser)
     parser.set_defaults(func=run)
 
@@ -121,6 +129,7 @@ def run(args: argparse.Namespace) -> int:
     if args.max_actions < 0:
         raise UserError("--max-actions must be 0 or more")
     check_actor_options(args)
+    check_recording(args)
     # The run folder is checked before anything heavy is imported: a wrong --out answers at once.
     check_run_dir(args.out, resume=args.resume)
     config = build_config(args)
@@ -134,12 +143,32 @@ def run(args: argparse.Namespace) -> int:
 
     env = training_env(config)
     try:
-        trainer = Trainer(config, args.out, env, resume=args.resume)
+        trainer = Trainer(config, args.out, env, resume=args.resume, record_every=args.record_every)
         summary = trainer.run(args.max_actions, progress=not args.no_progress)
     finally:
         env.close()
     print(json.dumps(summary, indent=2))
     return 0
+
+
+def check_recording(args: argparse.Namespace) -> None:
+    """Refuse ``--record-every`` that cannot work before training starts (not at the first episode).
+
+    Raises:
+        UserError: for a negative N, with ``--actors``, or without rerun-sdk.
+    """
+    if args.record_every == 0:
+        return
+    if args.record_every < 0:
+        raise UserError("--record-every must be 0 (no recordings) or N >= 1 (every N-th episode)")
+    if args.actors:
+        raise UserError("--record-every records the in-process cell: leave out --actors to record episodes")
+    from adqn.recording.sdk import ViewerUnavailableError, import_rerun
+
+    try:
+        import_rerun()
+    except ViewerUnavailableError as err:
+        raise UserError(str(err)) from err
 
 
 def check_actor_options(args: argparse.Namespace) -> None:

@@ -28,6 +28,7 @@ from adqn.policy import (
 from adqn.rl.config import SceneKind, TrainConfig
 from adqn.rl.replay import StoredObservation
 from adqn.rl.reward import RewardModel
+from hardware.types import RGBDFrame
 
 if TYPE_CHECKING:
     from adqn.rl.demonstrations import Demonstrator
@@ -88,6 +89,14 @@ class GraspCounting(Protocol):
     """An environment that can say how many objects admit a grasp (privileged; for shaped rewards)."""
 
     def graspable_count(self) -> int: ...
+
+
+@runtime_checkable
+class FrameKeeping(Protocol):
+    """An environment that keeps the camera frames of its last observation (for training recordings)."""
+
+    @property
+    def last_frames(self) -> list[RGBDFrame]: ...
 
 
 # Packed training scenes are procedural blocks, the same for both object splits, so a seed of a packed

@@ -22,11 +22,13 @@ from typing import Any
 
 import numpy as np
 
+from adqn.policy import QChoice
 from adqn.progress import Progress
 from adqn.rl.checkpointing import COMPUTE_FIELDS, RunCheckpoints, restore_rng_state, rng_state, snapshot_name
-from adqn.rl.collect import Collector, StepOutcome, TrainingEnv, TrainState
+from adqn.rl.collect import Collector, FrameKeeping, Seen, Step, StepOutcome, TrainingEnv, TrainState
 from adqn.rl.config import TrainConfig, epsilon_at
 from adqn.rl.demonstrations import demonstrator_for
+from adqn.rl.episode_recording import EpisodeRecorder
 from adqn.rl.learner import QLearner
 from adqn.rl.provenance import source_commit, train_command
 from adqn.rl.replay import ReplayBuffer
@@ -42,7 +44,15 @@ __all__ = ["COMPUTE_FIELDS", "StepOutcome", "TrainState", "Trainer", "TrainingEn
 class Trainer:
     """Runs DQN training into a run directory (config, log, checkpoints, replay, curve)."""
 
-    def __init__(self, config: TrainConfig, run_dir: Path, env: TrainingEnv, *, resume: bool = False) -> None:
+    def __init__(
+        self,
+        config: TrainConfig,
+        run_dir: Path,
+        env: TrainingEnv,
+        *,
+        resume: bool = False,
+        record_every: int = 0,
+    ) -> None:
         self.config = config
         self.run_dir = run_dir
         self.checkpoints = RunCheckpoints(config, run_dir)
@@ -56,6 +66,8 @@ class Trainer:
         )
         self.updates = Updates(config, self.learner, self.replay, self.rng)
         self.stats = RunStats(self.checkpoints.log_path)
+        # Every record_every-th episode as a Rerun recording (adqn.rl.episode_recording); 0: none.
+        self.recorder = EpisodeRecorder(run_dir, record_every) if record_every else None
         # Every commit that trained this run, oldest first (a run resumed across sessions may see several).
         self.commits: list[str] = []
         # How each session computed (precision, memory format, CPU), oldest first, likewise.
@@ -115,10 +127,28 @@ class Trainer:
                 epsilon=self.epsilon,
                 demonstrated=choice.demonstrated,
             )
+            self._record(seen, step, choice)
             self._show(bar, started, started_actions)
         bar.close()
+        if self.recorder is not None:
+            self.recorder.close()
         self.save()
         return self.summary()
+
+    def _record(self, seen: Seen, step: Step, choice: QChoice) -> None:
+        """Add the action just taken to the episode's recording, if it is one to record."""
+        if self.recorder is None:
+            return
+        env = self.collector.env
+        frames = env.last_frames if isinstance(env, FrameKeeping) else []
+        self.recorder.record(
+            episode=self.state.episodes,
+            action=self.state.actions,
+            seen=seen,
+            step=step,
+            choice=choice,
+            frames=frames,
+        )
 
     def _show(self, bar: Progress, started: float, started_actions: int) -> None:
         elapsed = max(time.monotonic() - started, 1e-6)

@@ -93,6 +93,7 @@ class SimEnv:
     scene: Scene | None = field(init=False, default=None)
     tray: int | None = field(init=False, default=None)
     view_errors: dict[str, ViewErrors] = field(init=False, default_factory=dict)
+    last_frames: list[RGBDFrame] = field(init=False, default_factory=list)  # of the last observe()
 
     def __post_init__(self) -> None:
         for name in self.cameras:
@@ -168,8 +169,10 @@ class SimEnv:
         return [self.view_errors[f.camera].apply(f) if f.camera in self.view_errors else f for f in frames]
 
     def observe(self) -> Heightmaps:
-        """Heightmaps fused from the observing cameras (the arm is parked out of view)."""
-        return make_heightmaps(self.capture(), self.spec)
+        """Heightmaps fused from the observing cameras (the arm is parked out of view); the frames stay
+        in :attr:`last_frames`."""
+        self.last_frames = self.capture()
+        return make_heightmaps(self.last_frames, self.spec)
 
     # -- acting ---------------------------------------------------------------------------------
     def step(self, action: Action) -> StepResult:
