@@ -185,6 +185,34 @@ class RobotModel:
         if problem is not None:
             raise ValueError(f"IK target is not a rigid transform: {problem}")
         seed = np.clip(self.joint_vector(q_seed), SOFT_LOWER, SOFT_UPPER)
+        return self._converged(
+            T, seed, pos_tol=pos_tol, rot_tol=rot_tol, max_iters=max_iters, restarts=restarts
+        )
+
+    def ik_local(
+        self, T_base_tcp: Matrix4, q_seed: NDArray[np.float64], *, pos_tol: float, rot_tol: float
+    ) -> NDArray[np.float64]:
+        """:meth:`ik` from ``q_seed`` alone (no restarts) for a target the caller built as a rigid
+        transform and a seed it got from IK (a planner's samples along a line): the same answer, without
+        checking them again.
+
+        Raises:
+            UnreachablePoseError: as :meth:`ik`.
+        """
+        seed = np.clip(q_seed, SOFT_LOWER, SOFT_UPPER)
+        return self._converged(T_base_tcp, seed, pos_tol=pos_tol, rot_tol=rot_tol, max_iters=200, restarts=0)
+
+    def _converged(
+        self,
+        T: Matrix4,
+        seed: NDArray[np.float64],
+        *,
+        pos_tol: float,
+        rot_tol: float,
+        max_iters: int,
+        restarts: int,
+    ) -> NDArray[np.float64]:
+        """The first attempt from ``restarts + 1`` starts that converges to ``T``; see :meth:`ik`."""
         sphere = self._reach_note(T)
         target = pin.SE3(T[:3, :3].copy(), T[:3, 3].copy())
         starts = _ik_starts(seed, restarts)
@@ -297,6 +325,8 @@ def _check_ik_options(*, pos_tol: float, rot_tol: float, max_iters: int, restart
 def _ik_starts(seed: NDArray[np.float64], restarts: int) -> list[NDArray[np.float64]]:
     """The seed, then home, then random postures within the soft limits: ``restarts + 1`` in all."""
     starts = [seed, HOME_JOINTS.copy()][: restarts + 1]
+    if restarts <= 1:
+        return starts
     rng = np.random.default_rng(0)  # a fixed sequence keeps results repeatable
     starts += [rng.uniform(SOFT_LOWER, SOFT_UPPER) for _ in range(max(0, restarts - 1))]
     return starts

@@ -351,7 +351,7 @@ class MotionPlanner:
             T[:3, 3] = p0 + s * (p1 - p0)
             try:
                 # Strictly local (no restarts): a jump to another IK branch would not be a straight line.
-                q = self.model.ik(T, q, pos_tol=_LINE_POS_TOL, rot_tol=_LINE_ROT_TOL, restarts=0)
+                q = self.model.ik_local(T, q, pos_tol=_LINE_POS_TOL, rot_tol=_LINE_ROT_TOL)
             except UnreachablePoseError as err:
                 raise UnreachablePoseError(
                     f"straight line from {np.round(p0, 4).tolist()} to {np.round(p1, 4).tolist()} leaves the "

@@ -33,9 +33,11 @@ class LoopConfig:
             cameras' view, and decide on it in a worker thread while the arm carries and releases
             (False: one step after another, the loop to compare with).
         blend: move like a fast cell: grasps pass the pre-grasp pose descending and lift straight into
-            the carry (:mod:`hardware.blending`), and jaws that can move while the arm does open during
-            the end of the carry above the bin; False (default): every segment from rest to rest, then the
-            jaws - blended grasps lost the learned policy grasp success (BENCHMARKS.md, pick loop).
+            the carry (:mod:`hardware.blending`), and jaws that can move while the arm does open to the
+            grasp width during the approach and, above the bin, during the end of the carry, the arm
+            leaving once they have let go (:mod:`adqn.pickloop.overlap`); False (default): every segment
+            from rest to rest, then the jaws - blended grasps lost the learned policy grasp success
+            (BENCHMARKS.md, pick loop).
     """
 
     cameras: tuple[str, ...] = ("overhead", "oblique")

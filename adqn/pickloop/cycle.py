@@ -9,42 +9,42 @@ from __future__ import annotations
 
 import logging
 import time
-from collections.abc import Callable
 from dataclasses import dataclass, replace
 
 import numpy as np
-from numpy.typing import NDArray
 
 from adqn.actions import Primitive
 from adqn.agents import Agent, Observation, RankedActions
-from adqn.execution import ActionPlan, Refusal, execute_plan, plan_action
+from adqn.execution import ActionPlan, Refusal, plan_action
 from adqn.perception.grid import HeightmapSpec
 from adqn.perception.heightmap import make_heightmaps
 from adqn.pickloop.config import LoopConfig
 from adqn.pickloop.outcome import Stop, StopReason
-from adqn.pickloop.pipeline import DECIDER_ERRORS, decision_stop, split_at
+from adqn.pickloop.overlap import (
+    OnClear,
+    carry_and_release,
+    carry_plan,
+    execute_preshaped,
+    preshaped_phases,
+)
+from adqn.pickloop.pipeline import DECIDER_ERRORS, decision_stop
+from adqn.pickloop.station import Station
 from adqn.pickloop.timeline import CycleRecord, Outcome, PhaseKind, PhaseRecord, Rejection
-from adqn.pickloop.timing import MotionTimer, RecordingArm, ViewGuard, WatchedGripper, capture_record
-from hardware.blending import from_measured
+from adqn.pickloop.timing import capture_record
 from hardware.cell import Cell
 from hardware.errors import NOT_EXECUTABLE
 from hardware.primitives import (
     REPLAN_TOLERANCE,
     ArmStep,
-    GripperCommand,
-    GripperStep,
     Phase,
-    PrimitivePlan,
     move_to_observation,
     place_in_bin,
     plan_place,
 )
-from hardware.types import JointTrajectory, RGBDFrame
+from hardware.types import RGBDFrame
 
 logger = logging.getLogger(__name__)
 
-# The TCP is this far inside the bin's rim before the jaws may open over it.
-BIN_MARGIN = 0.04  # m
 # Parking above the bin reuses the carry to the bin; its phases are named for what they are here.
 RETREAT_PHASES = {"carry": "retreat", "release": "open"}
 
@@ -63,41 +63,6 @@ def park(cell: Cell) -> list[Phase]:
     """
     parked = place_in_bin(cell)
     return [Phase(RETREAT_PHASES.get(phase.name, phase.name), phase.duration) for phase in parked.phases]
-
-
-@dataclass(frozen=True)
-class Station:
-    """The cell as the loop drives it: the same devices behind recorders, the view test, the timer."""
-
-    cell: Cell
-    arm: RecordingArm
-    gripper: WatchedGripper
-    guard: ViewGuard
-    timer: MotionTimer
-    blend: bool = False
-
-    @classmethod
-    def wrap(cls, cell: Cell, cameras: tuple[str, ...], *, blend: bool = False) -> Station:
-        """The station of ``cell`` observed by ``cameras``; with ``blend`` its grasps are blended picks."""
-        arm, gripper = RecordingArm(cell.arm), WatchedGripper(cell.gripper)
-        seen = Cell(
-            config=cell.config,
-            arm=arm,
-            gripper=gripper,
-            clock=cell.clock,
-            model=cell.model,
-            planner=cell.planner,
-            cameras=cell.cameras,
-        )
-        guard = ViewGuard(cell, cameras)
-        timer = MotionTimer(cell, guard)
-        return cls(cell=seen, arm=arm, gripper=gripper, guard=guard, timer=timer, blend=blend)
-
-    def timed(self, phases: list[Phase], cycle: CycleRecord, *, clear: bool) -> bool:
-        """Record ``phases`` (with what the arm executed meanwhile); whether the arm ends out of view."""
-        records, clear = self.timer.records(phases, self.arm.drain(), clear=clear)
-        cycle.phases += records
-        return clear
 
 
 @dataclass
@@ -196,11 +161,6 @@ def decide(agent: Agent, observation: Observation, cycle: CycleRecord, *, top_k:
     return proposal
 
 
-# Called once the carry has left every fixed camera's view: seconds into the carry, the joints it ends
-# at, and whether the jaws held an object after the lift.
-OnClear = Callable[[float, NDArray[np.float64], bool], None]
-
-
 def act(
     station: Station,
     cycle: CycleRecord,
@@ -239,7 +199,10 @@ def act(
         started = station.cell.clock.now()
         cycle.action, cycle.rank = action, rank
         done = _execute(station, cycle, plan, on_clear)
-        if isinstance(done, Refusal):
+        if isinstance(done, Refusal):  # not an attempt: a rejection, and the next ranked action is tried
+            logger.warning(
+                "cycle %d: the arm refused action %d on its way: %s", cycle.index, rank, done.reason
+            )
             cycle.action = cycle.rank = None
             cycle.phases += station.timer.aborted(station.arm.drain(), station.cell.clock.now() - started)
             cycle.rejections.append(Rejection(rank, done.describe()))
@@ -262,10 +225,11 @@ def _execute(
         # A blended pick: the jaws are read as the lift hands over to the carry, which runs on from there.
         carry = steps[-1]
         plan = replace(plan, motion=replace(plan.motion, steps=steps[:-1]))
-    run = execute_plan(station.cell, plan)
+    run, preshaped = execute_preshaped(station, plan)
     if run.refusal is not None:
         return run.refusal
-    clear = station.timed(list(run.phases), cycle, clear=clear)
+    records, clear = station.timer.records(list(run.phases), station.arm.drain(), clear=clear)
+    cycle.phases += records if preshaped is None else preshaped_phases(records, preshaped)
     if not grasp:
         cycle.outcome = Outcome.SHIFTED
         return None
@@ -295,10 +259,15 @@ def _verify_and_place(
         cycle.outcome = Outcome.MISSED
         return None
     try:
-        place = plan_place(station.cell) if carry is None else _carry_plan(carry)
+        place = plan_place(station.cell) if carry is None else carry_plan(carry)
     except NOT_EXECUTABLE as err:
         return Stop(StopReason.MOTION_REFUSED, f"holding an object but cannot reach the bin: {err}")
-    _carry_and_release(station, cycle, place, clear=clear, on_clear=on_clear, held=held)
+    started = station.cell.clock.now()
+    try:
+        carry_and_release(station, cycle, place, clear=clear, on_clear=on_clear, held=held)
+    except NOT_EXECUTABLE as err:  # the arm refused the carry: the jaws may hold an object over the tray
+        cycle.phases += station.timer.aborted(station.arm.drain(), station.cell.clock.now() - started)
+        return Stop(StopReason.MOTION_REFUSED, f"the arm refused the carry to the bin: {err}")
     if not held:
         cycle.outcome = Outcome.MISSED
         return None
@@ -309,89 +278,4 @@ def _verify_and_place(
         cycle.detail = f"the jaws closed to {at_bin.width * 1000:.1f} mm on the way to the bin"
         return None
     cycle.outcome = Outcome.PICKED
-    return None
-
-
-def _carry_plan(carry: ArmStep) -> PrimitivePlan:
-    """A blended pick's carry and the opening above the bin after it."""
-    return PrimitivePlan(steps=(carry, GripperStep("release", GripperCommand.OPEN)), yaw=0.0)
-
-
-def _carry_and_release(
-    station: Station,
-    cycle: CycleRecord,
-    place: PrimitivePlan,
-    *,
-    clear: bool,
-    on_clear: OnClear | None,
-    held: bool,
-) -> None:
-    """Carry to the bin and open there.
-
-    The carry pauses for no time where the arm has left the cameras' view, so that ``on_clear``
-    captures the next observation there while the arm moves on, and where jaws that can move during
-    an arm motion start to open above the bin, so that they are open as the carry ends.
-    """
-    carry = place.steps[0]
-    assert isinstance(carry, ArmStep)  # plan_place's first step is the carry
-    trajectory = carry.trajectory
-    events: list[tuple[float, Callable[[], object]]] = []
-    cut = None if on_clear is None else station.timer.clear_from(trajectory)
-    if on_clear is not None and cut is not None:
-        events.append((cut, lambda: on_clear(cut, trajectory.end, held)))
-    opening = _opening_start(station, trajectory)
-    started: list[float] = []
-    if opening is not None:
-        events.append((opening, lambda: started.append(station.gripper.start_open() or 0.0)))
-    _run_with_events(station, trajectory, sorted(events, key=lambda event: event[0]))
-    station.arm.drain()
-    rest = station.gripper.open()  # the rest of an opening under way, or all of it
-    overlap = trajectory.duration - opening if opening is not None and started else 0.0
-    phases = [Phase("carry", trajectory.duration), Phase("release", overlap + rest)]
-    records, _ = station.timer.records(phases, [trajectory], clear=clear)
-    records[-1] = replace(records[-1], overlap=overlap)
-    cycle.phases += records
-
-
-def _run_with_events(
-    station: Station, trajectory: JointTrajectory, events: list[tuple[float, Callable[[], object]]]
-) -> None:
-    """Execute ``trajectory``, calling each event's callback when the arm is that far into it (s)."""
-    done, rest = 0.0, trajectory
-    for at, callback in events:
-        if at - done > 0.0 and at < trajectory.duration:
-            try:
-                before, rest = split_at(rest, at - done)
-            except ValueError:  # within a sample of an end: no motion to cut off
-                before = None
-            if before is not None:
-                station.arm.execute(_resumed(station, before, done))
-                done += before.duration
-        callback()
-    if rest.duration > 0.0 or done == 0.0:
-        station.arm.execute(_resumed(station, rest, done))
-
-
-def _resumed(station: Station, piece: JointTrajectory, into: float) -> JointTrajectory:
-    """A piece of a carry: one that starts moving (after a cut, or a blended lift) starts where the
-    servo's lag left the arm."""
-    moving = into > 0.0 or bool(np.any(piece.velocities[0]))
-    return from_measured(piece, station.arm.joint_positions()) if moving else piece
-
-
-def _opening_start(station: Station, trajectory: JointTrajectory) -> float | None:
-    """Seconds into the carry at which to start opening the jaws so that they are open as it ends,
-    but not before the TCP is above the bin's opening; None if the jaws cannot move while the arm does
-    or the station moves from rest to rest."""
-    if not station.blend or getattr(station.gripper.inner, "start_move", None) is None:
-        return None
-    config = station.cell.config
-    state = station.gripper.state()
-    needed = (station.gripper.max_width - state.width) / config.gripper.speed
-    (bx, by, _), (sx, sy, _) = config.bin_position, config.bin_size
-    times = trajectory.times - trajectory.times[0]
-    for i in range(len(times)):
-        x, y = station.cell.model.fk_tcp(trajectory.positions[i])[:2, 3]
-        if abs(x - bx) <= sx / 2 - BIN_MARGIN and abs(y - by) <= sy / 2 - BIN_MARGIN:
-            return float(max(times[i], trajectory.duration - needed))
     return None

@@ -30,8 +30,6 @@ from adqn.perception.grid import HeightmapSpec
 from adqn.pickloop.bound import PickBound
 from adqn.pickloop.config import D435_FRAME_TIME, LoopConfig
 from adqn.pickloop.cycle import (
-    OnClear,
-    Station,
     Streaks,
     act,
     capture,
@@ -42,7 +40,9 @@ from adqn.pickloop.cycle import (
     screen,
 )
 from adqn.pickloop.outcome import LoopResult, Stop, StopReason, limit_reached
+from adqn.pickloop.overlap import OnClear
 from adqn.pickloop.pipeline import DecisionWorker, Prefetch, decision_stop, scene_changed
+from adqn.pickloop.station import Station
 from adqn.pickloop.timeline import CycleRecord, Outcome, PhaseKind, PhaseRecord, Timeline
 from adqn.pickloop.timing import capture_record
 from hardware.cell import Cell

@@ -68,7 +68,8 @@ class PhaseRecord:
         start: seconds on the run's cell timeline at which it started; None until the timeline places
             it after the phase before it (set beforehand only for a phase that ran beside others).
         overlap: seconds at its start that ran beside the phase before it (jaws that began to open
-            during the carry): the timeline places it that much earlier.
+            during the carry, an approach that started with the jaws' pre-shaping): the timeline
+            places it that much earlier.
     """
 
     name: str

@@ -74,15 +74,27 @@ class WatchedGripper(GripperWrapper):
         self._opening = False
         return self.inner.open(speed=speed)
 
-    def start_open(self) -> float | None:
-        """Read the state and start opening fully without waiting, where the gripper can (its
-        ``start_move``); the time the opening takes (s), or None where it cannot."""
+    def release(self, width: float) -> float:
+        """Like :meth:`open`, to ``width`` (m) only: enough for what the jaws held to fall."""
+        if not self._opening:
+            self.before_open = self.inner.state()
+        self._opening = False
+        return self.inner.move(width)
+
+    def start_move(self, width: float) -> float | None:
+        """Start moving the jaws to ``width`` (m) without waiting, where the gripper can (its
+        ``start_move``); the time the move takes (s), or None where it cannot."""
         start_move = getattr(self.inner, "start_move", None)
-        if start_move is None:
+        return None if start_move is None else float(start_move(width))
+
+    def start_open(self, width: float | None = None) -> float | None:
+        """Read the state and start opening to ``width`` (None: fully) without waiting, where the
+        gripper can; the time the opening takes (s), or None where it cannot."""
+        if getattr(self.inner, "start_move", None) is None:
             return None
         self.before_open = self.inner.state()
         self._opening = True
-        return float(start_move(self.inner.max_width))
+        return self.start_move(self.inner.max_width if width is None else width)
 
 
 class ViewGuard:

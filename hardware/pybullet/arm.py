@@ -14,7 +14,7 @@ import numpy as np
 import pybullet as p
 from numpy.typing import ArrayLike, NDArray
 
-from hardware.errors import DeviceNotConnectedError, JointLimitError
+from hardware.errors import DeviceNotConnectedError, JointLimitError, SafetyViolation
 from hardware.interfaces import Arm
 from hardware.kinematics import ARM_JOINTS, DEFAULT_URDF, RobotModel
 from hardware.pybullet.world import TIME_STEP, SimWorld
@@ -195,8 +195,8 @@ class SimArm(Arm):
                 f"[{lo:.1f}, {hi:.1f}] deg"
             )
         jump = float(np.max(np.abs(trajectory.start - self.joint_positions())))
-        if jump > START_TOLERANCE:
-            raise ValueError(
+        if jump > START_TOLERANCE:  # a joint controller refuses it, as the Flexiv arm and the safety layer do
+            raise SafetyViolation(
                 f"trajectory starts {math.degrees(jump):.2f} deg away from the arm's current posture; "
                 "plan it from joint_positions()"
             )

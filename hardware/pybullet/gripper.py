@@ -24,7 +24,9 @@ FINGER_LINKS = ("left_finger", "right_finger")
 PAD_LATERAL_FRICTION = 1.0
 PAD_SPINNING_FRICTION = 0.05
 SERVO_GAIN = 0.5
-# A jaw has stalled when it lags its ramped command by this much and has stopped moving for a while.
+# A jaw has stalled when it lags its ramped command by this much and has stopped moving for a while;
+# jaws that both lag have stalled when their width has stopped changing (an object held between them
+# that slides sideways drags both along at a few mm/s, as a real gripper's coupled jaws cannot).
 STALL_LAG = 0.001  # m per jaw
 STALL_SPEED = 0.002  # m/s
 STALL_STEPS = 6
@@ -157,8 +159,11 @@ class SimGripper(Gripper):
             jaws, velocities = self._jaw_states()
             if all(abs(q - target) < SETTLED for q in jaws):
                 break
-            lagging = any(abs(c - q) > STALL_LAG for c, q in zip(commands, jaws, strict=True))
-            stopped = all(abs(v) < STALL_SPEED for v in velocities)
+            lags = [abs(c - q) > STALL_LAG for c, q in zip(commands, jaws, strict=True)]
+            lagging = any(lags)
+            stopped = all(abs(v) < STALL_SPEED for v in velocities) or (
+                all(lags) and abs(sum(velocities)) < STALL_SPEED
+            )
             still = still + 1 if lagging and stopped else 0
             if still >= STALL_STEPS:
                 break

@@ -145,6 +145,21 @@ def test_ik_round_trip_and_stays_near_the_seed(model: RobotModel) -> None:
         assert np.abs(q - seed).max() < 0.5
 
 
+def test_local_ik_is_ik_without_restarts_and_its_checks(model: RobotModel) -> None:
+    # A straight line's samples (motion.MotionPlanner._follow_line) solve each from the one before.
+    q = model.ik_top_down([0.55, 0.05, 0.2], 0.3, HOME_JOINTS)
+    for z in np.linspace(0.2, 0.02, 12):
+        target = make_transform(top_down_rotation(0.3), [0.55, 0.05, z])
+        checked = model.ik(target, q, pos_tol=1e-4, rot_tol=1e-3, restarts=0)
+        local = model.ik_local(target, q, pos_tol=1e-4, rot_tol=1e-3)
+        np.testing.assert_array_equal(local, checked)
+        q = local
+    with pytest.raises(UnreachablePoseError, match="did not converge"):
+        model.ik_local(
+            make_transform(top_down_rotation(0.0), [0.05, 0.0, 0.1]), q, pos_tol=1e-4, rot_tol=1e-3
+        )
+
+
 def test_ik_raises_for_targets_out_of_reach(model: RobotModel) -> None:
     far = make_transform(top_down_rotation(0.0), [1.5, 0.0, 0.3])
     with pytest.raises(UnreachablePoseError, match="workspace sphere"):

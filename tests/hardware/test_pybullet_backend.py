@@ -9,7 +9,7 @@ import pybullet as p
 import pytest
 
 from hardware.config import CellConfig
-from hardware.errors import DeviceNotConnectedError, JointLimitError
+from hardware.errors import DeviceNotConnectedError, JointLimitError, SafetyViolation
 from hardware.primitives import execute_grasp, move_home, place_in_bin
 from hardware.pybullet.cell import SimCell, build_sim_cell
 from hardware.pybullet.gripper import JawCommand
@@ -106,7 +106,7 @@ def test_trajectory_must_start_at_the_current_posture(cell: SimCell) -> None:
     q0 = cell.arm.joint_positions()
     elsewhere = q0 + 0.2
     trajectory = cell.planner.move_joints(elsewhere, q0)
-    with pytest.raises(ValueError, match="current posture"):
+    with pytest.raises(SafetyViolation, match="current posture"):  # a refusal, not a usage error
         cell.arm.execute(trajectory)
 
 

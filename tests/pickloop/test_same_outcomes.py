@@ -35,6 +35,8 @@ class Cycle(NamedTuple):
 
 
 # `adqn pick-loop --agent heuristic --objects 4 --seed 0` (both fixed cameras, behind the safety layer).
+# Cycles 2 and 3's closes were re-recorded (20-30 ms shorter) when the simulated jaws came to stall as
+# their width stops changing, where an object sliding between them had kept both moving.
 HEURISTIC_4 = [
     Cycle(
         "picked",
@@ -75,7 +77,7 @@ HEURISTIC_4 = [
             ("open", 0.0041667),
             ("approach", 0.934005),
             ("descend", 0.6567813),
-            ("close", 0.6416667),
+            ("close", 0.6208333),
             ("lift", 0.75),
             ("carry", 0.945734),
             ("release", 0.5708333),
@@ -90,7 +92,7 @@ HEURISTIC_4 = [
             ("open", 0.0041667),
             ("approach", 0.8294421),
             ("descend", 0.6567782),
-            ("close", 0.45),
+            ("close", 0.4208333),
             ("lift", 0.75),
             ("carry", 0.7807708),
             ("release", 0.5125),

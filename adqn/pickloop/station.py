@@ -1,0 +1,51 @@
+"""The cell as the pick loop drives it: its devices behind recorders, the view test and the motion timer."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from adqn.pickloop.timeline import CycleRecord
+from adqn.pickloop.timing import MotionTimer, RecordingArm, ViewGuard, WatchedGripper
+from hardware.cell import Cell
+from hardware.primitives import Phase
+
+
+@dataclass(frozen=True)
+class Station:
+    """The cell as the loop drives it: the same devices behind recorders, the view test, the timer."""
+
+    cell: Cell
+    arm: RecordingArm
+    gripper: WatchedGripper
+    guard: ViewGuard
+    timer: MotionTimer
+    blend: bool = False
+
+    @classmethod
+    def wrap(cls, cell: Cell, cameras: tuple[str, ...], *, blend: bool = False) -> Station:
+        """The station of ``cell`` observed by ``cameras``; with ``blend`` its grasps are blended picks."""
+        arm, gripper = RecordingArm(cell.arm), WatchedGripper(cell.gripper)
+        seen = Cell(
+            config=cell.config,
+            arm=arm,
+            gripper=gripper,
+            clock=cell.clock,
+            model=cell.model,
+            planner=cell.planner,
+            cameras=cell.cameras,
+        )
+        guard = ViewGuard(cell, cameras)
+        timer = MotionTimer(cell, guard)
+        return cls(cell=seen, arm=arm, gripper=gripper, guard=guard, timer=timer, blend=blend)
+
+    @property
+    def jaws_move_with_arm(self) -> bool:
+        """Whether the jaws are moved during arm motions: a fast cell's motion on jaws that can
+        (the gripper's ``start_move``)."""
+        return self.blend and getattr(self.gripper.inner, "start_move", None) is not None
+
+    def timed(self, phases: list[Phase], cycle: CycleRecord, *, clear: bool) -> bool:
+        """Record ``phases`` (with what the arm executed meanwhile); whether the arm ends out of view."""
+        records, clear = self.timer.records(phases, self.arm.drain(), clear=clear)
+        cycle.phases += records
+        return clear
