@@ -83,3 +83,18 @@ def perturb_arg(value: str) -> str:
     except PerturbationError as err:
         raise argparse.ArgumentTypeError(str(err)) from None
     return value
+
+
+def require_rerun(option: str) -> None:
+    """Refuse ``option`` (a recording flag) at once where rerun-sdk is missing, before any run starts.
+
+    Raises:
+        UserError: saying which extra installs it.
+    """
+    from adqn.cli.main import UserError
+    from adqn.recording.sdk import ViewerUnavailableError, import_rerun
+
+    try:
+        import_rerun()
+    except ViewerUnavailableError as err:
+        raise UserError(f"{option}: {err}") from err

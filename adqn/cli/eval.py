@@ -13,17 +13,16 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any, cast
 
-from adqn.cli.args import existing_dir, model_source, perturb_arg
+from adqn.cli.args import existing_dir, model_source, require_rerun
+from adqn.cli.eval_options import SUITES, add_parallel_arguments, add_suite_arguments
 from adqn.cli.main import UserError
 
 SCRIPTED = ("random", "heuristic", "oracle-grasp", "oracle-shift")
-SUITES = ("paper", "vpg", "packed", "unseen")
 # The suites of their own committed folder: the folder's name in adqn.eval.cases and the command building it.
 BUILT_SUITES = {
     "packed": ("PACKED_CASES_DIR", "python -m adqn.eval.build_packed"),
     "unseen": ("UNSEEN_CASES_DIR", "python -m adqn.eval.build_unseen"),
 }
-SUITE_CHOICES = (*SUITES, "all")
 
 
 def method_arg(value: str) -> str:
@@ -84,7 +83,7 @@ def register(subparsers: Any) -> None:
     )
     parser.add_argument("--out", type=Path, required=True, help="folder for the report, e.g. runs/eval")
     parser.add_argument("--runs", type=int, default=10, help="runs per case (default 10, as in the paper)")
-    _add_parallel_arguments(parser)
+    add_parallel_arguments(parser)
     parser.add_argument(
         "--quick", action="store_true", help="a fixed subset for fast checks: 4 cases x 1 run"
     )
@@ -108,57 +107,12 @@ def register(subparsers: Any) -> None:
         "from DIR, or the cases shipped with adqn when DIR is left out",
     )
     parser.add_argument("--vpg-only", action="store_true", help="run only the VPG cases of --vpg-cases")
-    _add_suite_arguments(parser)
+    add_suite_arguments(parser)
     parser.add_argument("--seed", type=int, default=0, help="base seed of the runs")
     parser.add_argument("--top-k", type=int, default=10, help="actions each agent ranks per step")
     parser.add_argument("--strip-cases", type=int, default=3, help="cases per method shown in strip.png")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.set_defaults(func=run)
-
-
-def _add_parallel_arguments(parser: argparse.ArgumentParser) -> None:
-    """``--workers`` and ``--ray-address``."""
-    parser.add_argument(
-        "--workers",
-        type=int,
-        default=2,
-        help="runs in parallel: local processes, or Ray tasks with --ray-address (same seeds, same tables)",
-    )
-    parser.add_argument(
-        "--ray-address",
-        default=None,
-        metavar="ADDR",
-        help="run the runs as Ray tasks on the cluster at ADDR (auto, HEAD:6379, or local for a Ray started "
-        "here; needs the distributed extra)",
-    )
-
-
-def _add_suite_arguments(parser: argparse.ArgumentParser) -> None:
-    """``--suite``, ``--timing-repeats`` and ``--perturb``."""
-    parser.add_argument(
-        "--perturb",
-        action="append",
-        type=perturb_arg,
-        default=[],
-        metavar="KEY=VALUE",
-        help="a cell unlike what it believes, drawn per run seed (repeatable): camera_mm, camera_deg "
-        "(calibration), depth_noise, depth_holes (x D435), height_mm, tilt_deg, brightness, color_cast",
-    )
-    parser.add_argument(
-        "--suite",
-        choices=SUITE_CHOICES,
-        default=None,
-        help="the case suite(s), one Table 2 each: paper (--cases DIR, or the committed cases), vpg "
-        "(--vpg-cases DIR, or the shipped ones), packed (the tray cases), unseen (clutter of shapes outside "
-        "the training ranges) or all (default: paper, plus vpg with --vpg-cases)",
-    )
-    parser.add_argument(
-        "--timing-repeats",
-        type=int,
-        default=7,
-        help="decisions timed per method before the runs, on one fixed observation; Table 2's inference "
-        "time is their median (0: use the times measured during the runs)",
-    )
 
 
 def parse_methods(methods: list[str], models: list[str]) -> list[Any]:
@@ -218,6 +172,8 @@ def run(args: argparse.Namespace) -> int:
             "--runs and --workers must be at least 1, --strip-cases and --timing-repeats at least 0"
         )
     _check_ray(args.ray_address)
+    if args.record is not None:
+        require_rerun("--record")
     args.vpg_cases = vpg_case_folder(args.vpg_cases)
     if args.vpg_only and args.vpg_cases is None:
         raise UserError("--vpg-only needs --vpg-cases (the shipped cases) or --vpg-cases DIR")
@@ -237,6 +193,7 @@ def run(args: argparse.Namespace) -> int:
         strip_cases=args.strip_cases,
         threads=max(1, (os.cpu_count() or 1) // args.workers),
         perturbation=None if perturbation.is_neutral else perturbation,
+        record=args.record,
     )
     inference, how = _time_inference(args, methods, cases, config, cell)
     start = time.perf_counter()
@@ -378,7 +335,12 @@ def _run_info(
         "arguments": {k: str(v) for k, v in vars(args).items() if k != "func"},
         "wall_time_s": wall,
         "workers": args.workers,
-        "config": {**vars(config), "cameras": list(config.cameras), "perturbation": perturbed.changes()},
+        "config": {
+            **vars(config),
+            "cameras": list(config.cameras),
+            "perturbation": perturbed.changes(),
+            "record": None if config.record is None else str(config.record),
+        },
         "perturbation": perturbed.describe(),
         "methods": [method_info(m) for m in methods],
         "cases": [

@@ -10,6 +10,7 @@ import typing
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from adqn.cli.args import require_rerun
 from adqn.cli.main import UserError
 
 if TYPE_CHECKING:
@@ -163,12 +164,7 @@ def check_recording(args: argparse.Namespace) -> None:
         raise UserError("--record-every must be 0 (no recordings) or N >= 1 (every N-th episode)")
     if args.actors:
         raise UserError("--record-every records the in-process cell: leave out --actors to record episodes")
-    from adqn.recording.sdk import ViewerUnavailableError, import_rerun
-
-    try:
-        import_rerun()
-    except ViewerUnavailableError as err:
-        raise UserError(str(err)) from err
+    require_rerun("--record-every")
 
 
 def check_actor_options(args: argparse.Namespace) -> None:

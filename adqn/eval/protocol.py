@@ -12,11 +12,14 @@ from __future__ import annotations
 import multiprocessing
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import TYPE_CHECKING
 
 import pybullet as p
 
 from adqn.actions import Action
 from adqn.agents import Agent, AgentSpec, Observation, describe_model, load_predictor, make_agent
+from adqn.agents.base import RankedActions
 from adqn.agents.memory import FailureMemory, RememberingAgent
 from adqn.agents.oracles import PrivilegedAgent
 from adqn.eval.cases import EvalCase, check_heightmap_spec
@@ -26,9 +29,14 @@ from adqn.eval.runs import EndReason, RunOutcome, StepLog
 from adqn.perception.grid import HeightmapSpec
 from adqn.perception.heightmap import make_heightmaps
 from adqn.progress import Progress
+from adqn.recording.cycle_data import CycleData
+from adqn.recording.steps import action_cycle
 from adqn.sim.env import SimEnv, StepResult
 from adqn.sim.perturb import Perturbation
 from hardware.config import CellConfig
+
+if TYPE_CHECKING:
+    from adqn.recording.run_log import RunLog
 
 
 @dataclass(frozen=True)
@@ -46,6 +54,8 @@ class ProtocolConfig:
         threads: inference threads per worker (None: the runtime's default).
         perturbation: the cell differs from what it believes (:mod:`adqn.sim.perturb`), drawn per run
             from the run's seed; None: as configured.
+        record: a folder for a Rerun recording of every run (``SUITE-METHOD-CASE-runK.rrd``; needs
+            rerun-sdk); None: no recordings.
     """
 
     runs: int = 10
@@ -57,6 +67,7 @@ class ProtocolConfig:
     strip_steps: int = 6
     threads: int | None = None
     perturbation: Perturbation | None = None
+    record: Path | None = None
 
     def __post_init__(self) -> None:
         if self.runs < 1:
@@ -192,6 +203,7 @@ def execute(task: RunTask) -> RunOutcome:
         carry_to_bin=True,
         perturbation=task.config.perturbation,
     )
+    recording = _open_recording(task)
     try:
         agent = make_agent(method, seed=task.seed, threads=task.config.threads)
         streak = task.config.vpg_failure_streak if task.case.suite == "vpg" else None
@@ -204,9 +216,12 @@ def execute(task: RunTask) -> RunOutcome:
             top_k=task.config.top_k,
             failure_streak=streak,
             frames=task.config.strip_steps if task.keep_frames else 0,
+            recording=recording,
         )
     finally:
         env.close()
+        if recording is not None:
+            recording.close()
     outcome.method = method.name
     outcome.case_index = task.case_index
     return outcome
@@ -223,6 +238,7 @@ def run_episode(
     failure_streak: int | None = None,
     frames: int = 0,
     memory: FailureMemory | None = None,
+    recording: RunLog | None = None,
 ) -> RunOutcome:
     """One run of one case: act until the table is clear, the action limit is reached, or the agent stalls.
 
@@ -236,6 +252,7 @@ def run_episode(
         failure_streak: stop once more than this many actions in a row failed (VPG's cases); None never.
         frames: keep a picture of the first this-many steps (heightmaps with the chosen action).
         memory: the run's failure memory (None: a fresh one that avoids); its repeats are recorded.
+        recording: the Rerun log each step is written to (None: none).
     """
     env.reset(scene=case.scene)
     if isinstance(agent, PrivilegedAgent):  # an oracle reads the simulator's object poses
@@ -254,24 +271,61 @@ def run_episode(
             break
         # What env.observe() fuses, with the frames kept: a remote agent sends those to its server.
         views = env.capture()
-        heightmaps = make_heightmaps(views, env.spec)
-        decision = remembering.act(Observation(views, heightmaps), top_k=top_k)
+        seen = Observation(views, make_heightmaps(views, env.spec))
+        decision = remembering.act(seen, top_k=top_k)
         if not decision.actions:
             outcome.end = "no-action"
             break
-        action = decision.actions[0]
-        result, sim_error = _step(env, action, remembering)
+        result, sim_error = _step(env, decision.actions[0], remembering)
         record.repeated_failures = remembering.memory.repeated_failures
-        record.actions.append(_action_record(action, result, decision.inference_time))
-        record.objects_lost += result.objects_lost
+        _book(outcome, seen, decision, result, frames=frames)
         streak = 0 if result.success else streak + 1
-        outcome.steps.append(_step_log(action, result, decision.inference_time))
-        if len(outcome.frames) < frames:
-            outcome.frames.append(step_picture(heightmaps, action, result, step=len(record.actions)))
+        if recording is not None:
+            recording.log_cycle(_cycle(len(record.actions), seen, decision, result))
         if sim_error:
             outcome.end, outcome.error = "sim-error", result.error
             break
     return outcome
+
+
+def _book(
+    outcome: RunOutcome, seen: Observation, decision: RankedActions, result: StepResult, *, frames: int
+) -> None:
+    """Count an executed step in the run's record and log, and keep its picture while ``frames`` allow."""
+    action, record = decision.actions[0], outcome.record
+    record.actions.append(_action_record(action, result, decision.inference_time))
+    record.objects_lost += result.objects_lost
+    outcome.steps.append(_step_log(action, result, decision.inference_time))
+    if len(outcome.frames) < frames:
+        outcome.frames.append(step_picture(seen.heightmaps, action, result, step=len(record.actions)))
+
+
+def _open_recording(task: RunTask) -> RunLog | None:
+    """The run's Rerun log under the config's ``record`` folder, or None."""
+    folder = task.config.record
+    if folder is None:
+        return None
+    from adqn.recording.run_log import RunLog  # rerun-sdk, only where recordings are asked for
+
+    name = f"{task.case.suite}-{task.method.name}-{task.case.name}-run{task.run}"
+    return RunLog(folder / f"{name}.rrd", name=name)
+
+
+def _cycle(index: int, seen: Observation, decision: RankedActions, result: StepResult) -> CycleData:
+    """Step ``index`` of a run as a recorded cycle: its views, Q maps, ranked actions and outcome."""
+    error = f", not executed: {result.error}" if result.error else ""
+    return action_cycle(
+        index,
+        decision.actions[0],
+        success=result.success,
+        phases=result.phases,
+        duration=result.sim_time,
+        frames=seen.frames,
+        heightmaps=seen.heightmaps,
+        q_maps=decision.q_maps,
+        proposals=decision.actions,
+        detail=f"{result.objects_left} objects left, decided in {decision.inference_time:.3f} s{error}",
+    )
 
 
 def _end_before_acting(

@@ -10,13 +10,10 @@ on the ``cycle`` timeline (numbered by the run's action count); ``adqn view`` op
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
 
-from adqn.actions import Primitive
-from adqn.pickloop.timing import GRIPPER_PHASES
 from adqn.policy import QChoice
-from adqn.recording.cycle_data import CycleData, RotationQ
 from adqn.recording.run_log import RunLog
+from adqn.recording.steps import action_cycle
 from adqn.rl.collect import Seen, Step
 from hardware.types import RGBDFrame
 
@@ -52,36 +49,23 @@ class EpisodeRecorder:
             self._log = RunLog(path, name=f"{self.folder.parent.name} episode {episode}")
             self._episode = episode
         assert self._log is not None
-        rotation = step.action.rotation
-        q_maps = RotationQ(rotation, seen.q.shift_q[rotation], seen.q.grasp_q[rotation])
-        self._log.log_cycle(CycleData(_record(action, step, choice), frames, seen.heightmaps, q_maps))
+        outcome = step.outcome
+        how = "demonstrated" if choice.demonstrated else "explored" if choice.explored else "greedy"
+        cycle = action_cycle(
+            action,
+            step.action,
+            success=outcome.success,
+            phases=getattr(outcome, "phases", ()),  # the simulated cell's results carry their phases
+            duration=outcome.sim_time,
+            frames=frames,
+            heightmaps=seen.heightmaps,
+            q_maps=seen.q,
+            detail=f"reward {step.reward:+.2f}, {how}, Q {choice.q:.3f}, {outcome.objects_left} objects left",
+        )
+        self._log.log_cycle(cycle)
 
     def close(self) -> None:
         """Finish the episode being written, if any."""
         if self._log is not None:
             self._log.close()
         self._log, self._episode = None, None
-
-
-def _record(index: int, step: Step, choice: QChoice) -> dict[str, Any]:
-    """The cycle.json-like record of one training action, as the recording reads it."""
-    action, outcome = step.action, step.outcome
-    result = "shifted" if action.primitive is Primitive.SHIFT else "picked" if outcome.success else "missed"
-    how = "demonstrated" if choice.demonstrated else "explored" if choice.explored else "greedy"
-    phases = [
-        {
-            "name": phase.name,
-            "kind": "gripper" if phase.name in GRIPPER_PHASES else "motion",
-            "duration_s": phase.duration,
-        }
-        for phase in getattr(outcome, "phases", ())  # the simulated cell's results carry their phases
-    ]
-    return {
-        "index": index,
-        "action": action.to_dict(),
-        "proposed_actions": [action.to_dict()],
-        "phases": phases,
-        "outcome": result,
-        "detail": f"reward {step.reward:+.2f}, {how}, Q {choice.q:.3f}, {outcome.objects_left} objects left",
-        "duration_s": float(outcome.sim_time),
-    }
