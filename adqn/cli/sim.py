@@ -25,6 +25,14 @@ def register(subparsers: Any) -> None:
     scene.add_argument("--objects", type=int, default=10, help="number of objects (1-30)")
     scene.add_argument("--kind", choices=["clutter", "adhesive", "stack"], default="clutter")
     scene.add_argument("--split", choices=["train", "test"], default="train", help="object split")
+    scene.add_argument(
+        "--library",
+        choices=["mixed", "urdf", "blocks", "families"],
+        default="mixed",
+        help="what clutter is drawn from: half URDF objects, half toy blocks (mixed), one of the two, or "
+        "the procedural shape families (plates, dominoes, bars, spheres, lying cylinders, cups: their "
+        "training ranges with --split train, the unseen ranges with --split test)",
+    )
     scene.add_argument("--out", type=Path, required=True, help="scene JSON to write")
     scene.set_defaults(func=run_scene)
     _register_cases(actions)
@@ -125,7 +133,12 @@ def run_scene(args: argparse.Namespace) -> int:
     from adqn.sim.arrangements import generate_scene_file
 
     path = generate_scene_file(
-        seed=args.seed, objects=args.objects, kind=args.kind, split=args.split, out=args.out
+        seed=args.seed,
+        objects=args.objects,
+        kind=args.kind,
+        split=args.split,
+        out=args.out,
+        library=args.library,
     )
     print(f"wrote {path}")
     return 0

@@ -348,6 +348,8 @@ def _top_up(builder: _Builder, left: int, n: int, draw: Callable[[], ObjectSpec 
             return
 
 
-def generate_scene_file(*, seed: int, objects: int, kind: SceneKind, split: Split, out: str | Path) -> Path:
+def generate_scene_file(
+    *, seed: int, objects: int, kind: SceneKind, split: Split, out: str | Path, library: Library = "mixed"
+) -> Path:
     """Generate a scene with :func:`make_scene` and save it as JSON at ``out``; returns the path."""
-    return make_scene(kind, objects, seed, split).save(out)
+    return make_scene(kind, objects, seed, split, library=library).save(out)

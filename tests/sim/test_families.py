@@ -4,10 +4,13 @@ them only when asked."""
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pybullet as p
 import pytest
 
+from adqn.cli.main import main
 from adqn.perception.grid import HeightmapSpec
 from adqn.perception.heightmap import OBJECT_HEIGHT
 from adqn.rl.collect import SCENE_KINDS, scene_weights
@@ -16,7 +19,7 @@ from adqn.sim.arrangements import make_scene
 from adqn.sim.env import SimEnv
 from adqn.sim.families import FAMILIES, UPRIGHT, ShapeFamily, family_of
 from adqn.sim.objects import ObjectSpec, Split, bottom_offset, spawn, spec_extents
-from adqn.sim.scene import settle
+from adqn.sim.scene import Scene, settle
 from hardware.config import CellConfig, Workspace
 from hardware.transforms import quat_to_matrix
 
@@ -129,3 +132,12 @@ def test_the_training_cell_builds_family_scenes_of_training_shapes() -> None:
         assert env.objects_left == 4
     finally:
         env.close()
+
+
+def test_adqn_sim_scene_writes_family_clutter_of_the_split_asked_for(tmp_path: Path) -> None:
+    out = tmp_path / "unseen.json"
+    argv = ["sim", "scene", "--library", "families", "--split", "test", "--objects", "4", "--seed", "4"]
+    assert main([*argv, "--out", str(out)]) == 0
+    scene = Scene.load(out)
+    assert scene == make_scene("clutter", 4, seed=4, split="test", library="families")
+    assert all(family_of(obj.spec, "test") is not None for obj in scene.objects)
