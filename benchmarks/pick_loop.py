@@ -9,6 +9,7 @@ With --reports it only summarises reports an earlier run wrote.
 
 Usage:
     python benchmarks/pick_loop.py --decider heuristic --decider models/adqn.onnx --seeds 0 1 2 --out runs/pl
+    python benchmarks/pick_loop.py --decider http://127.0.0.1:8765 --seeds 0 1 --out runs/pl  # adqn serve
     python benchmarks/pick_loop.py --reports runs/pl/adqn
 """
 
@@ -35,7 +36,12 @@ MODES = {"before": ["--serial"], "serial": ["--serial", "--blend"], "pipelined":
 def run_decider(decider: str, seeds: list[int], objects: int, out: Path) -> dict[str, list[Path]]:
     """Per seed, a run in each of :data:`MODES` one after the other (so all see the same load); returns
     the report paths per mode."""
-    who = ["--agent", decider] if decider in ("heuristic", "random") else ["--model", decider]
+    if decider in ("heuristic", "random"):
+        who = ["--agent", decider]
+    elif decider.startswith(("http://", "https://")):
+        who = ["--server", decider]  # the grasp server a cell controller asks over REST
+    else:
+        who = ["--model", decider]
     reports: dict[str, list[Path]] = {mode: [] for mode in MODES}
     for seed in seeds:
         for mode, flags in MODES.items():
@@ -72,7 +78,7 @@ def summarise(name: str, reports: list[Path]) -> str:
     times = {"serial": 0.0, "pipelined": 0.0, "bound": 0.0}
     phases: dict[str, float] = {}
     physical = 0.0  # motion and jaw time as executed (the jaws' opening during the carry counted once)
-    opened_moving = 0.0  # the jaws' opening during the carries
+    opened_moving = 0.0  # the jaws' moves during arm motions (the release's start, the pre-shaping)
     for path, report in zip(reports, data, strict=True):
         overlap = sum(p.get("overlap_s", 0.0) for c in report["cycles"] for p in c["phases"])
         physical += report["physical_s"] - overlap
@@ -117,7 +123,7 @@ def summarise(name: str, reports: list[Path]) -> str:
             "",
             *rows,
             "",
-            f"Bound / executed {100 * share['pipelined']:.0f} %. Jaws opened during the carries "
+            f"Bound / executed {100 * share['pipelined']:.0f} %. Jaws moving during arm motions "
             f"{opened_moving:.1f} s. Hidden behind motion "
             f"{hidden:.1f} s of {compute:.1f} s capture and compute "
             f"({100 * hidden / compute if compute > 0 else 0:.0f} %). "
@@ -132,7 +138,9 @@ def main() -> None:
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
-    parser.add_argument("--decider", action="append", default=[], help="heuristic, random or an .onnx model")
+    parser.add_argument(
+        "--decider", action="append", default=[], help="heuristic, random, an .onnx model or a server's URL"
+    )
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2], help="scene seeds")
     parser.add_argument("--objects", type=int, default=10, help="objects per scene")
     parser.add_argument("--out", type=Path, default=Path("runs/pick-loop-benchmark"), help="report folder")
@@ -142,7 +150,7 @@ def main() -> None:
         parser.error("give --decider (repeatable) to run, or --reports to summarise earlier runs")
     folders = {folder.name: sorted(folder.glob("seed*.json")) for folder in args.reports}
     for decider in args.decider:
-        name = Path(decider).stem
+        name = "server" if decider.startswith(("http://", "https://")) else Path(decider).stem
         for mode, paths in run_decider(decider, args.seeds, args.objects, args.out / name).items():
             folders[f"{name} {mode}"] = paths
     for name, reports in folders.items():

@@ -106,3 +106,55 @@ def test_a_server_that_goes_down_mid_run_stops_the_loop_safely(
     report = json.loads(write_report(build_report(result), tmp_path / "report.json").read_text())
     assert report["stop_reason"] == "server_unavailable"
     assert report["counts"]["actions"] == 1
+
+
+def test_pipelined_the_server_decides_the_next_pick_while_the_arm_carries(server: BackgroundServer) -> None:
+    client = GraspClient(server.base_url, timeout=5.0, retries=1, backoff=0.02)
+    try:
+        with sim_env(scene=centre_scene(5, seed=3)) as env:
+            decider = RemoteAgent(client, primitives=("grasp",), spec=TINY_SPEC)
+            # Blended, every grasp (held or missed) rides on to the bin: each carry asks the server.
+            config = LoopConfig(cameras=("overhead",), max_actions=3, pipeline=True, blend=True)
+            result = PickLoop(env.cell, decider, config).run()
+    finally:
+        client.close()
+    assert result.pipelining and result.stop_reason is StopReason.MAX_ACTIONS
+    timeline = result.timeline
+    prefetched = [
+        cycle
+        for cycle in timeline.cycles[1:]
+        if cycle.phases[0].name == "capture"
+        and cycle.phases[0].start is not None
+        and cycle.phases[0].start < timeline.ends[cycle.index - 1]
+    ]
+    assert len(prefetched) >= 2  # observed and decided during the carry before it
+    for cycle in prefetched:
+        assert "server_inference" in cycle.timings
+        # Asked by the worker right after that capture (placed where it ran, not after the release).
+        capture, perception, inference = cycle.phases[:3]
+        assert (perception.name, inference.name) == ("perception", "inference")
+        assert perception.start == pytest.approx(float(capture.start or 0.0) + capture.duration)
+        assert inference.start == pytest.approx(float(perception.start or 0.0) + perception.duration)
+
+
+def test_pipelined_a_server_gone_mid_run_stops_the_loop_between_motions(server: BackgroundServer) -> None:
+    client = GraspClient(server.base_url, timeout=5.0, retries=2, backoff=0.02)
+
+    def stop_server_after_first_cycle(cycle: object, timeline: object) -> None:
+        server.stop()
+
+    try:
+        with sim_env(scene=centre_scene(5, seed=3)) as env:
+            decider = RemoteAgent(client, primitives=("grasp",), spec=TINY_SPEC)
+            config = LoopConfig(cameras=("overhead",), max_actions=5, pipeline=True, blend=True)
+            loop = PickLoop(env.cell, decider, config, on_cycle=stop_server_after_first_cycle)
+            result = loop.run()
+            holding = env.cell.gripper.state().object_detected
+    finally:
+        client.close()
+    # The decision for the second pick was made during the first carry; the one the second carry asked
+    # for finds the server gone.
+    assert result.stop_reason is StopReason.SERVER_UNAVAILABLE
+    assert result.timeline.cycles[-1].outcome is Outcome.FAULT
+    assert result.timeline.actions == 2
+    assert not holding
