@@ -50,14 +50,22 @@ def main() -> int:
     parser.add_argument("--runs", type=int, default=1, help="runs per case (with --full)")
     parser.add_argument("--full", action="store_true", help="every case of each suite, not --quick")
     parser.add_argument("--workers", type=int, default=1)
+    parser.add_argument(
+        "--heightmaps",
+        action="store_true",
+        help="instead: how each level changes the fused heightmaps of case-00-clutter (no runs)",
+    )
     args = parser.parse_args()
+    if args.heightmaps:
+        print(heightmap_table(args.levels))
+        return 0
     if "none" not in args.levels:
         parser.error("--levels must include none: drops are measured against it in the same sweep")
     rows: list[Row] = []
-    for suite in args.suites:
-        for level in args.levels:
+    for level in args.levels:  # every suite at a level before the next: a cut-short sweep stays paired
+        for suite in args.suites:
             rows.append(run_level(args, suite, level))
-            write_table(rows, args.out)  # a partial sweep is kept if a later level is cut short
+            write_table(rows, args.out)
     print((args.out / "sweep.md").read_text())
     return 0
 
@@ -79,6 +87,36 @@ class Row:
     lost: int
     wall_s: float
     drop_points: float = 0.0
+
+
+def heightmap_table(levels: list[str], case_name: str = "case-00-clutter") -> str:
+    """Per level, the first observation of one case against the unperturbed one (same seed): mean height
+    change and the cells the agent's 10 mm threshold calls objects."""
+    from adqn.eval.cases import load_cases
+    from adqn.perception.grid import HeightmapSpec
+    from adqn.sim.env import SimEnv
+    from adqn.sim.perturb import parse_perturbations
+    from hardware.config import CellConfig
+
+    cell = CellConfig()
+    spec = HeightmapSpec.from_workspace(cell.workspace)
+    case = load_cases(names=[case_name])[0]
+    rows = [
+        f"| Level ({case_name}, seed 0) | mean abs height change (mm) | cells over 10 mm | IoU with none |"
+    ]
+    rows.append("|---|---:|---:|---:|")
+    base = None
+    for level in levels:
+        env = SimEnv(cell, spec, split="test", seed=0, perturbation=parse_perturbations(LEVELS[level]))
+        env.reset(scene=case.scene)
+        heights = env.observe().depth
+        env.close()
+        base = heights if base is None else base
+        tall, tall0 = heights > 0.01, base > 0.01
+        change = 1000.0 * float(abs(heights - base).mean())
+        iou = (tall & tall0).sum() / (tall | tall0).sum()
+        rows.append(f"| {level} | {change:.2f} | {int(tall.sum())} | {iou:.2f} |")
+    return "\n".join(rows)
 
 
 def run_level(args: argparse.Namespace, suite: str, level: str) -> Row:
@@ -120,7 +158,8 @@ def write_table(rows: list[Row], out: Path) -> None:
         "| Grasp eff. (%) | Actions | Lost | Wall (s) |",
         "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
-    for r in rows:
+    suites = list(dict.fromkeys(r.suite for r in rows))
+    for r in sorted(rows, key=lambda r: suites.index(r.suite)):
         r.drop_points = baseline[r.suite] - r.success
         lines.append(
             f"| {r.suite} | {r.level} (`{r.perturb}`) | {r.runs} | {r.picked:g} / {r.objects} "
@@ -139,7 +178,7 @@ def _goal_lines(rows: list[Row]) -> list[str]:
         + ("met" if r.drop_points <= GOAL_POINTS else "missed")
         for r in rows
         if r.level in GOAL_LEVELS
-    ]
+    ]  # in the order run
 
 
 if __name__ == "__main__":
