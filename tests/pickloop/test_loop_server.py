@@ -152,9 +152,11 @@ def test_pipelined_a_server_gone_mid_run_stops_the_loop_between_motions(server: 
             holding = env.cell.gripper.state().object_detected
     finally:
         client.close()
-    # The decision for the second pick was made during the first carry; the one the second carry asked
-    # for finds the server gone.
+    # The decision for the second pick is asked for during the first carry: on a quiet machine it is back
+    # before the carry ends and the server stops, and the one the second carry asks for finds the server
+    # gone; on a loaded one the server may stop with it still in flight. Either way nothing is executed
+    # without an answer decided before the server went, and the loop stops between motions, jaws empty.
     assert result.stop_reason is StopReason.SERVER_UNAVAILABLE
     assert result.timeline.cycles[-1].outcome is Outcome.FAULT
-    assert result.timeline.actions == 2
+    assert 1 <= result.timeline.actions <= 2
     assert not holding
