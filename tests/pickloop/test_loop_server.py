@@ -12,6 +12,7 @@ from adqn.agents import RemoteAgent
 from adqn.client import GraspClient
 from adqn.inference.export import export_checkpoint
 from adqn.pickloop import LoopConfig, Outcome, PickLoop, StopReason
+from adqn.pickloop.outcome import LoopResult
 from adqn.pickloop.record import SimJudge
 from adqn.pickloop.report import build_report, write_report
 from server.app import create_app
@@ -78,9 +79,11 @@ def test_the_loop_runs_through_the_server_from_the_command_line(
     assert report["judge"]["objects"] == 5
 
 
-def test_a_server_that_goes_down_mid_run_stops_the_loop_safely(
-    server: BackgroundServer, tmp_path: Path
-) -> None:
+def _run_until_the_server_goes(
+    server: BackgroundServer, config: LoopConfig, *, judged: bool
+) -> tuple[LoopResult, bool]:
+    """A pick loop deciding through ``server``, which stops after the first cycle; the result and
+    whether the jaws hold an object at the end (``judged``: the simulator judges each pick)."""
     client = GraspClient(server.base_url, timeout=5.0, retries=2, backoff=0.02)
 
     def stop_server_after_first_cycle(cycle: object, timeline: object) -> None:
@@ -89,14 +92,18 @@ def test_a_server_that_goes_down_mid_run_stops_the_loop_safely(
     try:
         with sim_env(scene=centre_scene(5, seed=3)) as env:
             decider = RemoteAgent(client, primitives=("grasp",), spec=TINY_SPEC)
-            config = LoopConfig(cameras=("overhead",), max_actions=5, pipeline=False)
-            loop = PickLoop(
-                env.cell, decider, config, judge=SimJudge(env), on_cycle=stop_server_after_first_cycle
-            )
-            result = loop.run()
-            holding = env.cell.gripper.state().object_detected
+            judge = SimJudge(env) if judged else None
+            loop = PickLoop(env.cell, decider, config, judge=judge, on_cycle=stop_server_after_first_cycle)
+            return loop.run(), env.cell.gripper.state().object_detected
     finally:
         client.close()
+
+
+def test_a_server_that_goes_down_mid_run_stops_the_loop_safely(
+    server: BackgroundServer, tmp_path: Path
+) -> None:
+    config = LoopConfig(cameras=("overhead",), max_actions=5, pipeline=False)
+    result, holding = _run_until_the_server_goes(server, config, judged=True)
     assert result.stop_reason is StopReason.SERVER_UNAVAILABLE
     assert "after 3 attempt(s)" in result.stop_detail
     first, last = result.timeline.cycles
@@ -138,20 +145,8 @@ def test_pipelined_the_server_decides_the_next_pick_while_the_arm_carries(server
 
 
 def test_pipelined_a_server_gone_mid_run_stops_the_loop_between_motions(server: BackgroundServer) -> None:
-    client = GraspClient(server.base_url, timeout=5.0, retries=2, backoff=0.02)
-
-    def stop_server_after_first_cycle(cycle: object, timeline: object) -> None:
-        server.stop()
-
-    try:
-        with sim_env(scene=centre_scene(5, seed=3)) as env:
-            decider = RemoteAgent(client, primitives=("grasp",), spec=TINY_SPEC)
-            config = LoopConfig(cameras=("overhead",), max_actions=5, pipeline=True, blend=True)
-            loop = PickLoop(env.cell, decider, config, on_cycle=stop_server_after_first_cycle)
-            result = loop.run()
-            holding = env.cell.gripper.state().object_detected
-    finally:
-        client.close()
+    config = LoopConfig(cameras=("overhead",), max_actions=5, pipeline=True, blend=True)
+    result, holding = _run_until_the_server_goes(server, config, judged=False)
     # The decision for the second pick is asked for during the first carry: on a quiet machine it is back
     # before the carry ends and the server stops, and the one the second carry asks for finds the server
     # gone; on a loaded one the server may stop with it still in flight. Either way nothing is executed
