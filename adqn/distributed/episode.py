@@ -107,9 +107,19 @@ class EpisodeRecorder:
         return len(self.observations) - 1
 
     def add(
-        self, *, obs_id: int, primitive: int, rotation: int, row: int, col: int, reward: float, step: int
+        self,
+        *,
+        obs_id: int,
+        primitive: int,
+        rotation: int,
+        row: int,
+        col: int,
+        reward: float,
+        step: int,
+        demonstrated: bool = False,
     ) -> int:
-        """Record a transition (the learner computes its reward and its step number)."""
+        """Record a transition (the learner computes its reward and its step number, and reads whether it
+        was demonstrated from the action's :class:`ActedStep`)."""
         slot = self._transitions
         self._transitions += 1
         self.ops.append(TransitionOp(slot, obs_id, primitive, rotation, row, col))

@@ -217,6 +217,7 @@ class ActorLearner(Trainer):
             col=op.col,
             reward=reward,
             step=self.state.actions,
+            demonstrated=acted.demonstrated,
         )
         self.state.actions += 1
         self.ledger.stored += 1

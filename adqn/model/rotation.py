@@ -96,6 +96,30 @@ def rotate_inputs(
     return RotatedInputs(color=rotated_color, depth=smooth[:, MASK_CHANNEL:])
 
 
+def rotate_masks(masks: Tensor, rotations: Sequence[int], *, num_rotations: int, padded_size: int) -> Tensor:
+    """Boolean heightmap masks carried into the rotated, padded frames, one mask per rotation.
+
+    Sampled nearest on the grid of :func:`rotate_inputs`, so a rotated-frame cell is set where the
+    heightmap cell it was sampled from is set (the padding is never set).
+
+    Args:
+        masks: [N, H, W] bool, one heightmap mask per entry.
+        rotations: N rotation indices, the frame each mask is carried into.
+        num_rotations: rotations per full turn.
+        padded_size: S.
+
+    Returns:
+        [N, S, S] bool.
+    """
+    if masks.dim() != 3 or masks.shape[0] != len(rotations):
+        wanted = f"[N, H, W] with N = {len(rotations)} rotations"
+        raise ValueError(f"masks must be {wanted}, got {list(masks.shape)}")
+    padded = _pad(masks.to(torch.float32).unsqueeze(1), padded_size)
+    grid = _grid(_indices(rotations, num_rotations), num_rotations, padded_size, sign=1.0, like=padded)
+    rotated = F.grid_sample(padded, grid, mode="nearest", padding_mode="zeros", align_corners=False)
+    return rotated[:, 0] > 0.5
+
+
 def unrotate_maps(
     q_batch: Tensor,
     *,

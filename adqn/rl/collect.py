@@ -57,7 +57,16 @@ class TransitionSink(Protocol):
 
     def add_observation(self, obs: StoredObservation) -> int: ...
     def add(
-        self, *, obs_id: int, primitive: int, rotation: int, row: int, col: int, reward: float, step: int
+        self,
+        *,
+        obs_id: int,
+        primitive: int,
+        rotation: int,
+        row: int,
+        col: int,
+        reward: float,
+        step: int,
+        demonstrated: bool = False,
     ) -> int: ...
     def complete(self, slot: int, *, next_obs_id: int, next_max_q: float) -> None: ...
     def terminate(self, slot: int) -> None: ...
@@ -282,6 +291,7 @@ class Collector:
             col=action.col,
             reward=reward,
             step=self.state.actions,
+            demonstrated=choice.demonstrated,
         )
         if outcome.objects_left == 0:
             self.replay.terminate(slot)

@@ -79,6 +79,20 @@ class DemonstrationConfig(BaseModel):
     fraction: float = Field(0.0, ge=0.0, le=1.0, description="probability an action is the oracle's")
     until_actions: int = Field(0, ge=0, description="actions over which fraction falls to 0 (0: constant)")
     scenes: tuple[SceneKind, ...] = ("packed",)
+    # DQfD's large-margin loss (Hester et al. 2018): TD learning alone ranks a demonstrated cell above the
+    # rest only where its reward says so, and a push that frees a grasp is rewarded less than the grasp it
+    # frees, so one rewarded push among thousands of failed ones barely moves the shift head. The margin
+    # term asks the demonstrated cell's Q to exceed its rivals at that rotation by ``margin``, weighted by
+    # ``margin_weight`` against the TD loss. Rivals "other-head" are the other head's choosable cells: the
+    # shift-or-grasp choice. "all" adds the same head's cells farther than ``margin_same_m``; a Q map is
+    # smooth over about its features' stride (3 cm in the fast preset), so a margin over nearer cells
+    # cannot be met and only fights the TD loss.
+    margin: float = Field(0.0, ge=0.0, description="large-margin loss on demonstrated cells (0: off)")
+    margin_weight: float = Field(1.0, ge=0.0, description="weight of the margin loss against the TD loss")
+    margin_rivals: Literal["other-head", "all"] = "other-head"
+    margin_same_m: float = Field(
+        0.05, ge=0.0, description="with rivals 'all': same-head cells this close (m) are the same action"
+    )
 
     def probability(self, actions: int, scene: str) -> float:
         """The chance that the next action, after ``actions`` in a ``scene`` scene, is the oracle's."""

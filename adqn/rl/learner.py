@@ -5,6 +5,7 @@ from __future__ import annotations
 import contextlib
 import copy
 import logging
+import math
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 
@@ -21,6 +22,7 @@ from adqn.model.qmaps import QMaps, compute_q_maps
 from adqn.model.rotation import rotated_pixel
 from adqn.perception.heightmap import Heightmaps
 from adqn.rl.config import TrainConfig
+from adqn.rl.margin import choosable_cells, large_margin_loss
 from adqn.rl.replay import Batch
 
 logger = logging.getLogger(__name__)
@@ -150,7 +152,8 @@ class QLearner:
             states: per sample, the observation s (``Batch.states`` gives them from the replay).
 
         Returns:
-            The Huber loss before the step.
+            The loss before the step: the Huber TD loss, plus the weighted large-margin loss of the
+            demonstrated samples where ``demonstrations.margin`` is set (:mod:`adqn.rl.margin`).
         """
         cfg = self.config
         # Target y = r + gamma * max_a Q(s', a); terminal transitions keep only r.
@@ -159,8 +162,13 @@ class QLearner:
 
         executed = self._executed(batch, states, symmetry=cfg.grasp_symmetry_labels)
         self.online.train()
-        q_pred = self._q_at(executed)
+        shift_q, grasp_q = self._forward(executed)
+        q_pred = self._pick(shift_q, grasp_q, executed)
         loss = F.smooth_l1_loss(q_pred, targets[executed.sample], beta=cfg.huber_delta)
+        shown = torch.as_tensor(batch.demonstrated)[executed.sample]
+        if cfg.demonstrations.margin > 0.0 and bool(shown.any()):
+            margin = self._margin(shift_q, grasp_q, executed, shown, states)
+            loss = loss + cfg.demonstrations.margin_weight * margin
 
         self.optimizer.zero_grad(set_to_none=True)
         loss.backward()  # type: ignore[no-untyped-call]
@@ -175,7 +183,7 @@ class QLearner:
         executed = self._executed(batch, states, symmetry=False)
         self.online.eval()
         with torch.no_grad():
-            return self._q_at(executed).numpy().astype(np.float32)
+            return self._pick(*self._forward(executed), executed).numpy().astype(np.float32)
 
     def sync_target(self) -> None:
         """Copy the online weights into the target network.
@@ -260,7 +268,42 @@ class QLearner:
             rotation=torch.as_tensor(turns),
         )
 
-    def _q_at(self, executed: _Executed) -> torch.Tensor:
+    def _margin(
+        self,
+        shift_q: torch.Tensor,
+        grasp_q: torch.Tensor,
+        executed: _Executed,
+        shown: torch.Tensor,
+        states: Sequence[Heightmaps],
+    ) -> torch.Tensor:
+        """The large-margin loss of the demonstrated entries among ``executed``."""
+        entries = torch.nonzero(shown).flatten()
+        allowed = choosable_cells(
+            [states[int(executed.sample[e])] for e in entries],
+            [int(executed.rotation[e]) for e in entries],
+            primitives=self.config.primitives,
+            num_rotations=self.model_config.num_rotations,
+            padded_size=self.model_config.input_size,
+        )
+        maps = torch.cat([shift_q[entries], grasp_q[entries]], dim=1).float()
+        shown_cfg = self.config.demonstrations
+        same_within_px = (
+            shown_cfg.margin_same_m / self.config.heightmap.resolution
+            if shown_cfg.margin_rivals == "all"
+            else math.inf  # every cell of the demonstrated head is the same choice: no rival
+        )
+        return large_margin_loss(
+            maps,
+            allowed,
+            head=executed.grasp[entries].long(),
+            row=executed.row[entries],
+            col=executed.col[entries],
+            margin=self.config.demonstrations.margin,
+            same_within_px=same_within_px,
+        )
+
+    def _forward(self, executed: _Executed) -> tuple[torch.Tensor, torch.Tensor]:
+        """The online net's [N, 1, S, S] shift and grasp maps of each entry, in its rotated frame."""
         with self._autocast():
             if isinstance(self.online, FeatureRotationNet):
                 # Inputs are one per sample (sample i is row i), each rotated inside the heads.
@@ -269,6 +312,10 @@ class QLearner:
                 )
             else:
                 shift_q, grasp_q = self.online(executed.color, executed.depth)
+        return shift_q, grasp_q
+
+    @staticmethod
+    def _pick(shift_q: torch.Tensor, grasp_q: torch.Tensor, executed: _Executed) -> torch.Tensor:
         idx = torch.arange(len(executed.row))
         # Only the executed pixel and rotation, in the rotated frame the net saw.
         q_shift = shift_q[idx, 0, executed.row, executed.col].float()

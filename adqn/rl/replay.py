@@ -32,6 +32,7 @@ TRANSITION_DTYPE = np.dtype(
         ("next_max_q", np.float32),  # max_a Q(s', a) when s' was first seen; NaN until then
         ("done", np.bool_),
         ("step", np.int64),  # the action counter when it was stored
+        ("demonstrated", np.bool_),  # a privileged oracle chose it (adqn.rl.demonstrations)
     ]
 )
 
@@ -71,6 +72,7 @@ class Batch:
     next_max_q: NDArray[np.float32]
     done: NDArray[np.bool_]
     next_obs_id: NDArray[np.int64]  # -1 where s' is unseen or the transition is terminal
+    demonstrated: NDArray[np.bool_]  # chosen by a privileged oracle, not by the network
 
     def states(self, spec: HeightmapSpec) -> list[Heightmaps]:
         """Each sample's observation s as heightmaps on the run's grid."""
@@ -117,11 +119,21 @@ class ReplayBuffer:
 
     # -- transitions ----------------------------------------------------------------------------
     def add(
-        self, *, obs_id: int, primitive: int, rotation: int, row: int, col: int, reward: float, step: int
+        self,
+        *,
+        obs_id: int,
+        primitive: int,
+        rotation: int,
+        row: int,
+        col: int,
+        reward: float,
+        step: int,
+        demonstrated: bool = False,
     ) -> int:
         """Store a transition whose s' is not seen yet; returns its slot."""
         slot = self._head
-        self._slots[slot] = (obs_id, -1, primitive, rotation, row, col, reward, np.nan, False, step)
+        record = (obs_id, -1, primitive, rotation, row, col, reward, np.nan, False, step, demonstrated)
+        self._slots[slot] = record
         self._head = (self._head + 1) % self.capacity
         self._size = min(self._size + 1, self.capacity)
         self._drop_unreferenced()
@@ -215,6 +227,7 @@ class ReplayBuffer:
             next_max_q=rec["next_max_q"].copy(),
             done=rec["done"].copy(),
             next_obs_id=rec["next_obs_id"].copy(),
+            demonstrated=rec["demonstrated"].copy(),
         )
 
     # -- persistence ----------------------------------------------------------------------------
@@ -240,7 +253,7 @@ class ReplayBuffer:
                 f"the replay buffer in {self.root} has capacity {meta['capacity']}, not {self.capacity}; "
                 "resume with the same preset or start a new run directory"
             )
-        self._slots = np.load(self.root / "index.npy")
+        self._slots = _current_layout(np.load(self.root / "index.npy"))
         self._size, self._head = int(meta["size"]), int(meta["head"])
         self._next_obs_id = int(meta["next_obs_id"])
         # Observations written after the last flush belong to transitions that were lost with the crash.
@@ -265,3 +278,15 @@ class ReplayBuffer:
                 break
             path.unlink()
             stale -= 1
+
+
+def _current_layout(slots: NDArray[np.void]) -> NDArray[np.void]:
+    """An index read from disk in today's record layout: fields it lacks (a replay written before they
+    existed) are zero, i.e. False for ``demonstrated``."""
+    if slots.dtype == TRANSITION_DTYPE:
+        return slots
+    current = np.zeros(slots.shape, dtype=TRANSITION_DTYPE)
+    for name in slots.dtype.names or ():
+        if name in (TRANSITION_DTYPE.names or ()):
+            current[name] = slots[name]
+    return current

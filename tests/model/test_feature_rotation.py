@@ -111,6 +111,7 @@ def test_a_td_update_trains_the_executed_rotation_of_the_fast_network() -> None:
         next_max_q=np.array([0.0, 0.0], dtype=np.float32),
         done=np.array([True, True]),
         next_obs_id=np.array([-1, -1]),
+        demonstrated=np.array([False, False]),
     )
     before = learner.executed_q(batch, states)
     maps = learner.q_maps(states[0])

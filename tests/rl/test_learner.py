@@ -37,6 +37,7 @@ def _batch(rng: np.random.Generator, n: int, spec: HeightmapSpec) -> tuple[Batch
         next_max_q=rng.uniform(0, 1, n).astype(np.float32),
         done=np.zeros(n, bool),
         next_obs_id=np.full(n, -1, np.int64),
+        demonstrated=np.zeros(n, bool),
     )
     return batch, maps
 

@@ -87,3 +87,29 @@ def test_reopening_with_another_capacity_is_refused(tmp_path: Path) -> None:
     buffer.flush()
     with pytest.raises(ValueError, match="capacity 8"):
         ReplayBuffer(tmp_path, capacity=16)
+
+
+def test_demonstrated_transitions_are_flagged_through_a_restart(tmp_path: Path) -> None:
+    buffer = ReplayBuffer(tmp_path, capacity=8)
+    for i, shown in enumerate([False, True, False]):
+        obs_id = buffer.add_observation(_obs(i))
+        slot = buffer.add(
+            obs_id=obs_id, primitive=0, rotation=0, row=0, col=0, reward=float(i), step=i, demonstrated=shown
+        )
+        buffer.terminate(slot)
+    buffer.flush()
+    reopened = ReplayBuffer(tmp_path, capacity=8)
+    assert reopened.batch(reopened.slots_oldest_first()).demonstrated.tolist() == [False, True, False]
+
+
+def test_a_replay_written_before_the_demonstrated_flag_reopens_unflagged(tmp_path: Path) -> None:
+    buffer = ReplayBuffer(tmp_path, capacity=8)
+    _fill(buffer, 3)
+    buffer.flush()
+    # The index as runs wrote it before transitions carried the flag.
+    old_fields = [name for name in buffer.records().dtype.names or () if name != "demonstrated"]
+    index = np.load(tmp_path / "index.npy")
+    np.save(tmp_path / "index.npy", index[old_fields].astype([(n, index.dtype[n]) for n in old_fields]))
+    reopened = ReplayBuffer(tmp_path, capacity=8)
+    batch = reopened.batch(reopened.slots_oldest_first())
+    assert batch.reward.tolist() == [0.0, 1.0, 2.0] and not batch.demonstrated.any()
