@@ -186,6 +186,7 @@ class TrainConfig(BaseModel):
             )
         if self.epsilon_min > self.epsilon_start:
             raise ValueError("epsilon_min must not exceed epsilon_start")
+        self._check_margin()
         if self.method == "q-learning":
             self._check_q_learning()
             if self.double_q:
@@ -197,6 +198,22 @@ class TrainConfig(BaseModel):
                 f"network expects {size} x {size}: change heightmap.resolution or model.heightmap_size"
             )
         return self
+
+    def _check_margin(self) -> None:
+        """Refuse a demonstration margin that can never act (no demonstrations, or no rival head)."""
+        shown = self.demonstrations
+        if shown.margin == 0.0:
+            return
+        if shown.fraction == 0.0:
+            raise ValueError(
+                "demonstrations.margin ranks demonstrated actions, and demonstrations.fraction is 0: set a "
+                "fraction above 0 or the margin to 0"
+            )
+        if shown.margin_rivals == "other-head" and len(self.primitives) < 2:
+            raise ValueError(
+                f"method {self.method!r} has one head, so demonstrations.margin_rivals 'other-head' leaves "
+                "the margin no rival: set margin_rivals 'all' or the margin to 0"
+            )
 
     def _check_q_learning(self) -> None:
         """Refuse settings vanilla Q-learning cannot honour (it has no replay and no target network)."""

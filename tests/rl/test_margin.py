@@ -106,7 +106,9 @@ def _shift_and_grasp(state: Heightmaps, *, demonstrated: bool) -> Batch:
 def _lead_after_updates(*, margin: float, demonstrated: bool) -> float:
     """How far the shift leads every grasp of the scene at its rotation, after training."""
     config = make_train_config(
-        "cpu", "adqn", **tiny_overrides(demonstrations={"margin": margin}, grasp_symmetry_labels=False)
+        "cpu",
+        "adqn",
+        **tiny_overrides(demonstrations={"fraction": 0.5, "margin": margin}, grasp_symmetry_labels=False),
     )
     learner = QLearner(config.network, config)
     state = _one_object_state(config.heightmap)
@@ -127,3 +129,17 @@ def test_a_demonstrated_shift_comes_to_lead_the_grasps_by_the_margin() -> None:
 def test_the_margin_applies_to_demonstrated_transitions_only() -> None:
     lead = _lead_after_updates(margin=0.5, demonstrated=False)
     assert lead < -0.5, f"the shift nobody demonstrated leads by {lead:.3f}"
+
+
+@pytest.mark.parametrize(
+    ("method", "demonstrations", "fix"),
+    [
+        ("adqn", {"margin": 0.3}, "set a fraction above 0"),
+        ("grasp-only", {"fraction": 0.5, "margin": 0.3}, "set margin_rivals 'all'"),
+    ],
+)
+def test_a_margin_that_could_never_act_is_refused(
+    method: str, demonstrations: dict[str, Any], fix: str
+) -> None:
+    with pytest.raises(ValueError, match=fix):
+        make_train_config("fast", method, demonstrations=demonstrations)
