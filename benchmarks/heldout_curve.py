@@ -17,6 +17,7 @@ Usage: python benchmarks/heldout_curve.py runs/eval-snapshots/results.json [...]
 from __future__ import annotations
 
 import argparse
+import json
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -75,7 +76,19 @@ def markdown(points: list[CurvePoint]) -> str:
     return "\n".join(lines)
 
 
-def plot(points: list[CurvePoint], out: Path, suite: Suite = "paper") -> None:
+def cases_label(paths: list[Path], suite: Suite) -> str:
+    """What the results were run on, for the plot: the ``--cases`` folder's name where every file names
+    the same one (validation cases are filed under the paper suite), else the suite."""
+    folders = set()
+    for path in paths:
+        arguments = json.loads(path.read_text()).get("arguments", {})
+        folders.add(str(arguments.get("cases", "None")))
+    if len(folders) == 1 and (folder := folders.pop()) != "None":
+        return Path(folder).name.replace("_", " ")
+    return f"{suite} cases"
+
+
+def plot(points: list[CurvePoint], out: Path, cases: str = "paper cases") -> None:
     """Success rate, grasp efficiency and shift use of each family's snapshots against actions trained."""
     import matplotlib
 
@@ -93,7 +106,7 @@ def plot(points: list[CurvePoint], out: Path, suite: Suite = "paper") -> None:
         axes[1].plot(actions, efficiency, marker="o", label=family)
         shifts = [100 * p.result.metrics.shifts_per_action for p in mine]
         axes[2].plot(actions, shifts, marker="o", label=family)
-    axes[0].set_title(f"objects picked ({suite} cases)")
+    axes[0].set_title(f"objects picked ({cases})")
     axes[1].set_title("grasp efficiency (picks / actions)")
     axes[2].set_title("shift use (shifts / actions)")
     for axis in axes:
@@ -125,7 +138,7 @@ def main() -> None:
         raise SystemExit(f"no method named FAMILY@ACTIONS on the {args.suite} suite in these files")
     print(markdown(points))
     if args.plot is not None:
-        plot(points, args.plot, args.suite)
+        plot(points, args.plot, cases_label(args.results, args.suite))
         print(f"\ncurve: {args.plot}")
 
 
