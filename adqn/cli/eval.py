@@ -193,6 +193,7 @@ def run(args: argparse.Namespace) -> int:
         strip_cases=args.strip_cases,
         threads=max(1, (os.cpu_count() or 1) // args.workers),
         perturbation=None if perturbation.is_neutral else perturbation,
+        level_table=args.level_table,
         record=args.record,
     )
     inference, how = _time_inference(args, methods, cases, config, cell)

@@ -30,7 +30,7 @@ def add_parallel_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def add_suite_arguments(parser: argparse.ArgumentParser) -> None:
-    """``--suite``, ``--timing-repeats``, ``--perturb`` and ``--record``."""
+    """``--suite``, ``--timing-repeats``, ``--perturb``, ``--level-table`` and ``--record``."""
     parser.add_argument(
         "--perturb",
         action="append",
@@ -39,6 +39,13 @@ def add_suite_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="KEY=VALUE",
         help="a cell unlike what it believes, drawn per run seed (repeatable): camera_mm, camera_deg "
         "(calibration), depth_noise, depth_holes (x D435), height_mm, tilt_deg, brightness, color_cast",
+    )
+    parser.add_argument(
+        "--level-table",
+        action="store_true",
+        help="level each camera's view on the table before fusion: correct its believed tilt and height by "
+        "the table plane it sees, where the correction is within 3 deg and 15 mm and at least 40 % of the "
+        "view is table (adqn.perception.leveling; yaw and x, y stay as believed)",
     )
     parser.add_argument(
         "--suite",

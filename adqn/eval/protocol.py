@@ -54,6 +54,7 @@ class ProtocolConfig:
         threads: inference threads per worker (None: the runtime's default).
         perturbation: the cell differs from what it believes (:mod:`adqn.sim.perturb`), drawn per run
             from the run's seed; None: as configured.
+        level_table: level each view on its table before fusion (:mod:`adqn.perception.leveling`).
         record: a folder for a Rerun recording of every run (``SUITE-METHOD-CASE-runK.rrd``; needs
             rerun-sdk); None: no recordings.
     """
@@ -67,6 +68,7 @@ class ProtocolConfig:
     strip_steps: int = 6
     threads: int | None = None
     perturbation: Perturbation | None = None
+    level_table: bool = False
     record: Path | None = None
 
     def __post_init__(self) -> None:
@@ -202,6 +204,7 @@ def execute(task: RunTask) -> RunOutcome:
         seed=task.seed,
         carry_to_bin=True,
         perturbation=task.config.perturbation,
+        level_table=task.config.level_table,
     )
     recording = _open_recording(task)
     try:

@@ -80,8 +80,14 @@ class FrameCheck:
 
 def fit_table(frame: RGBDFrame, *, seed: int = 0) -> TablePlane | None:
     """The dominant plane of the frame's depth (:func:`hardware.planes.fit_plane`), or None."""
-    rng = np.random.default_rng(seed)
-    points_cam = _camera_points(frame, rng, RANSAC_POINTS)
+    return fit_table_points(sample_camera_points(frame, seed=seed), frame.T_base_cam, seed=seed)
+
+
+def fit_table_points(
+    points_cam: NDArray[np.float64], T_base_cam: NDArray[np.float64], *, seed: int = 0
+) -> TablePlane | None:
+    """:func:`fit_table` of camera-frame points already drawn (:func:`sample_camera_points`), for a
+    caller that looks at the same points again; the plane is given in the base frame of ``T_base_cam``."""
     if len(points_cam) < 100:
         return None
     # Oriented from the plane towards the camera (the origin of its frame).
@@ -91,7 +97,7 @@ def fit_table(frame: RGBDFrame, *, seed: int = 0) -> TablePlane | None:
         return None
     normal, centre = plane.normal, plane.centroid
     distance = float(centre @ normal)
-    R, t = frame.T_base_cam[:3, :3], frame.T_base_cam[:3, 3]
+    R, t = T_base_cam[:3, :3], T_base_cam[:3, 3]
     normal_base = R @ normal
     centre_base = R @ centre + t
     height = _height_below(t, centre_base, normal_base)
@@ -158,8 +164,12 @@ def _height_below(
     )
 
 
-def _camera_points(frame: RGBDFrame, rng: np.random.Generator, most: int) -> NDArray[np.float64]:
-    """At most ``most`` valid depth pixels, drawn at random, back-projected into the camera frame."""
+def sample_camera_points(
+    frame: RGBDFrame, *, seed: int = 0, most: int = RANSAC_POINTS
+) -> NDArray[np.float64]:
+    """At most ``most`` valid depth pixels, drawn at random from ``seed``, back-projected into the camera
+    frame (N x 3, m)."""
+    rng = np.random.default_rng(seed)
     K = frame.intrinsics
     depth = frame.depth
     with np.errstate(invalid="ignore"):

@@ -18,6 +18,7 @@ from adqn.actions import Action, Primitive
 from adqn.execution import Refusal, execute_plan, plan_action
 from adqn.perception.grid import HeightmapSpec
 from adqn.perception.heightmap import Heightmaps, make_heightmaps
+from adqn.perception.leveling import ViewLeveling, level_frames
 from adqn.sim.arrangements import make_scene
 from adqn.sim.facts import held_object
 from adqn.sim.graspable import graspable_objects
@@ -78,6 +79,8 @@ class SimEnv:
         perturbation: a cell that differs from what it believes (:mod:`adqn.sim.perturb`), drawn from
             ``seed``; None: the cell as configured.
         randomise: domain randomisation: every reset draws a fresh perturbation up to these levels.
+        level_table: level each view on its table before fusion (:mod:`adqn.perception.leveling`): the
+            frames :meth:`capture` returns carry the corrected poses; off: the believed ones.
     """
 
     cell_config: CellConfig
@@ -88,12 +91,14 @@ class SimEnv:
     carry_to_bin: bool = False
     perturbation: Perturbation | None = None
     randomise: Perturbation | None = None
+    level_table: bool = False
     cell: SimCell = field(init=False)
     objects: list[int] = field(init=False, default_factory=list)
     scene: Scene | None = field(init=False, default=None)
     tray: int | None = field(init=False, default=None)
     view_errors: dict[str, ViewErrors] = field(init=False, default_factory=dict)
     last_frames: list[RGBDFrame] = field(init=False, default_factory=list)  # of the last observe()
+    last_leveling: list[ViewLeveling] = field(init=False, default_factory=list)  # of the last capture()
 
     def __post_init__(self) -> None:
         for name in self.cameras:
@@ -164,9 +169,15 @@ class SimEnv:
 
     # -- observation ----------------------------------------------------------------------------
     def capture(self) -> list[RGBDFrame]:
-        """One frame from each observing camera, as a perturbed cell would deliver it if it is one."""
+        """One frame from each observing camera, as a perturbed cell would deliver it if it is one, leveled
+        on the table with :attr:`level_table` (what was done per view in :attr:`last_leveling`)."""
         frames = [self.cell.cameras[name].capture() for name in self.cameras]
-        return [self.view_errors[f.camera].apply(f) if f.camera in self.view_errors else f for f in frames]
+        frames = [self.view_errors[f.camera].apply(f) if f.camera in self.view_errors else f for f in frames]
+        if not self.level_table:
+            return frames
+        leveled = level_frames(frames, self.spec)
+        self.last_leveling = leveled.views
+        return leveled.frames
 
     def observe(self) -> Heightmaps:
         """Heightmaps fused from the observing cameras (the arm is parked out of view); the frames stay
