@@ -5,7 +5,16 @@ from __future__ import annotations
 import math
 from typing import Annotated, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, PrivateAttr, field_validator, model_validator
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    PrivateAttr,
+    SerializerFunctionWrapHandler,
+    field_validator,
+    model_serializer,
+    model_validator,
+)
 
 from adqn.inference.model_card import ModelCard
 from server.poses import check_pose
@@ -318,6 +327,18 @@ class ServedModelOut(ModelCard):
     cameras: list[CameraOut] = Field(default_factory=list)
 
 
+class LevelingOut(BaseModel):
+    """What leveling the view on its table did before fusion (``adqn serve --level-table``)."""
+
+    applied: bool = Field(description="whether the view's pose was corrected before fusion")
+    reason: str = Field(description="what was corrected, or why the pose sent (or calibrated) was kept")
+    tilt_deg: float | None = Field(description="the rotation that levels the view's table plane, deg")
+    height_mm: float | None = Field(
+        description="the camera height change that puts the plane at the table height, mm (+ raises)"
+    )
+    inliers: float | None = Field(description="share of the view's depth points on the plane")
+
+
 class ViewOut(BaseModel):
     """How the server used one view."""
 
@@ -328,6 +349,18 @@ class ViewOut(BaseModel):
         description="metres per unit applied to its 16-bit depth PNG; None for .npy depth (metres)"
     )
     roi: bool = Field(description="whether a region of interest dropped pixels outside it")
+    leveling: LevelingOut | None = Field(
+        None, description="what leveling on the table did; absent where the server does not level"
+    )
+
+    @model_serializer(mode="wrap")
+    def _without_absent_leveling(self, handler: SerializerFunctionWrapHandler):
+        # A server that does not level answers as before leveling existed (no "leveling": null). No
+        # return annotation: pydantic would take it for the response's schema.
+        data = handler(self)
+        if data.get("leveling") is None:
+            data.pop("leveling", None)
+        return data
 
 
 class GraspResponse(BaseModel):

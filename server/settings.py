@@ -70,6 +70,9 @@ class ServerSettings(BaseSettings):
         frame_checks: run ``adqn check-frame``'s checks on every view and put what they find in the
             answer's warnings (and in a low-coverage refusal); they cost about a quarter of a second per
             640 x 480 view on two cores.
+        level_table: level each view on the table before fusion (:mod:`adqn.perception.leveling`): its
+            pose's tilt and height are corrected by the table plane it sees where that is within 3 deg and
+            15 mm and the table fills the view; each view's report says what was done. Off by default.
         warmup_runs: forward passes run at start-up before the server reports ready.
         ui_decisions: answered grasp requests the operator page (``/ui``) keeps and shows, newest first;
             0 turns the recording off (the page then shows only the counters).
@@ -99,6 +102,7 @@ class ServerSettings(BaseSettings):
     min_coverage: float = Field(0.05, ge=0.0, le=1.0)
     max_top_k: int = Field(100, ge=1)
     frame_checks: bool = True
+    level_table: bool = False
     warmup_runs: int = Field(1, ge=0)
     ui_decisions: int = Field(12, ge=0, le=1000)
 

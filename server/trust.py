@@ -4,7 +4,8 @@ each action lies in each camera image.
 The warnings come from the checks that exist already: ``adqn check-frame``'s per-view checks
 (:func:`adqn.perception.frame_check.check_frame`: a depth scale off by a driver's factor, a pose without
 the camera's tilt, a table off the model's height, the robot in view) and the coverage the server
-measures; plus what the server did to the request (a re-orthonormalised pose, a defaulted depth scale).
+measures; plus what the server did to the request (a re-orthonormalised pose, a defaulted depth scale, a
+view leveled on its table, or left unleveled and why).
 """
 
 from __future__ import annotations
@@ -18,11 +19,12 @@ from numpy.typing import NDArray
 from adqn.actions import Action
 from adqn.perception.frame_check import check_frame
 from adqn.perception.grid import HeightmapSpec
+from adqn.perception.leveling import LeveledFrames, ViewLeveling, level_frames
 from adqn.viz import project
 from hardware.types import RGBDFrame
 from server.cameras import CameraCalibrations
 from server.decode import UploadedPart, is_png
-from server.schemas import GraspRequestMeta, ImagePixelOut, ViewIn, ViewOut
+from server.schemas import GraspRequestMeta, ImagePixelOut, LevelingOut, ViewIn, ViewOut
 
 
 def frame_problems(
@@ -62,11 +64,14 @@ def _cropped(frame: RGBDFrame, keep: NDArray[np.bool_] | None) -> RGBDFrame:
 
 
 def request_warnings(
-    meta: GraspRequestMeta, depths: Sequence[UploadedPart], cameras: CameraCalibrations
+    meta: GraspRequestMeta,
+    depths: Sequence[UploadedPart],
+    cameras: CameraCalibrations,
+    leveled: LeveledFrames | None = None,
 ) -> list[str]:
     """What the server assumed or changed in the request: repaired poses, defaulted depth scales, nominal
-    camera poses."""
-    warnings = meta.pose_warnings()
+    camera poses, views the server levels but left at their believed pose (and why)."""
+    warnings = meta.pose_warnings() + _leveling_warnings(leveled)
     for index, (view, depth) in enumerate(zip(meta.view_list(), depths, strict=True)):
         nominal = cameras.nominal_camera(view)
         if nominal is not None:
@@ -83,10 +88,36 @@ def request_warnings(
     return warnings
 
 
+def level_views(
+    frames: list[RGBDFrame], spec: HeightmapSpec, *, on: bool
+) -> tuple[list[RGBDFrame], LeveledFrames | None]:
+    """The frames to fuse: leveled on the table where the server levels (``on``), with what was done."""
+    if not on:
+        return frames, None
+    leveled = level_frames(frames, spec)
+    return leveled.frames, leveled
+
+
+def _leveling_warnings(leveled: LeveledFrames | None) -> list[str]:
+    """A line per view that leveling left at its believed pose, saying why."""
+    if leveled is None:
+        return []
+    return [
+        f"view {index} ({view.camera}): not leveled on the table, {view.reason}"
+        for index, view in enumerate(leveled.views)
+        if not view.applied
+    ]
+
+
 def view_reports(
-    views: Sequence[ViewIn], depths: Sequence[UploadedPart], cameras: CameraCalibrations
+    views: Sequence[ViewIn],
+    depths: Sequence[UploadedPart],
+    cameras: CameraCalibrations,
+    leveled: LeveledFrames | None = None,
 ) -> list[ViewOut]:
-    """How each view was used: its camera, where its pose came from, the depth scale applied, its ROI."""
+    """How each view was used: its camera, where its pose came from, the depth scale applied, its ROI,
+    and what leveling on the table did to it (where the server levels)."""
+    leveling = [None] * len(views) if leveled is None else [_leveling_out(v) for v in leveled.views]
     return [
         ViewOut(
             view=index,
@@ -94,9 +125,20 @@ def view_reports(
             pose_from=cameras.pose_source(view),
             depth_scale=view.depth_scale if is_png(depth) else None,
             roi=view.roi is not None,
+            leveling=leveling[index],
         )
         for index, (view, depth) in enumerate(zip(views, depths, strict=True))
     ]
+
+
+def _leveling_out(view: ViewLeveling) -> LevelingOut:
+    return LevelingOut(
+        applied=view.applied,
+        reason=view.reason,
+        tilt_deg=view.tilt_deg,
+        height_mm=view.height_mm,
+        inliers=view.inliers,
+    )
 
 
 def image_pixels(actions: Sequence[Action], frames: Sequence[RGBDFrame]) -> list[list[ImagePixelOut]]:

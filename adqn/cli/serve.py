@@ -32,6 +32,7 @@ FLAGS = {
     "threads": "--threads",
     "processes": "--workers",
     "backend": "--backend",
+    "level_table": "--level-table",
 }
 
 
@@ -96,6 +97,15 @@ def _cell_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="FILE",
         help="cell YAML whose workspace (bounds, yaw over the bin) and table height the heightmap covers; "
         "it must have the model's trained heightmap size (default: the model card's workspace)",
+    )
+    parser.add_argument(
+        "--level-table",
+        action="store_const",
+        const=True,
+        default=None,
+        help="level each view on the table before fusion: correct its pose's tilt and height by the table "
+        "plane it sees (within 3 deg and 15 mm, 40 % of the view on the plane; yaw and x, y stay), reported "
+        "per view in the answer (or set ADQN_LEVEL_TABLE=1)",
     )
     parser.add_argument("--threads", type=int, default=None, help="inference threads (default: all cores)")
     parser.add_argument(

@@ -55,7 +55,7 @@ from server.schemas import (
     ViewOut,
 )
 from server.settings import ServerSettings
-from server.trust import frame_problems, image_pixels, request_warnings, view_reports
+from server.trust import frame_problems, image_pixels, level_views, request_warnings, view_reports
 from server.visualize import encode_png, render_on_camera, render_prediction
 from server.workspace import ServedWorkspace
 
@@ -109,7 +109,7 @@ class Answer:
 
     Attributes:
         prediction: the ranked actions, heightmaps and stage timings.
-        frames: the decoded views (their actions' image pixels are projected with these).
+        frames: the decoded views, leveled if the server levels (actions' image pixels project with these).
         views: how each view was used.
         warnings: what may make the actions wrong, one line each.
     """
@@ -198,6 +198,7 @@ class GraspInference:
         keep = region_masks(views, parts.rois)
         frames = build_frames(meta, parts.colors, parts.depths, poses=poses, keep=keep)
         decoded = time.perf_counter()
+        frames, leveled = level_views(frames, self.predictor.spec, on=self.settings.level_table)
         heightmaps = make_heightmaps(frames, self.predictor.spec)
         self._check_coverage(heightmaps, frames, keep, checks=checks)
         mapped = time.perf_counter()
@@ -206,19 +207,15 @@ class GraspInference:
             heightmaps, top_k=meta.top_k, primitives=primitives, min_score=meta.min_score
         )
         predicted = time.perf_counter()
-        warnings = request_warnings(meta, parts.depths, self.cameras)
+        warnings = request_warnings(meta, parts.depths, self.cameras, leveled)
         warnings += (
             self._frame_warnings(frames, keep, heightmaps) if checks else _coverage(heightmaps, frames)
         )
         prediction.timings.update(
             decode=decoded - start, heightmap=mapped - decoded, checks=time.perf_counter() - predicted
         )
-        return Answer(
-            prediction=prediction,
-            frames=frames,
-            views=view_reports(views, parts.depths, self.cameras),
-            warnings=warnings,
-        )
+        reports = view_reports(views, parts.depths, self.cameras, leveled)
+        return Answer(prediction=prediction, frames=frames, views=reports, warnings=warnings)
 
     def _check_coverage(
         self, heightmaps: Heightmaps, frames: list[RGBDFrame], keep: list[Mask | None], *, checks: bool
