@@ -2,8 +2,9 @@
 
 Wires :func:`calibration.session.capture_samples` to a :class:`hardware.cell.Cell`: moving to a flange
 pose is IK (pinocchio) + a ruckig joint move on the arm, the flange pose is the arm's measured one, and
-the image is the calibrated camera's colour frame. For simulation, :func:`place_sim_board` lays a
-textured ChArUco board on the table.
+the image is the calibrated camera's colour frame, its corners undistorted with the lens distortion the
+camera reports (``lens.camera_distortion``: a D435's inverse Brown-Conrady). For simulation,
+:func:`place_sim_board` lays a textured ChArUco board on the table.
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ from calibration import DegenerateMotionError, HandEyeMode
 from calibration.board import BoardSpec
 from calibration.design import predict_planned
 from calibration.detect import BoardDetector
+from calibration.lens import LensDistortion, camera_distortion
 from calibration.pipeline import SolverSettings, calibrate
 from calibration.poses import PoseGenerationConfig, generate_poses
 from calibration.recording import record_samples
@@ -76,6 +78,7 @@ def run_on_cell(
     poses: list[Matrix4] | None = None,
     pose_config: PoseGenerationConfig | None = None,
     settings: SolverSettings | None = None,
+    distortion: LensDistortion | None = None,
     record_dir: Path | None = None,
     output: Path | None = None,
     camera_serial: str = "",
@@ -89,39 +92,39 @@ def run_on_cell(
         camera: name of the camera to calibrate.
         mode: eye_in_hand (camera on the flange) or eye_to_hand (fixed camera, board on the flange).
         board: the target.
-        X_guess: nominal mount (T_flange_cam or T_base_cam) from CAD.
-        Y_guess: rough board pose (T_base_board, or T_flange_board for eye-to-hand).
-        poses: flange poses to visit; generated when None.
-        pose_config: settings of the pose generator.
+        X_guess, Y_guess: nominal mount (T_flange_cam or T_base_cam, from CAD) and rough board pose
+            (T_base_board, or T_flange_board for eye-to-hand).
+        poses, pose_config: flange poses to visit (generated with ``pose_config`` when None).
         settings: solver settings.
-        record_dir: also save the samples there for offline solving.
+        distortion: the colour images' lens distortion (None: ``lens.camera_distortion`` of the camera).
+        record_dir: also save the samples there (with the distortion) for offline solving.
         output: calibration file to write.
-        camera_serial: recorded in the file.
-        robot_serial: recorded in the file.
+        camera_serial, robot_serial: recorded in the file.
         progress: receives a line per step of the solve.
     """
     rig = _CellRig(cell=cell, camera=cell.cameras[camera], T_flange_tcp=cell.model.T_flange_tcp)
     cfg = settings or SolverSettings()
+    lens = camera_distortion(rig.camera) if distortion is None else distortion
     poses = _plan(
         rig, poses, mode=mode, board=board, X_guess=X_guess, Y_guess=Y_guess, config=pose_config, cfg=cfg
     )
     capture = rig.capture(poses, board=board, min_corners=cfg.min_corners)
-    intrinsics = rig.camera.intrinsics
+    intrinsics, serials = rig.camera.intrinsics, _serials(camera_serial, robot_serial)
     if record_dir is not None:
-        record_samples(
-            record_dir, capture.samples, intrinsics=intrinsics, **_serials(camera_serial, robot_serial)
-        )
+        record_samples(record_dir, capture.samples, intrinsics=intrinsics, distortion=lens, **serials)
+    if progress is not None and lens is not None and not lens.is_zero:
+        progress(f"lens distortion {lens.model} {list(lens.coefficients)} (camera {camera!r})")
     result = calibrate(
         capture.samples,
         mode=mode,
         board=board,
         intrinsics=intrinsics,
+        distortion=lens,
         settings=settings,
-        camera_serial=camera_serial,
-        robot_serial=robot_serial,
         camera_frame=camera,
         output=output,
         progress=progress,
+        **serials,
     )
     return CellCalibration(result=result, capture=capture, poses=poses)
 

@@ -9,13 +9,15 @@ the solve (PnP, covariances, reprojection RMS) works with the pinhole model of `
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import replace
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 from numpy.typing import NDArray
 
+from calibration.errors import InvalidSampleError
 from calibration.samples import BoardObservation
 from hardware.config import StrictModel
 from hardware.types import CameraIntrinsics
@@ -33,6 +35,43 @@ class LensDistortion(StrictModel):
     def is_zero(self) -> bool:
         """Whether every coefficient is zero (a pinhole camera)."""
         return not any(self.coefficients)
+
+
+def camera_distortion(camera: Any) -> LensDistortion | None:
+    """The lens distortion a camera reports, or None for a pinhole camera (or one that reports none).
+
+    A camera reports it as ``distortion``: a ``LensDistortion``, or librealsense's five coefficients
+    (``rs2_intrinsics.coeffs``, as ``hardware.realsense.RealSenseCamera`` keeps them) with an optional
+    ``distortion_model`` naming their direction; without one they are read as the D400 colour stream's
+    ``inverse_brown_conrady``, the model librealsense reports for it.
+
+    Raises:
+        InvalidSampleError: if the camera reports something other than five finite coefficients, or a
+            model other than ``opencv`` / ``inverse_brown_conrady`` (the message names the camera).
+    """
+    reported = getattr(camera, "distortion", None)
+    if reported is None or isinstance(reported, LensDistortion):
+        return None if reported is None or reported.is_zero else reported
+    name = getattr(camera, "name", type(camera).__name__)
+    model = str(getattr(camera, "distortion_model", None) or "inverse_brown_conrady")
+    try:
+        values = tuple(float(c) for c in reported)
+    except (TypeError, ValueError) as err:
+        raise InvalidSampleError(
+            f"camera {name!r} reports distortion {reported!r}: expected 5 numbers"
+        ) from err
+    if len(values) != 5 or not all(math.isfinite(c) for c in values):
+        raise InvalidSampleError(
+            f"camera {name!r} reports distortion {reported!r}: expected 5 finite coefficients "
+            "(k1, k2, p1, p2, k3)"
+        )
+    if model not in ("opencv", "inverse_brown_conrady"):
+        raise InvalidSampleError(
+            f"camera {name!r} reports a {model!r} lens model; the calibration handles opencv and "
+            "inverse_brown_conrady: undistort its images first or pass the distortion explicitly"
+        )
+    lens = LensDistortion(model=model, coefficients=values)  # type: ignore[arg-type]
+    return None if lens.is_zero else lens
 
 
 def _polynomial(xy: NDArray[np.float64], c: Sequence[float]) -> NDArray[np.float64]:

@@ -1,7 +1,8 @@
 """Samples on disk for an offline solve: ``record_samples`` writes a directory, ``load_samples`` reads it.
 
 Layout: ``sample_NNN.png`` images, ``poses.json`` (flange pose and stamp of each, the serials) and, where
-known, ``intrinsics.json``.
+known, ``intrinsics.json`` and ``distortion.json`` (the lens distortion the camera reported: an offline
+solve of the recording then undistorts the corners as the live one did).
 """
 
 from __future__ import annotations
@@ -35,10 +36,12 @@ class RecordedSamples:
     intrinsics: CameraIntrinsics | None
     camera_serial: str = ""
     robot_serial: str = ""
+    distortion: LensDistortion | None = None
 
 
 POSES_FILE = "poses.json"
 INTRINSICS_FILE = "intrinsics.json"
+DISTORTION_FILE = "distortion.json"
 
 
 def record_samples(
@@ -46,11 +49,13 @@ def record_samples(
     samples: Sequence[CalibrationSample],
     *,
     intrinsics: CameraIntrinsics | None = None,
+    distortion: LensDistortion | None = None,
     camera_serial: str = "",
     robot_serial: str = "",
     overwrite: bool = False,
 ) -> Path:
-    """Write samples for an offline solve: ``sample_NNN.png`` images, ``poses.json``, ``intrinsics.json``.
+    """Write samples for an offline solve: ``sample_NNN.png`` images, ``poses.json``, ``intrinsics.json``
+    and, for a distorted lens, ``distortion.json``.
 
     Raises:
         FileExistsError: if the directory already holds a recording and ``overwrite`` is False.
@@ -81,6 +86,8 @@ def record_samples(
     (root / POSES_FILE).write_text(json.dumps(meta, indent=2))
     if intrinsics is not None:
         (root / INTRINSICS_FILE).write_text(json.dumps(dataclasses.asdict(intrinsics), indent=2))
+    if distortion is not None and not distortion.is_zero:
+        (root / DISTORTION_FILE).write_text(distortion.model_dump_json(indent=2))
     return root
 
 
@@ -128,7 +135,20 @@ def load_samples(directory: str | Path) -> RecordedSamples:
         intrinsics=intrinsics,
         camera_serial=str(meta.get("camera_serial", "")),
         robot_serial=str(meta.get("robot_serial", "")),
+        distortion=_load_distortion(root / DISTORTION_FILE),
     )
+
+
+def _load_distortion(path: Path) -> LensDistortion | None:
+    if not path.is_file():
+        return None
+    try:
+        return LensDistortion.model_validate_json(path.read_text())
+    except ValueError as err:  # pydantic's ValidationError is a ValueError
+        raise InvalidSampleError(
+            f"{path}: expected {{'model': 'opencv' or 'inverse_brown_conrady', 'coefficients': "
+            f"5 numbers}} ({err})"
+        ) from err
 
 
 def calibrate_recording(
@@ -151,7 +171,7 @@ def calibrate_recording(
         board: the target.
         intrinsics: overrides the recorded ``intrinsics.json``.
         settings: thresholds and options.
-        distortion: lens distortion of the images (None: pinhole).
+        distortion: lens distortion of the images (None: the recorded ``distortion.json``, else pinhole).
         camera_frame: name of the camera optical frame in the file.
         output: calibration file to write if the result passes its checks.
         progress: receives a line per step.
@@ -172,7 +192,7 @@ def calibrate_recording(
         settings=settings,
         camera_serial=recorded.camera_serial,
         robot_serial=recorded.robot_serial,
-        distortion=distortion,
+        distortion=recorded.distortion if distortion is None else distortion,
         camera_frame=camera_frame,
         output=output,
         progress=progress,

@@ -31,7 +31,8 @@ def register(subparsers: Any) -> None:
         help="hand-eye calibration of a camera on the Rizon 4",
         description="Move the robot through diverse poses that keep a ChArUco board in view, capture, and "
         "solve the hand-eye transform (every OpenCV closed form, then a joint refinement of the "
-        "reprojection error), and print PASS or FAIL against the thresholds below (exit status 1 on FAIL). "
+        "reprojection error, the corners undistorted with the lens distortion the camera reports), and "
+        "print PASS or FAIL against the thresholds below (exit status 1 on FAIL). "
         "In simulation a textured board lies on the table and the wrist camera is mounted with a known "
         "error, so the translation and rotation thresholds apply to the error against the true mount; on a "
         "real cell, with no ground truth, to the 95 % bootstrap radius of the answer. The calibration file "

@@ -124,7 +124,8 @@ def register_solve(actions: Any) -> None:
         nargs=5,
         default=None,
         metavar=("K1", "K2", "P1", "P2", "K3"),
-        help="lens distortion of the recorded images",
+        help="lens distortion of the recorded images (default: the recording's distortion.json, which "
+        "`adqn calibrate --record` writes from what the camera reports; else none)",
     )
     solve.add_argument(
         "--distortion-model",
