@@ -16,7 +16,9 @@ answer, whatever our pipeline made of it), and the share of seeds in which our r
 (``HandEyeResult.confidence``) covers the true error, in translation and rotation. A final line times one
 20-view solve with leave-one-out and 100 bootstrap resamples against all seven closed forms.
 
-Run: ``python benchmarks/calibration_accuracy.py [--seeds 20] [--jobs 2]`` (not part of the test suite).
+Run: ``python benchmarks/calibration_accuracy.py [--seeds 20] [--jobs 2] [--seed-offset 0] [--noise target]``
+(not part of the test suite); ``--seed-offset`` draws other seeds for the same rows, to check a figure
+on data it was not looked at on.
 """
 
 from __future__ import annotations
@@ -61,12 +63,15 @@ class Row(NamedTuple):
 
 
 class Seed(NamedTuple):
-    """One seed of a row: our error and interval, every OpenCV method's error, whether we refused."""
+    """One seed of a row: our error and interval (the headline and the model's and the bootstrap's radii
+    it is chosen from), every OpenCV method's error, whether we refused."""
 
     ours: tuple[float, float]
     radius: tuple[float, float]
     opencv: dict[str, tuple[float, float]]
     refused: bool
+    model_radius: tuple[float, float] = (np.nan, np.nan)
+    bootstrap_radius: tuple[float, float] = (np.nan, np.nan)
 
 
 def scenario_of(mode: str) -> HandEyeScenario:
@@ -113,7 +118,10 @@ def run_seed(row: Row, seed: int) -> Seed:
         return Seed((np.inf, np.inf), (np.nan, np.nan), {}, refused=False)
     error = deviation(result.X, scenario.X)
     ci = result.confidence
-    radius = (ci.translation_mm, ci.rotation_deg) if ci is not None else (np.nan, np.nan)
+    nan = (np.nan, np.nan)
+    radius = (ci.translation_mm, ci.rotation_deg) if ci is not None else nan
+    model = (ci.gauss_newton_translation_mm, ci.gauss_newton_rotation_deg) if ci is not None else nan
+    boot = (ci.bootstrap_translation_mm, ci.bootstrap_rotation_deg) if ci is not None else nan
     opencv = {}
     for report in result.closed_form:
         if report.position is None or report.quat_xyzw is None:
@@ -121,12 +129,39 @@ def run_seed(row: Row, seed: int) -> Seed:
             continue
         e = deviation(pose_to_matrix(report.position, report.quat_xyzw), scenario.X)
         opencv[report.method] = (e.translation_mm, e.rotation_deg)
-    return Seed((error.translation_mm, error.rotation_deg), radius, opencv, refused)
+    return Seed((error.translation_mm, error.rotation_deg), radius, opencv, refused, model, boot)
 
 
-def run_row(args: tuple[Row, int]) -> tuple[Row, list[Seed]]:
+def run_row(args: tuple[Row, range]) -> tuple[Row, list[Seed]]:
     row, seeds = args
-    return row, [run_seed(row, seed) for seed in range(seeds)]
+    return row, [run_seed(row, seed) for seed in seeds]
+
+
+def coverage_summary(results: list[tuple[Row, list[Seed]]]) -> list[str]:
+    """Pooled coverage (translation / rotation) of the headline, the model's and the bootstrap's radius
+    per noise model, over the rows without outliers or narrow motion and over all rows."""
+    out = []
+    for noise in NOISE:
+        for label, keep in (("plain rows", True), ("all rows", False)):
+            seeds = [
+                s
+                for row, row_seeds in results
+                if row.noise == noise and (not keep or (row.outliers == 0 and not row.narrow))
+                for s in row_seeds
+            ]
+            if not seeds:
+                continue
+            error = np.asarray([s.ours for s in seeds])
+            cells = []
+            for name, field in (
+                ("headline", "radius"),
+                ("model", "model_radius"),
+                ("bootstrap", "bootstrap_radius"),
+            ):
+                covered = np.mean(error <= np.asarray([getattr(s, field) for s in seeds]), axis=0)
+                cells.append(f"{name} {covered[0]:.1%} / {covered[1]:.1%}")
+            out.append(f"- {noise} noise, {label} ({len(seeds)} seeds): coverage t / r: " + ", ".join(cells))
+    return out
 
 
 def line(row: Row, seeds: list[Seed]) -> str:
@@ -199,6 +234,8 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", type=int, default=20)
     parser.add_argument("--jobs", type=int, default=2)
+    parser.add_argument("--seed-offset", type=int, default=0, help="first seed (other seeds, same rows)")
+    parser.add_argument("--noise", choices=sorted(NOISE), default=None, help="only this noise model's rows")
     parser.add_argument("--speed-only", action="store_true", help="only the timing line")
     args = parser.parse_args()
     if args.speed_only:
@@ -213,9 +250,15 @@ def main() -> None:
         "| ours <= best | 95 % coverage t / r | refused |"
     )
     print("|---|---|---|---|---|---|---|---|---|---|")
+    seeds = range(args.seed_offset, args.seed_offset + args.seeds)
+    chosen = [row for row in rows() if args.noise in (None, row.noise)]
+    results = []
     with ProcessPoolExecutor(max_workers=args.jobs) as pool:
-        for row, seeds in pool.map(run_row, [(row, args.seeds) for row in rows()]):
-            print(line(row, seeds), flush=True)
+        for row, row_seeds in pool.map(run_row, [(row, seeds) for row in chosen]):
+            print(line(row, row_seeds), flush=True)
+            results.append((row, row_seeds))
+    print()
+    print("\n".join(coverage_summary(results)))
     print()
     print(speed())
 

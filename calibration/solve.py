@@ -277,11 +277,12 @@ def _with_uncertainty(
     )
     confidence = None
     if boot is not None:
-        t_mm, r_deg = _model_radius(problem.views.subset(active), fit, cfg.confidence_level)
+        t_mm, r_deg, share = _model_radius(problem.views.subset(active), fit, cfg.confidence_level)
         confidence = combine(
             boot,
             gauss_newton_translation_mm=t_mm,
             gauss_newton_rotation_deg=r_deg,
+            target_noise_share=share,
             target_noise_deg=result.target_noise_deg,
             target_noise_mm=result.target_noise_mm,
         )
@@ -289,18 +290,20 @@ def _with_uncertainty(
     return replace(result, failures=quality_failures(result, cfg.limits))
 
 
-def _model_radius(views: PoseViews, fit: PoseFit, level: float) -> tuple[float, float]:
+def _model_radius(views: PoseViews, fit: PoseFit, level: float) -> tuple[float, float, tuple[float, float]]:
     """The error model's ``level`` radius (mm, deg), widened for the part of the variance that comes
-    from the estimated target-pose noise (see ``estimated_noise_factor``)."""
+    from the estimated target-pose noise (see ``estimated_noise_factor``), and that part's share of the
+    translation and rotation variance."""
     rotation, translation = fit.mount_covariance()
     known = np.linalg.pinv(information(views, fit.X, fit.Y, tau=np.zeros(2)))
     R = fit.X[:3, :3]
     known_t, known_r = R @ known[TRA, TRA] @ R.T, known[ROT, ROT]
-    radii = []
+    radii, shares = [], []
     for cov, part in ((translation, known_t), (rotation, known_r)):
-        fraction = 1.0 - float(np.trace(part)) / max(float(np.trace(cov)), 1e-30)
-        radii.append(norm_quantile(cov, level) * estimated_noise_factor(views.n, fraction, level))
-    return radii[0] * 1000.0, float(np.degrees(radii[1]))
+        share = float(np.clip(1.0 - float(np.trace(part)) / max(float(np.trace(cov)), 1e-30), 0.0, 1.0))
+        radii.append(norm_quantile(cov, level) * estimated_noise_factor(views.n, share, level))
+        shares.append(share)
+    return radii[0] * 1000.0, float(np.degrees(radii[1])), (shares[0], shares[1])
 
 
 __all__ = ["DesignPrediction", "FileIdentity", "Progress", "ViewSource", "solve_problem"]

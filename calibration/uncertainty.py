@@ -16,6 +16,10 @@ from numpy.typing import NDArray
 from calibration import CalibrationError
 from hardware.transforms import Matrix4, rotation_angle
 
+TARGET_NOISE_SHARE = 0.5
+"""Share of the model's variance from the estimated target-pose noise at and above which the headline
+radius is the wider of the model's and the bootstrap's; below it, the model's (see ``MountConfidence``)."""
+
 Refit = Callable[[Sequence[int]], Matrix4]
 """Refine on the views with these indices (repeats allowed) and return the mount X."""
 
@@ -170,10 +174,19 @@ class MountConfidence:
     """The confidence radius a result reports, and the two estimates it is taken from.
 
     The Gauss-Newton radius follows from the error model with the per-view target-pose noise estimated
-    from the views; the bootstrap radius from how far the answer moves when the views are resampled. The
-    headline (``translation_mm``, ``rotation_deg``) is the wider of the two, figure by figure: each is
-    honest under different failures (the model's, when its noise terms are wrong; the bootstrap's, when
-    a few views carry the design), and neither alone covered the truth under every noise kind simulated.
+    from the views; the bootstrap radius from how far the answer moves when the views are resampled.
+    Which one is the headline (``translation_mm``, ``rotation_deg``) depends, figure by figure, on how
+    much of the model's variance the estimated target-pose noise makes up (``TARGET_NOISE_SHARE``):
+
+    - under half (the corners' own noise explains the views' scatter): the model's radius. Its
+      covariance then comes from the PnP covariances at a corner noise pooled over thousands of corner
+      residuals and is honest (95.3 % / 97.5 % coverage of translation / rotation over 360 simulated
+      corner-noise solves, seeds not used for anything else); the bootstrap, from 10-40 resampled views,
+      covered 92.8 % / 94.7 %, and taking the wider of the two only made the headline conservative;
+    - half or more (a target-pose noise the corners do not show dominates): the wider of the two. The
+      model's radius then rests on a noise estimated from the views themselves and each estimate alone
+      fell short of 95 % in some conditions (91.1 % / 94.7 % and 90.0 % / 93.1 % over 360 solves with
+      0.15 deg / 1 mm per-view noise); the wider one covered 92.2 % / 96.1 %.
 
     Attributes:
         level: confidence level, e.g. 0.95.
@@ -213,21 +226,38 @@ def combine(
     *,
     gauss_newton_translation_mm: float,
     gauss_newton_rotation_deg: float,
+    target_noise_share: tuple[float, float],
     target_noise_deg: float,
     target_noise_mm: float,
 ) -> MountConfidence:
-    """The headline radius: the wider of the model's and the bootstrap's, figure by figure."""
-    t_boot = boot.translation_mm >= gauss_newton_translation_mm
-    r_boot = boot.rotation_deg >= gauss_newton_rotation_deg
-    basis = (
-        f"translation: {'bootstrap' if t_boot else 'Gauss-Newton'}, "
-        f"rotation: {'bootstrap' if r_boot else 'Gauss-Newton'} (the wider of the two)"
-    )
+    """The headline radius, figure by figure (see ``MountConfidence``).
+
+    Args:
+        boot: the bootstrap interval.
+        gauss_newton_translation_mm: the model's translation radius.
+        gauss_newton_rotation_deg: the model's rotation radius.
+        target_noise_share: the share of the model's translation and rotation variance that comes from
+            the estimated target-pose noise (0 to 1).
+        target_noise_deg: the estimated per-view target-pose noise, rotation.
+        target_noise_mm: likewise, translation.
+    """
+    chosen, basis = [], []
+    for name, model, bootstrap, share in (
+        ("translation", gauss_newton_translation_mm, boot.translation_mm, target_noise_share[0]),
+        ("rotation", gauss_newton_rotation_deg, boot.rotation_deg, target_noise_share[1]),
+    ):
+        if share < TARGET_NOISE_SHARE:
+            chosen.append(model)
+            basis.append(f"{name}: Gauss-Newton (target-pose noise {share:.0%} of its variance)")
+        else:
+            chosen.append(max(model, bootstrap))
+            which = "bootstrap" if bootstrap >= model else "Gauss-Newton"
+            basis.append(f"{name}: {which} (the wider; target-pose noise {share:.0%} of the variance)")
     return MountConfidence(
         level=boot.level,
-        translation_mm=max(boot.translation_mm, gauss_newton_translation_mm),
-        rotation_deg=max(boot.rotation_deg, gauss_newton_rotation_deg),
-        basis=basis,
+        translation_mm=chosen[0],
+        rotation_deg=chosen[1],
+        basis=", ".join(basis),
         gauss_newton_translation_mm=gauss_newton_translation_mm,
         gauss_newton_rotation_deg=gauss_newton_rotation_deg,
         bootstrap_translation_mm=boot.translation_mm,

@@ -2,8 +2,9 @@
 
 The accuracy of a mount is judged on the best evidence there is. In simulation the true mount is known:
 the error against it must be within the thresholds (its 95 % radius is printed beside it). On a real
-cell there is no ground truth: the 95 % radius itself must be within them (the wider of the error
-model's radius and the bootstrap's: how far the answer moves when the views are resampled). Reprojection
+cell there is no ground truth: the 95 % radius itself must be within them (the error model's radius, or
+where an estimated target-pose noise dominates it the wider of that and the bootstrap's: how far the
+answer moves when the views are resampled; see ``uncertainty.MountConfidence``). Reprojection
 RMS and the leave-one-out (held-out) change are judged on either, and every quality check of the solve
 (:func:`calibration.result.quality_failures`) must pass.
 """

@@ -17,7 +17,7 @@ from calibration.synthetic import (
     make_observations,
     scenario_poses,
 )
-from calibration.uncertainty import deviation
+from calibration.uncertainty import BootstrapInterval, combine, deviation
 
 TARGET = (float(np.radians(0.15)), 0.001)  # per axis, about the board centre
 
@@ -45,6 +45,21 @@ def test_the_target_pose_noise_is_estimated_from_the_views() -> None:
     assert 0.11 < noisy.target_noise_deg < 0.19 and 0.7 < noisy.target_noise_mm < 1.3
     clean = solve_hand_eye(observe(scenario, poses, 0, (0.0, 0.0)), settings=settings, **solve)  # type: ignore[arg-type]
     assert clean.target_noise_deg < 0.02 and clean.target_noise_mm < 0.1  # the corners explain the scatter
+
+
+def test_the_headline_radius_is_the_models_unless_estimated_target_noise_dominates_it() -> None:
+    boot = BootstrapInterval(0.95, 100, 0, 0.5, 0.05, (0.0, 0.0, 0.0), (1.0, 1.0, 1.0))
+    model = {"gauss_newton_translation_mm": 0.3, "gauss_newton_rotation_deg": 0.08}
+    noise = {"target_noise_deg": 0.0, "target_noise_mm": 0.0}
+    corners = combine(boot, target_noise_share=(0.2, 0.1), **model, **noise)
+    assert (corners.translation_mm, corners.rotation_deg) == (0.3, 0.08)  # a wider bootstrap is not taken
+    assert corners.basis.startswith("translation: Gauss-Newton (target-pose noise 20% of its variance)")
+    target = combine(boot, target_noise_share=(0.9, 0.5), **model, **noise)
+    assert (target.translation_mm, target.rotation_deg) == (0.5, 0.08)  # the wider of the two
+    assert (
+        "translation: bootstrap (the wider" in target.basis
+        and "rotation: Gauss-Newton (the wider" in target.basis
+    )
 
 
 @pytest.mark.parametrize("make_scenario", [eye_in_hand_scenario, eye_to_hand_scenario])
