@@ -8,9 +8,16 @@ holes); both cameras tilted a further 15 and 30 deg from vertical about their ai
 directions per run), and the table gives each level's success rate (objects picked / objects to pick),
 grasp efficiency (picks / actions) and the success rate's drop from the baseline, in points.
 
-Run: ``python benchmarks/perturbation_sweep.py --out runs/perturbation-sweep [--full] [--runs 1]``
-(``--quick`` subsets of each suite unless ``--full``; not part of the test suite). Writes ``sweep.md``
-and ``sweep.json`` under ``--out``, and each level's own ``adqn eval`` report beside them.
+``--leveling both`` runs every level without and with ``adqn eval --level-table`` (each view leveled on its
+table before fusion, :mod:`adqn.perception.leveling`), paired level by level; drops are always against the
+baseline without leveling (so a sweep refuses ``--leveling on`` alone). ``--heightmaps`` shows how each
+level (and leveling) changes the fused heightmaps of one case, ``--corrections`` the corrections leveling
+makes on the first observation of every ``--quick`` case.
+
+Run: ``python benchmarks/perturbation_sweep.py --out runs/perturbation-sweep [--full] [--runs 1]
+[--leveling off|on|both]`` (``--quick`` subsets of each suite unless ``--full``; not part of the test
+suite). Writes ``sweep.md`` and ``sweep.json`` under ``--out``, and each level's own ``adqn eval`` report
+beside them.
 """
 
 from __future__ import annotations
@@ -22,6 +29,8 @@ import sys
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
+from statistics import median
+from typing import Any
 
 LEVELS: dict[str, tuple[str, ...]] = {
     "none": (),
@@ -38,6 +47,7 @@ LEVELS: dict[str, tuple[str, ...]] = {
 }
 GOAL_LEVELS = ("3 mm / 1 deg", "noise 2x")
 GOAL_POINTS = 3.0
+LEVELING = {"off": (False,), "on": (True,), "both": (False, True)}
 
 
 def main() -> int:
@@ -51,21 +61,40 @@ def main() -> int:
     parser.add_argument("--full", action="store_true", help="every case of each suite, not --quick")
     parser.add_argument("--workers", type=int, default=1)
     parser.add_argument(
+        "--corrections",
+        action="store_true",
+        help="instead: the corrections leveling makes at each level, on the first observation of every "
+        "--quick case of the suites (no runs)",
+    )
+    parser.add_argument(
+        "--leveling",
+        choices=list(LEVELING),
+        default="off",
+        help="run levels with each view leveled on its table (adqn eval --level-table): off, on, or both",
+    )
+    parser.add_argument(
         "--heightmaps",
         action="store_true",
         help="instead: how each level changes the fused heightmaps of case-00-clutter (no runs)",
     )
     args = parser.parse_args()
     if args.heightmaps:
-        print(heightmap_table(args.levels))
+        print(heightmap_table(args.levels, leveled=LEVELING[args.leveling]))
         return 0
-    if "none" not in args.levels:
-        parser.error("--levels must include none: drops are measured against it in the same sweep")
+    if args.corrections:
+        print(correction_table(args.levels, args.suites))
+        return 0
+    if "none" not in args.levels or args.leveling == "on":
+        parser.error(
+            "--levels must include none and --leveling off or both: drops are measured against the "
+            "unleveled baseline in the same sweep"
+        )
     rows: list[Row] = []
     for level in args.levels:  # every suite at a level before the next: a cut-short sweep stays paired
         for suite in args.suites:
-            rows.append(run_level(args, suite, level))
-            write_table(rows, args.out)
+            for leveled in LEVELING[args.leveling]:
+                rows.append(run_level(args, suite, level, leveled=leveled))
+                write_table(rows, args.out)
     print((args.out / "sweep.md").read_text())
     return 0
 
@@ -86,12 +115,15 @@ class Row:
     actions: int
     lost: int
     wall_s: float
+    leveled: bool = False
     drop_points: float = 0.0
 
 
-def heightmap_table(levels: list[str], case_name: str = "case-00-clutter") -> str:
-    """Per level, the first observation of one case against the unperturbed one (same seed): mean height
-    change and the cells the agent's 10 mm threshold calls objects."""
+def heightmap_table(
+    levels: list[str], case_name: str = "case-00-clutter", *, leveled: tuple[bool, ...] = (False,)
+) -> str:
+    """Per level (and leveling), the first observation of one case against the unperturbed, unleveled
+    one (same seed): mean height change and the cells the agent's 10 mm threshold calls objects."""
     from adqn.eval.cases import load_cases
     from adqn.perception.grid import HeightmapSpec
     from adqn.sim.env import SimEnv
@@ -102,32 +134,84 @@ def heightmap_table(levels: list[str], case_name: str = "case-00-clutter") -> st
     spec = HeightmapSpec.from_workspace(cell.workspace)
     case = load_cases(names=[case_name])[0]
     rows = [
-        f"| Level ({case_name}, seed 0) | mean abs height change (mm) | cells over 10 mm | IoU with none |"
+        f"| Level ({case_name}, seed 0) | Leveled | mean abs height change (mm) | cells over 10 mm "
+        "| IoU with none |"
     ]
-    rows.append("|---|---:|---:|---:|")
+    rows.append("|---|---|---:|---:|---:|")
     base = None
     for level in levels:
-        env = SimEnv(cell, spec, split="test", seed=0, perturbation=parse_perturbations(LEVELS[level]))
-        env.reset(scene=case.scene)
-        heights = env.observe().depth
-        env.close()
-        base = heights if base is None else base
-        tall, tall0 = heights > 0.01, base > 0.01
-        change = 1000.0 * float(abs(heights - base).mean())
-        iou = (tall & tall0).sum() / (tall | tall0).sum()
-        rows.append(f"| {level} | {change:.2f} | {int(tall.sum())} | {iou:.2f} |")
+        for level_table in leveled:
+            perturbation = parse_perturbations(LEVELS[level])
+            env = SimEnv(cell, spec, split="test", seed=0, perturbation=perturbation, level_table=level_table)
+            env.reset(scene=case.scene)
+            heights = env.observe().depth
+            env.close()
+            base = heights if base is None else base
+            tall, tall0 = heights > 0.01, base > 0.01
+            change = 1000.0 * float(abs(heights - base).mean())
+            iou = (tall & tall0).sum() / (tall | tall0).sum()
+            on = "yes" if level_table else "no"
+            rows.append(f"| {level} | {on} | {change:.2f} | {int(tall.sum())} | {iou:.2f} |")
     return "\n".join(rows)
 
 
-def run_level(args: argparse.Namespace, suite: str, level: str) -> Row:
-    """One ``adqn eval`` at one level on one suite; its figures from results.json."""
-    out = args.out / suite / level.replace(" ", "").replace("/", "-").replace(",", "_")
+def correction_table(levels: list[str], suites: list[str]) -> str:
+    """Per level, what leveling does to the views of the first observation of each --quick case (seed
+    0): how many it corrected, and the rotation and height change it applied (median and largest)."""
+    from adqn.perception.grid import HeightmapSpec
+    from adqn.sim.env import SimEnv
+    from adqn.sim.perturb import parse_perturbations
+    from hardware.config import CellConfig
+
+    cell = CellConfig()
+    spec = HeightmapSpec.from_workspace(cell.workspace)
+    cases = [case for suite in suites for case in _quick_cases(suite)]
+    rows = [
+        f"| Level ({len(cases)} cases, seed 0) | Views corrected | Tilt (deg): median, max "
+        "| Height (mm): median abs, max abs |",
+        "|---|---:|---:|---:|",
+    ]
+    for level in levels:
+        views = []
+        for case in cases:
+            perturbation = parse_perturbations(LEVELS[level])
+            env = SimEnv(cell, spec, split="test", seed=0, perturbation=perturbation, level_table=True)
+            env.reset(scene=case.scene)
+            env.capture()
+            env.close()
+            views += env.last_leveling
+        applied = [v for v in views if v.applied]
+        tilt = [v.tilt_deg or 0.0 for v in applied]
+        height = [abs(v.height_mm or 0.0) for v in applied]
+        tilts = f"{median(tilt or [0]):.3f}, {max(tilt, default=0):.3f}"
+        heights = f"{median(height or [0]):.2f}, {max(height, default=0):.2f}"
+        rows.append(f"| {level} | {len(applied)} / {len(views)} | {tilts} | {heights} |")
+    return "\n".join(rows)
+
+
+def _quick_cases(suite: str) -> list[Any]:
+    """The cases ``adqn eval --quick`` runs for ``suite`` (paper or packed)."""
+    from adqn.eval.cases import CASES_DIR, PACKED_CASES_DIR, QUICK_CASES, load_cases
+
+    if suite == "paper":
+        return load_cases(CASES_DIR, names=QUICK_CASES)
+    if suite == "packed":
+        return load_cases(PACKED_CASES_DIR)[:4]
+    raise SystemExit(f"--corrections runs the paper and packed suites, not {suite!r}")
+
+
+def run_level(args: argparse.Namespace, suite: str, level: str, *, leveled: bool = False) -> Row:
+    """One ``adqn eval`` at one level on one suite (``leveled``: with --level-table); its figures from
+    results.json."""
+    name = level.replace(" ", "").replace("/", "-").replace(",", "_") + ("-leveled" if leveled else "")
+    out = args.out / suite / name
     command = [sys.executable, "-m", "adqn.cli.main", "eval", "--model", f"adqn={args.model}"]
     command += ["--suite", suite, "--out", str(out), "--workers", str(args.workers), "--seed", "0"]
     command += ["--timing-repeats", "0", "--strip-cases", "0", "--no-progress"]
     command += ["--runs", str(args.runs)] if args.full else ["--quick"]
     for item in LEVELS[level]:
         command += ["--perturb", item]
+    command += ["--level-table"] if leveled else []
     start = time.perf_counter()
     subprocess.run(command, check=True, stdout=subprocess.DEVNULL)
     wall = time.perf_counter() - start
@@ -146,23 +230,25 @@ def run_level(args: argparse.Namespace, suite: str, level: str) -> Row:
         actions=result["actions"],
         lost=result["objects_lost"],
         wall_s=wall,
+        leveled=bool(document["config"].get("level_table", False)),
     )
 
 
 def write_table(rows: list[Row], out: Path) -> None:
     """sweep.json and sweep.md: per suite, each level against that suite's baseline."""
     out.mkdir(parents=True, exist_ok=True)
-    baseline = {r.suite: r.success for r in rows if r.level == "none"}
+    baseline = {r.suite: r.success for r in rows if r.level == "none" and not r.leveled}
     lines = [
-        "| Suite | Level (`--perturb`) | Runs | Objects picked | Success (%) | Drop (points) "
+        "| Suite | Level (`--perturb`) | Leveled | Runs | Objects picked | Success (%) | Drop (points) "
         "| Grasp eff. (%) | Actions | Lost | Wall (s) |",
-        "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|",
+        "|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
     suites = list(dict.fromkeys(r.suite for r in rows))
     for r in sorted(rows, key=lambda r: suites.index(r.suite)):
         r.drop_points = baseline[r.suite] - r.success
         lines.append(
-            f"| {r.suite} | {r.level} (`{r.perturb}`) | {r.runs} | {r.picked:g} / {r.objects} "
+            f"| {r.suite} | {r.level} (`{r.perturb}`) | {'yes' if r.leveled else 'no'} | {r.runs} "
+            f"| {r.picked:g} / {r.objects} "
             f"| {r.success:.1f} | {r.drop_points:+.1f} | {r.grasp_efficiency:.1f} | {r.actions} "
             f"| {r.lost} | {r.wall_s:.0f} |"
         )
@@ -174,7 +260,7 @@ def write_table(rows: list[Row], out: Path) -> None:
 def _goal_lines(rows: list[Row]) -> list[str]:
     """Whether the issue's goal (at most 3 points lost at 3 mm / 1 deg and at 2x noise) is met."""
     return [
-        f"- {r.suite}, {r.level}: drop {r.drop_points:+.1f} points, "
+        f"- {r.suite}, {r.level}{', leveled' if r.leveled else ''}: drop {r.drop_points:+.1f} points, "
         + ("met" if r.drop_points <= GOAL_POINTS else "missed")
         for r in rows
         if r.level in GOAL_LEVELS
