@@ -15,6 +15,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from calibration import VerificationError, robot_side
 from calibration.detect import BoardDetector, project_points
+from calibration.lens import LensDistortion, undistort_observations
 from calibration.result import HandEyeResult
 from calibration.samples import BoardObservation, CalibrationSample
 from hardware.planes import fit_plane
@@ -149,9 +150,13 @@ class ReprojectionReport:
 
 
 def reproject_board(
-    result: HandEyeResult, data: Sequence[CalibrationSample] | Sequence[BoardObservation]
+    result: HandEyeResult,
+    data: Sequence[CalibrationSample] | Sequence[BoardObservation],
+    *,
+    distortion: LensDistortion | None = None,
 ) -> ReprojectionReport:
-    """Reproject the board into new captures using only the calibration and the recorded flange poses.
+    """Reproject the board into new captures using only the calibration and the recorded flange poses;
+    the detected corners are first undistorted with the images' lens ``distortion`` (None: pinhole).
 
     Raises:
         VerificationError: if the board is found in none of them, or the calibration was made from pose
@@ -169,6 +174,7 @@ def reproject_board(
         else BoardObservation(d.T_base_flange, detector.detect(d.image), d.stamp)
         for d in data
     ]
+    observations = undistort_observations(observations, intrinsics, distortion)
     view_rms, errors, missing = [], [], []
     for index, obs in enumerate(observations):
         if obs.detection.count == 0:

@@ -261,7 +261,8 @@ def run_verify(args: argparse.Namespace) -> int:
         "passed": plane.passed(),
     }
     if args.samples is not None:
-        reprojection = reproject_board(result, load_samples(args.samples).samples)
+        recorded = load_samples(args.samples)
+        reprojection = reproject_board(result, recorded.samples, distortion=recorded.distortion)
         report["board_reprojection_rms_px"] = round(reprojection.rms_px, 3)
     print(json.dumps(report, indent=2))
     return 0 if plane.passed() else 1

@@ -20,6 +20,7 @@ from calibration.poses import PoseGenerationConfig
 from calibration.recording import DISTORTION_FILE, calibrate_recording, load_samples, record_samples
 from calibration.samples import CalibrationSample
 from calibration.uncertainty import deviation
+from calibration.verify import reproject_board
 from hardware.config import CellConfig
 from hardware.factory import build_cell
 from hardware.interfaces import RGBDCamera
@@ -100,6 +101,9 @@ def test_a_camera_reporting_distortion_is_calibrated_through_it(
     assert recorded.distortion == camera_distortion(cell.cameras["wrist"])
     offline = calibrate_recording(tmp_path / "samples", mode="eye_in_hand", board=board, settings=FAST)
     np.testing.assert_allclose(offline.T, result.T, atol=1e-9)
+    # Reprojecting the board into the recording with the calibration: sub-pixel through the lens only.
+    through_lens = reproject_board(result, recorded.samples, distortion=recorded.distortion).rms_px
+    assert through_lens < 0.5 and reproject_board(result, recorded.samples).rms_px > 2 * through_lens
     # The same images solved as if pinhole (the board fills the middle of the image, where the lens moves
     # corners least): the reprojection is worse and the mount is off by millimetres (2.6 mm when written).
     loose = FAST.model_copy(update={"max_view_rms_px": 50.0})
