@@ -165,7 +165,7 @@ def level_frame(
             "object's top?"
         )
         return frame, replace(kept, reason=reason, below=below)
-    reason = f"leveled: turned {plane.tilt_deg:.2f} deg, raised {height_mm:+.1f} mm"
+    reason = f"leveled: turned {plane.tilt_deg:.2f} deg, camera height {height_mm:+.1f} mm"
     return replace(frame, T_base_cam=pose), replace(
         kept, applied=True, reason=reason, below=below, correction=correction
     )
