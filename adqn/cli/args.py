@@ -85,6 +85,14 @@ def perturb_arg(value: str) -> str:
     return value
 
 
+# What --level-table does, for every command that fuses camera views (eval, pick-loop, serve).
+LEVEL_TABLE_HELP = (
+    "level each camera's view on the table before fusion: correct its believed tilt and height by the "
+    "table plane it sees, where the correction is within 3 deg and 15 mm and at least 40 %% of the view is "
+    "table (adqn.perception.leveling; yaw and x, y stay as believed)"
+)
+
+
 def require_rerun(option: str) -> None:
     """Refuse ``option`` (a recording flag) at once where rerun-sdk is missing, before any run starts.
 

@@ -6,7 +6,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from adqn.cli.args import perturb_arg
+from adqn.cli.args import LEVEL_TABLE_HELP, perturb_arg
 
 SUITES = ("paper", "vpg", "packed", "unseen")
 SUITE_CHOICES = (*SUITES, "all")
@@ -43,9 +43,7 @@ def add_suite_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--level-table",
         action="store_true",
-        help="level each camera's view on the table before fusion: correct its believed tilt and height by "
-        "the table plane it sees, where the correction is within 3 deg and 15 mm and at least 40 % of the "
-        "view is table (adqn.perception.leveling; yaw and x, y stay as believed)",
+        help=LEVEL_TABLE_HELP,
     )
     parser.add_argument(
         "--suite",

@@ -18,7 +18,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from adqn import SHIPPED_MODEL
-from adqn.cli.args import existing_file
+from adqn.cli.args import LEVEL_TABLE_HELP, existing_file
 from adqn.cli.main import UserError
 
 if TYPE_CHECKING:
@@ -55,6 +55,7 @@ def register(subparsers: Any) -> None:
 def _cell_arguments(parser: argparse.ArgumentParser) -> None:
     cell = parser.add_argument_group("cell")
     cell.add_argument("--backend", choices=["sim", "real"], default="sim", help="simulated or physical cell")
+    cell.add_argument("--level-table", action="store_true", help=LEVEL_TABLE_HELP)
     cell.add_argument(
         "--cell", type=existing_file, default=None, help="cell YAML (required for --backend real)"
     )
@@ -101,9 +102,7 @@ def _agent_arguments(parser: argparse.ArgumentParser) -> None:
 def _stop_arguments(parser: argparse.ArgumentParser) -> None:
     stop = parser.add_argument_group("stopping")
     stop.add_argument("--picks", type=int, default=None, help="stop after this many picks")
-    stop.add_argument(
-        "--duration", type=float, default=None, help="stop after this many seconds of cell time"
-    )
+    stop.add_argument("--duration", type=float, default=None, help="stop after this many s of cell time")
     stop.add_argument("--max-actions", type=int, default=30, help="stop after this many actions")
     stop.add_argument(
         "--serial",
@@ -180,6 +179,7 @@ def run(args: argparse.Namespace) -> int:
             min_coverage=args.min_coverage,
             pipeline=not args.serial,
             blend=args.blend,
+            level_table=args.level_table,
         )
         show = _progress(progress_line, quiet=args.quiet)
         if args.record is not None:  # the cycle folders, and run.rrd where rerun-sdk is installed

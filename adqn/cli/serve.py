@@ -13,6 +13,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from adqn import SHIPPED_MODEL
+from adqn.cli.args import LEVEL_TABLE_HELP
 
 if TYPE_CHECKING:
     from server.settings import ServerSettings
@@ -103,9 +104,7 @@ def _cell_arguments(parser: argparse.ArgumentParser) -> None:
         action="store_const",
         const=True,
         default=None,
-        help="level each view on the table before fusion: correct its pose's tilt and height by the table "
-        "plane it sees (within 3 deg and 15 mm, 40 % of the view on the plane; yaw and x, y stay), reported "
-        "per view in the answer (or set ADQN_LEVEL_TABLE=1)",
+        help=LEVEL_TABLE_HELP + ", reported per view in the answer (or set ADQN_LEVEL_TABLE=1)",
     )
     parser.add_argument("--threads", type=int, default=None, help="inference threads (default: all cores)")
     parser.add_argument(

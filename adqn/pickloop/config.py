@@ -38,6 +38,9 @@ class LoopConfig:
             leaving once they have let go (:mod:`adqn.pickloop.overlap`); False (default): every segment
             from rest to rest, then the jaws - blended grasps lost the learned policy grasp success
             (BENCHMARKS.md, pick loop).
+        level_table: level each camera's view on the table before fusion, correcting a believed tilt
+            and height a calibration left wrong (:mod:`adqn.perception.leveling`); False (default): fuse
+            with the poses as given.
     """
 
     cameras: tuple[str, ...] = ("overhead", "oblique")
@@ -54,6 +57,7 @@ class LoopConfig:
     object_height: float = OBJECT_HEIGHT
     pipeline: bool = True
     blend: bool = False
+    level_table: bool = False
 
     def __post_init__(self) -> None:
         if not self.cameras:

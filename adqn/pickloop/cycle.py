@@ -17,7 +17,6 @@ from adqn.actions import Primitive
 from adqn.agents import Agent, Observation, RankedActions
 from adqn.execution import ActionPlan, Refusal, plan_action
 from adqn.perception.grid import HeightmapSpec
-from adqn.perception.heightmap import make_heightmaps
 from adqn.pickloop.config import LoopConfig
 from adqn.pickloop.outcome import Stop, StopReason
 from adqn.pickloop.overlap import (
@@ -27,7 +26,7 @@ from adqn.pickloop.overlap import (
     execute_preshaped,
     preshaped_phases,
 )
-from adqn.pickloop.pipeline import DECIDER_ERRORS, decision_stop
+from adqn.pickloop.pipeline import DECIDER_ERRORS, decision_stop, perceive
 from adqn.pickloop.station import Station
 from adqn.pickloop.timeline import CycleRecord, Outcome, PhaseKind, PhaseRecord, Rejection
 from adqn.pickloop.timing import capture_record
@@ -108,14 +107,14 @@ def look(
     *,
     frames: list[RGBDFrame] | None = None,
 ) -> Observation:
-    """Capture a frame from each camera (unless ``frames`` were just captured) and fuse the heightmaps
-    (capture and perception phases)."""
+    """Capture a frame from each camera (unless ``frames`` were just captured) and fuse the heightmaps,
+    leveled with ``config.level_table`` (capture and perception phases)."""
     if frames is None:
         frames = capture(station, cycle, config)
     start = time.perf_counter()
-    heightmaps = make_heightmaps(frames, spec)
+    observation = perceive(frames, spec, level_table=config.level_table)
     cycle.phases.append(PhaseRecord("perception", PhaseKind.COMPUTE, time.perf_counter() - start))
-    return Observation(frames=frames, heightmaps=heightmaps)
+    return observation
 
 
 def screen(

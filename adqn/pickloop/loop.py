@@ -131,7 +131,14 @@ class PickLoop:
         self._streaks = Streaks()
         # Pipelining needs fixed cameras: a camera on the arm sees only from the observation posture.
         self._worker = (
-            DecisionWorker(self.station.cell, self.agent, self.spec, top_k=config.top_k, blend=config.blend)
+            DecisionWorker(
+                self.station.cell,
+                self.agent,
+                self.spec,
+                top_k=config.top_k,
+                blend=config.blend,
+                level_table=config.level_table,
+            )
             if config.pipeline and not self.station.guard.on_arm
             else None
         )

@@ -10,6 +10,7 @@ again.
 from __future__ import annotations
 
 import copy
+import logging
 import math
 import time
 from concurrent.futures import Future, ThreadPoolExecutor
@@ -25,11 +26,14 @@ from adqn.client import GraspRequestError, ModelChangedError, ServerUnavailableE
 from adqn.execution import ActionPlan, Refusal, plan_action
 from adqn.perception.grid import HeightmapSpec
 from adqn.perception.heightmap import make_heightmaps
+from adqn.perception.leveling import level_frames
 from adqn.pickloop.outcome import Stop, StopReason
 from adqn.pickloop.timeline import PhaseKind, PhaseRecord, Rejection
 from hardware.cell import Cell
 from hardware.motion import MotionPlanner
 from hardware.types import CameraIntrinsics, JointTrajectory, RGBDFrame
+
+logger = logging.getLogger(__name__)
 
 # Half side of the square around a grasp that the jaws sweep (open 85 mm plus the pads, any yaw).
 FOOTPRINT_HALF = 0.06  # m
@@ -85,6 +89,19 @@ class Prefetch:
         return placed
 
 
+def perceive(frames: list[RGBDFrame], spec: HeightmapSpec, *, level_table: bool) -> Observation:
+    """What the decider sees of ``frames``: with ``level_table`` each view leveled on the table first
+    (:mod:`adqn.perception.leveling`; a view left at its believed pose is logged with the reason), then
+    fused into heightmaps. The observation keeps the frames it was fused from."""
+    if level_table:
+        leveled = level_frames(frames, spec)
+        for view in leveled.views:
+            if not view.applied:
+                logger.warning("camera %s not leveled: %s", view.camera, view.reason)
+        frames = leveled.frames
+    return Observation(frames=frames, heightmaps=make_heightmaps(frames, spec))
+
+
 class DecisionWorker:
     """One worker thread that turns captured frames into a planned decision.
 
@@ -94,16 +111,25 @@ class DecisionWorker:
         spec: the heightmap grid.
         top_k: ranked actions asked for.
         blend: plan grasps as blended picks.
+        level_table: level each view on the table before fusion (:func:`perceive`).
     """
 
     def __init__(
-        self, cell: Cell, agent: Agent, spec: HeightmapSpec, *, top_k: int, blend: bool = False
+        self,
+        cell: Cell,
+        agent: Agent,
+        spec: HeightmapSpec,
+        *,
+        top_k: int,
+        blend: bool = False,
+        level_table: bool = False,
     ) -> None:
         # IK and FK write into the model's data: the worker gets a model (and planner) of its own.
         model = copy.copy(cell.model)
         model.data = model.model.createData()
         self._cell = replace(cell, model=model, planner=MotionPlanner(model, cell.config.motion))
         self._agent, self._spec, self._top_k, self._blend = agent, spec, top_k, blend
+        self._level_table = level_table
         self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="decide")
 
     def submit(self, frames: list[RGBDFrame], q_start: NDArray[np.float64]) -> Future[Decision]:
@@ -116,7 +142,7 @@ class DecisionWorker:
 
     def _decide(self, frames: list[RGBDFrame], q_start: NDArray[np.float64]) -> Decision:
         start = time.perf_counter()
-        observation = Observation(frames=frames, heightmaps=make_heightmaps(frames, self._spec))
+        observation = perceive(frames, self._spec, level_table=self._level_table)
         decision = Decision(observation)
         decision.phases.append(PhaseRecord("perception", PhaseKind.COMPUTE, time.perf_counter() - start))
         start = time.perf_counter()
