@@ -19,7 +19,7 @@ from numpy.typing import NDArray
 from adqn.actions import Action
 from adqn.perception.frame_check import check_frame
 from adqn.perception.grid import HeightmapSpec
-from adqn.perception.leveling import LeveledFrames, ViewLeveling, level_frames
+from adqn.perception.leveling import LeveledFrames, ViewLeveling
 from adqn.viz import project
 from hardware.types import RGBDFrame
 from server.cameras import CameraCalibrations
@@ -67,7 +67,7 @@ def request_warnings(
     meta: GraspRequestMeta,
     depths: Sequence[UploadedPart],
     cameras: CameraCalibrations,
-    leveled: LeveledFrames | None = None,
+    leveled: LeveledFrames,
 ) -> list[str]:
     """What the server assumed or changed in the request: repaired poses, defaulted depth scales, nominal
     camera poses, views the server levels but left at their believed pose (and why)."""
@@ -88,24 +88,11 @@ def request_warnings(
     return warnings
 
 
-def level_views(
-    frames: list[RGBDFrame], spec: HeightmapSpec, *, on: bool
-) -> tuple[list[RGBDFrame], LeveledFrames | None]:
-    """The frames to fuse: leveled on the table where the server levels (``on``), with what was done."""
-    if not on:
-        return frames, None
-    leveled = level_frames(frames, spec)
-    return leveled.frames, leveled
-
-
-def _leveling_warnings(leveled: LeveledFrames | None) -> list[str]:
-    """A line per view that leveling left at its believed pose, saying why."""
-    if leveled is None:
-        return []
+def _leveling_warnings(leveled: LeveledFrames) -> list[str]:
+    """A line per view that leveling left at its believed pose, saying why (none where it is off)."""
     return [
         f"view {index} ({view.camera}): not leveled on the table, {view.reason}"
-        for index, view in enumerate(leveled.views)
-        if not view.applied
+        for index, view in leveled.kept()
     ]
 
 
@@ -113,11 +100,11 @@ def view_reports(
     views: Sequence[ViewIn],
     depths: Sequence[UploadedPart],
     cameras: CameraCalibrations,
-    leveled: LeveledFrames | None = None,
+    leveled: LeveledFrames,
 ) -> list[ViewOut]:
     """How each view was used: its camera, where its pose came from, the depth scale applied, its ROI,
     and what leveling on the table did to it (where the server levels)."""
-    leveling = [None] * len(views) if leveled is None else [_leveling_out(v) for v in leveled.views]
+    leveling = [_leveling_out(v) for v in leveled.views] if leveled.on else [None] * len(views)
     return [
         ViewOut(
             view=index,

@@ -113,28 +113,47 @@ class LeveledFrames:
 
     Attributes:
         frames: the frames, in the order given, to fuse.
-        views: what was done to each.
+        views: what was done to each; empty where leveling is off.
     """
 
     frames: list[RGBDFrame]
     views: list[ViewLeveling]
 
+    @property
+    def on(self) -> bool:
+        """Whether the frames were leveled (False: leveling is off, the frames are as given)."""
+        return bool(self.views)
+
+    def kept(self) -> list[tuple[int, ViewLeveling]]:
+        """The views left at their believed pose, each with its index among the frames."""
+        return [(index, view) for index, view in enumerate(self.views) if not view.applied]
+
 
 def level_frames(
-    frames: Sequence[RGBDFrame], spec: HeightmapSpec, *, limits: LevelingLimits | None = None, seed: int = 0
+    frames: Sequence[RGBDFrame],
+    spec: HeightmapSpec,
+    *,
+    on: bool,
+    limits: LevelingLimits | None = None,
+    seed: int = 0,
 ) -> LeveledFrames:
-    """Level every view on the table of ``spec`` before fusion (:func:`level_frame` each).
+    """Level every view on the table of ``spec`` before fusion (:func:`level_frame` each), where ``on``.
+
+    The one switch the simulated cell, the server and the pick loop level their views through.
 
     Args:
         frames: the views with their believed poses, in the heightmap's frame.
         spec: the grid whose ``table_height`` the table is put at, and whose footprint the ``max_below``
             check looks at.
+        on: level the views (False: the frames are returned as given, with no views).
         limits: when a correction is trusted (default :class:`LevelingLimits`).
         seed: seed of the plane fit's draws.
 
     Returns:
         The frames to fuse and what was done to each.
     """
+    if not on:
+        return LeveledFrames(frames=list(frames), views=[])
     leveled = [level_frame(frame, spec, limits=limits or LevelingLimits(), seed=seed) for frame in frames]
     return LeveledFrames(frames=[f for f, _ in leveled], views=[v for _, v in leveled])
 

@@ -93,13 +93,10 @@ def perceive(frames: list[RGBDFrame], spec: HeightmapSpec, *, level_table: bool)
     """What the decider sees of ``frames``: with ``level_table`` each view leveled on the table first
     (:mod:`adqn.perception.leveling`; a view left at its believed pose is logged with the reason), then
     fused into heightmaps. The observation keeps the frames it was fused from."""
-    if level_table:
-        leveled = level_frames(frames, spec)
-        for view in leveled.views:
-            if not view.applied:
-                logger.warning("camera %s not leveled: %s", view.camera, view.reason)
-        frames = leveled.frames
-    return Observation(frames=frames, heightmaps=make_heightmaps(frames, spec))
+    leveled = level_frames(frames, spec, on=level_table)
+    for _, view in leveled.kept():
+        logger.warning("camera %s not leveled: %s", view.camera, view.reason)
+    return Observation(frames=leveled.frames, heightmaps=make_heightmaps(leveled.frames, spec))
 
 
 class DecisionWorker:

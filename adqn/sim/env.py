@@ -173,9 +173,7 @@ class SimEnv:
         on the table with :attr:`level_table` (what was done per view in :attr:`last_leveling`)."""
         frames = [self.cell.cameras[name].capture() for name in self.cameras]
         frames = [self.view_errors[f.camera].apply(f) if f.camera in self.view_errors else f for f in frames]
-        if not self.level_table:
-            return frames
-        leveled = level_frames(frames, self.spec)
+        leveled = level_frames(frames, self.spec, on=self.level_table)
         self.last_leveling = leveled.views
         return leveled.frames
 

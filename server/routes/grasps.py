@@ -19,6 +19,7 @@ from adqn import __version__
 from adqn.actions import Action, Primitive, trained_primitives
 from adqn.inference.predictor import Prediction, Predictor
 from adqn.perception.heightmap import Heightmaps, make_heightmaps
+from adqn.perception.leveling import level_frames
 from hardware.transforms import Matrix4
 from hardware.types import RGBDFrame
 from server.admission import DEADLINE_KEY, ApiKeyDep
@@ -55,7 +56,7 @@ from server.schemas import (
     ViewOut,
 )
 from server.settings import ServerSettings
-from server.trust import frame_problems, image_pixels, level_views, request_warnings, view_reports
+from server.trust import frame_problems, image_pixels, request_warnings, view_reports
 from server.visualize import encode_png, render_on_camera, render_prediction
 from server.workspace import ServedWorkspace
 
@@ -198,7 +199,8 @@ class GraspInference:
         keep = region_masks(views, parts.rois)
         frames = build_frames(meta, parts.colors, parts.depths, poses=poses, keep=keep)
         decoded = time.perf_counter()
-        frames, leveled = level_views(frames, self.predictor.spec, on=self.settings.level_table)
+        leveled = level_frames(frames, self.predictor.spec, on=self.settings.level_table)
+        frames = leveled.frames
         heightmaps = make_heightmaps(frames, self.predictor.spec)
         self._check_coverage(heightmaps, frames, keep, checks=checks)
         mapped = time.perf_counter()

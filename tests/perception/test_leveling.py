@@ -65,7 +65,7 @@ def _differences(frames: list[RGBDFrame], truth: list[RGBDFrame], spec: Heightma
 
 
 def test_clean_frames_get_a_tiny_correction(env: SimEnv, true_frames: list[RGBDFrame]) -> None:
-    leveled = level_frames(true_frames, env.spec)
+    leveled = level_frames(true_frames, env.spec, on=True)
     for view in leveled.views:
         assert view.applied, view.reason
         assert view.tilt_deg is not None and view.tilt_deg < 0.05, view.reason
@@ -78,7 +78,7 @@ def test_a_tilted_and_raised_calibration_is_leveled_back(env: SimEnv, true_frame
     overhead, oblique = true_frames
     believed = [miscalibrated(overhead, tilt_deg=1.0, height_mm=5.0), oblique]
     change_before, iou_before = _differences(believed, true_frames, env.spec)
-    leveled = level_frames(believed, env.spec)
+    leveled = level_frames(believed, env.spec, on=True)
     change_after, iou_after = _differences(leveled.frames, true_frames, env.spec)
     # Unleveled, the tilted table rises over the object threshold on one side of the workspace.
     assert change_before > 3.0 and iou_before < 0.6, (change_before, iou_before)
@@ -105,11 +105,19 @@ def test_a_view_dominated_by_a_box_top_is_not_leveled_onto_it(env: SimEnv) -> No
     # A 60 x 45 cm box, 4 cm high, under the overhead camera: its top is most of what that camera sees.
     env.reset(scene=_boxes([(0.584, 0.0, (0.6, 0.45, 0.04))]))
     frames = env.capture()
-    leveled = level_frames(frames, env.spec)
+    leveled = level_frames(frames, env.spec, on=True)
     overhead = leveled.views[0]
     assert overhead.inliers is not None and overhead.inliers > 0.5  # the box top is the dominant plane
     assert not overhead.applied and leveled.frames[0] is frames[0]
     assert "object's top" in overhead.reason
+    assert leveled.on and leveled.kept()[0] == (0, overhead)
+
+
+def test_off_the_frames_are_fused_as_given(env: SimEnv, true_frames: list[RGBDFrame]) -> None:
+    believed = [miscalibrated(true_frames[0], tilt_deg=1.0, height_mm=5.0), true_frames[1]]
+    leveled = level_frames(believed, env.spec, on=False)
+    assert not leveled.on and leveled.views == [] and leveled.kept() == []
+    assert all(given is kept for given, kept in zip(believed, leveled.frames, strict=True))
 
 
 def test_a_box_top_with_the_table_around_it_is_not_leveled_onto_it(env: SimEnv) -> None:
