@@ -108,7 +108,8 @@ def solve_hand_eye(
     problem, source = _image_problem(
         mode, [observations[i] for i in used], views, board=board, intrinsics=intrinsics, settings=cfg
     )
-    return solve_and_save(problem, replace(source, indices=used, rejected=rejected), options)
+    lens = None if distortion is None or distortion.is_zero else distortion
+    return solve_and_save(problem, replace(source, indices=used, rejected=rejected, distortion=lens), options)
 
 
 def _image_problem(

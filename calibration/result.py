@@ -20,6 +20,7 @@ from pydantic import Field
 
 from calibration import CalibrationFileError, HandEyeMode, QualityCheckError, check_mode, mount_frames
 from calibration.board import BoardSpec
+from calibration.lens import LensDistortion
 from calibration.noise import RobotPoseNoise
 from calibration.reports import MethodReport, MotionSummary, RejectedView, ViewReport
 from calibration.uncertainty import LeaveOneOut, MountConfidence
@@ -74,7 +75,8 @@ class HandEyeResult:
     ``X`` is T_flange_cam (eye-in-hand) or T_base_cam (eye-to-hand); ``Y`` is T_base_board or
     T_flange_board. ``failures`` lists the quality checks it failed; a result with failures is not saved.
     ``source`` is ``images`` (board corners: ``rms_px``, ``corner_sigma_px``, ``intrinsics`` and ``board``
-    are set) or ``pose pairs`` (the user's own target poses: those four are None).
+    are set) or ``pose pairs`` (the user's own target poses: those four are None). ``distortion`` is the
+    lens the corners were undistorted with (None: a pinhole camera), so the file says which images it fits.
     """
 
     mode: HandEyeMode
@@ -104,6 +106,7 @@ class HandEyeResult:
     date: str = field(default_factory=lambda: datetime.now(timezone.utc).isoformat(timespec="seconds"))
     failures: tuple[str, ...] = ()
     limits: QualityLimits = field(default_factory=lambda: QualityLimits())
+    distortion: LensDistortion | None = None
 
     @property
     def T(self) -> Matrix4:
@@ -194,6 +197,7 @@ class HandEyeResult:
             "camera": {
                 "serial": self.camera_serial,
                 "intrinsics": dataclasses.asdict(self.intrinsics) if self.intrinsics else None,
+                "distortion": self.distortion.model_dump() if self.distortion else None,
             },
             "robot": {"serial": self.robot_serial, "pose_noise": self.robot_noise.model_dump()},
             "board": self.board.model_dump() if self.board else None,
@@ -221,6 +225,7 @@ class HandEyeResult:
             loo, ci = uncertainty.get("leave_one_out"), uncertainty.get("confidence")
             noise = uncertainty.get("target_noise") or {"rotation_deg": 0.0, "translation_mm": 0.0}
             intrinsics, board = data["camera"]["intrinsics"], data["board"]
+            lens = data["camera"].get("distortion")  # absent in files written before it was recorded
             rms, sigma = residuals["rms_px"], residuals["corner_sigma_px"]
             return cls(
                 mode=mode,
@@ -250,6 +255,7 @@ class HandEyeResult:
                 date=data["date"],
                 failures=tuple(data["checks"]["failures"]),
                 limits=QualityLimits.model_validate(data["checks"]["limits"]),
+                distortion=LensDistortion.model_validate(lens) if lens else None,
             )
         except (KeyError, TypeError, ValueError) as err:
             raise CalibrationFileError(f"malformed hand-eye calibration file: {err!r}") from err

@@ -21,6 +21,7 @@ from calibration import DegenerateMotionError
 from calibration.board import BoardSpec
 from calibration.design import DesignPrediction, predict_design
 from calibration.joint import MIN_VIEWS, JointProblem, outlier_views
+from calibration.lens import LensDistortion
 from calibration.pose_fit import (
     PoseFit,
     estimated_noise_factor,
@@ -56,6 +57,7 @@ class ViewSource:
         board: the board (images).
         intrinsics: the camera intrinsics (images).
         corner_sigma_px: corner noise used for the PnP covariances (images).
+        distortion: the lens the corners were undistorted with (images; None: pinhole).
     """
 
     source: str
@@ -66,6 +68,7 @@ class ViewSource:
     board: BoardSpec | None = None
     intrinsics: CameraIntrinsics | None = None
     corner_sigma_px: float | None = None
+    distortion: LensDistortion | None = None
 
 
 @dataclass(frozen=True)
@@ -238,6 +241,7 @@ def _result(
         closed_form=method_reports(initial.estimates, initial.median_distance, fit.X),
         motion=MotionSummary(pairs=0, informative=0, small=0, half_turn=0, axis_spread_deg=0.0),
         intrinsics=source.intrinsics,
+        distortion=source.distortion,
         board=source.board,
         robot_noise=settings.robot_noise,
         corner_sigma_px=source.corner_sigma_px,

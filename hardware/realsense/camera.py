@@ -78,6 +78,22 @@ def flange_mount(arm: Arm, T_flange_cam: Matrix4) -> PoseSource:
     return lambda: arm.flange_pose() @ T
 
 
+# librealsense's name for the direction its polynomial runs -> calibration.lens's; its plain Brown-Conrady
+# maps an ideal point to the image, as OpenCV's model does. Other names (ftheta, kannala_brandt4) pass
+# through, and the calibration refuses them by name.
+_LENS_MODELS = {"brown_conrady": "opencv", "inverse_brown_conrady": "inverse_brown_conrady"}
+
+
+def distortion_model_name(intrinsics: Any) -> str | None:
+    """The lens model of librealsense ``rs2_intrinsics`` in calibration.lens's names; None for ``none``
+    (a pinhole stream, whose coefficients mean nothing) or an intrinsics without a model."""
+    model = getattr(intrinsics, "model", None)
+    if model is None:
+        return None
+    name = str(getattr(model, "name", None) or str(model).rsplit(".", 1)[-1])
+    return None if name == "none" else _LENS_MODELS.get(name, name)
+
+
 class RealSenseCamera(RGBDCamera):
     """A D435 through pyrealsense2.
 
@@ -102,6 +118,7 @@ class RealSenseCamera(RGBDCamera):
         self._intrinsics: CameraIntrinsics | None = None
         self.depth_scale = 0.0
         self.distortion: list[float] = []
+        self.distortion_model: str | None = None  # calibration.lens names: opencv, inverse_brown_conrady
 
     @property
     def name(self) -> str:
@@ -158,10 +175,15 @@ class RealSenseCamera(RGBDCamera):
         self._intrinsics = CameraIntrinsics(
             width=int(intr.width), height=int(intr.height), fx=intr.fx, fy=intr.fy, cx=intr.ppx, cy=intr.ppy
         )
-        self.distortion = [float(c) for c in intr.coeffs]
+        self.distortion_model = distortion_model_name(intr)
+        self.distortion = [0.0] * 5 if self.distortion_model is None else [float(c) for c in intr.coeffs]
         if any(abs(c) > 1e-6 for c in self.distortion):
             logger.warning(
-                "camera %s reports distortion %s; frames are used as undistorted", self.name, intr.coeffs
+                "camera %s reports %s distortion %s: hand-eye calibration undistorts its corners with it; "
+                "heightmaps project depth with the pinhole intrinsics",
+                self.name,
+                self.distortion_model,
+                intr.coeffs,
             )
         self.depth_scale = float(profile.get_device().first_depth_sensor().get_depth_scale())
         if not self.depth_scale > 0:

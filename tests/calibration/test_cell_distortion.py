@@ -96,6 +96,7 @@ def test_a_camera_reporting_distortion_is_calibrated_through_it(
     assert error.translation_mm < 1.0 and error.rotation_deg < 0.1, error
     assert result.rms_px is not None and result.rms_px < 0.5
     assert any("inverse_brown_conrady" in line for line in lines)
+    assert result.distortion == camera_distortion(cell.cameras["wrist"])  # and the file records it
     # The recording carries the lens: offline it solves to the same mount without being told.
     recorded = load_samples(tmp_path / "samples")
     assert recorded.distortion == camera_distortion(cell.cameras["wrist"])

@@ -56,6 +56,7 @@ def test_a_distorted_camera_calibrates_as_well_as_an_undistorted_one(model: str)
                 settings=settings,
                 distortion=told,
             )
+            assert result.distortion == told  # the file says which lens the corners were solved through
             e = deviation(result.X, scenario.X)
             errors[name].append((e.translation_mm, e.rotation_deg))
             if name == "distorted":

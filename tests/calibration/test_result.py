@@ -11,6 +11,7 @@ import pytest
 import yaml
 
 from calibration import CalibrationFileError
+from calibration.lens import LensDistortion
 from calibration.pipeline import SolverSettings, solve_hand_eye
 from calibration.result import HandEyeResult, QualityLimits, quality_failures
 from calibration.synthetic import eye_in_hand_scenario, make_observations, scenario_poses
@@ -55,6 +56,7 @@ def test_file_carries_what_perception_and_the_pick_loop_need(result: HandEyeResu
     assert len(data["uncertainty"]["sigma_translation_mm"]) == 3
     assert {m["method"] for m in data["closed_form"]} >= {"tsai", "park", "horaud", "andreff", "daniilidis"}
     assert data["camera"]["serial"] == "D435-7" and data["camera"]["intrinsics"]["fx"] == 610.0
+    assert data["camera"]["distortion"] is None  # solved as a pinhole camera
     assert data["robot"]["serial"] == "RZ4-3" and data["robot"]["pose_noise"]["translation_m"] == 1e-4
     assert data["checks"]["passed"] is True and data["date"].endswith("+00:00")
     assert not list(tmp_path.glob("*.partial"))
@@ -65,6 +67,23 @@ def test_round_trip(result: HandEyeResult, tmp_path: Path, suffix: str) -> None:
     loaded = HandEyeResult.load(result.save(tmp_path / f"cal{suffix}"))
     assert loaded.to_dict() == result.to_dict()
     np.testing.assert_array_equal(loaded.T, result.T)
+
+
+def test_the_file_records_the_lens_the_corners_were_undistorted_with(
+    result: HandEyeResult, tmp_path: Path
+) -> None:
+    lens = LensDistortion(model="inverse_brown_conrady", coefficients=(0.12, -0.25, 0.001, -0.0015, 0.1))
+    distorted = dataclasses.replace(result, distortion=lens)
+    path = distorted.save(tmp_path / "cal.yaml")
+    assert yaml.safe_load(path.read_text())["camera"]["distortion"]["model"] == "inverse_brown_conrady"
+    assert HandEyeResult.load(path).distortion == lens
+    # A file written before the lens was recorded reads as a pinhole camera.
+    data = result.to_dict()
+    del data["camera"]["distortion"]
+    assert HandEyeResult.from_dict(data).distortion is None
+    data["camera"]["distortion"] = {"model": "fisheye", "coefficients": [0, 0, 0, 0, 0]}
+    with pytest.raises(CalibrationFileError, match="malformed"):
+        HandEyeResult.from_dict(data)
 
 
 def test_T_is_a_copy(result: HandEyeResult) -> None:

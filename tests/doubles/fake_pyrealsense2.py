@@ -42,6 +42,15 @@ class camera_info(enum.Enum):  # noqa: N801
     firmware_version = 3
 
 
+class distortion(enum.Enum):  # noqa: N801
+    none = 0
+    modified_brown_conrady = 1
+    inverse_brown_conrady = 2
+    ftheta = 3
+    brown_conrady = 4
+    kannala_brandt4 = 5
+
+
 @dataclass
 class intrinsics:  # noqa: N801
     width: int
@@ -51,6 +60,7 @@ class intrinsics:  # noqa: N801
     ppx: float
     ppy: float
     coeffs: list[float] = field(default_factory=lambda: [0.0] * 5)
+    model: distortion = distortion.inverse_brown_conrady  # what a D400 colour stream reports
 
 
 @dataclass
@@ -165,7 +175,7 @@ class FakeRealSense:
                 self.cfg = cfg
                 w, h, _, _ = cfg.streams[stream.color]
                 c = fake.COLOR
-                color = intrinsics(w, h, c.fx, c.fy, c.ppx, c.ppy, list(c.coeffs))
+                color = intrinsics(w, h, c.fx, c.fy, c.ppx, c.ppy, list(c.coeffs), c.model)
                 video = types.SimpleNamespace(get_intrinsics=lambda: color)
                 return types.SimpleNamespace(
                     get_stream=lambda s: types.SimpleNamespace(as_video_stream_profile=lambda: video),
@@ -230,6 +240,7 @@ class FakeRealSense:
             "option": option,
             "camera_info": camera_info,
             "intrinsics": intrinsics,
+            "distortion": distortion,
             "context": context,
             "config": config,
             "pipeline": pipeline,

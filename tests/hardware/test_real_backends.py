@@ -17,6 +17,7 @@ import pydantic
 import pytest
 import yaml
 
+from calibration.lens import LensDistortion, camera_distortion
 from hardware.config import CellConfig
 from hardware.errors import (
     ConnectionLostError,
@@ -36,7 +37,12 @@ from hardware.flexiv import (
     resample_trajectory,
 )
 from hardware.kinematics import RobotModel
-from hardware.realsense.camera import RealSenseCamera, RealSenseConfig, fixed_mount
+from hardware.realsense.camera import (
+    RealSenseCamera,
+    RealSenseConfig,
+    distortion_model_name,
+    fixed_mount,
+)
 from hardware.robotiq.gripper import RobotiqConfig, RobotiqGripper
 from hardware.robotiq.registers import Command, Scaling, Status
 from hardware.safety import SafeArm
@@ -341,9 +347,40 @@ def test_realsense_without_filters_only_aligns(
     fake.COLOR = fake_pyrealsense2.intrinsics(640, 480, 610.0, 610.0, 320.0, 240.0, [0.1, 0, 0, 0, 0])
     with caplog.at_level(logging.WARNING):
         camera.connect()
-    assert "distortion" in caplog.text and camera.distortion[0] == 0.1
+    assert "inverse_brown_conrady distortion" in caplog.text and camera.distortion[0] == 0.1
+    # What the calibration reads from it: the coefficients and the direction librealsense names.
+    assert camera_distortion(camera) == LensDistortion(
+        model="inverse_brown_conrady", coefficients=(0.1, 0.0, 0.0, 0.0, 0.0)
+    )
     camera.capture()
     assert fake.processed == [[]] and fake.log.named("process") == []
+
+
+@pytest.mark.parametrize(
+    ("model", "name"),
+    [
+        ("inverse_brown_conrady", "inverse_brown_conrady"),
+        ("brown_conrady", "opencv"),  # the ideal-to-image direction, OpenCV's
+        ("none", None),
+        ("kannala_brandt4", "kannala_brandt4"),
+    ],
+)
+def test_realsense_names_its_lens_model_as_the_calibration_does(
+    monkeypatch: pytest.MonkeyPatch, model: str, name: str | None
+) -> None:
+    camera, fake = realsense(monkeypatch)
+    coeffs = [0.1, -0.2, 0.0, 0.0, 0.05]
+    lens = fake_pyrealsense2.distortion[model]
+    fake.COLOR = fake_pyrealsense2.intrinsics(640, 480, 610.0, 610.0, 320.0, 240.0, coeffs, lens)
+    camera.connect()
+    assert camera.distortion_model == name == distortion_model_name(fake.COLOR)
+    if name is None:
+        assert camera.distortion == [0.0] * 5 and camera_distortion(camera) is None
+    elif name == "kannala_brandt4":
+        with pytest.raises(ValueError, match="'kannala_brandt4' lens model"):
+            camera_distortion(camera)
+    else:
+        assert camera_distortion(camera) == LensDistortion(model=name, coefficients=tuple(coeffs))  # type: ignore[arg-type]
 
 
 def test_a_flange_camera_pose_follows_the_arm_at_capture(
