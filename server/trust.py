@@ -19,30 +19,53 @@ from numpy.typing import NDArray
 from adqn.actions import Action
 from adqn.perception.frame_check import check_frame
 from adqn.perception.grid import HeightmapSpec
+from adqn.perception.heightmap import Heightmaps
 from adqn.perception.leveling import LeveledFrames, ViewLeveling
 from adqn.viz import project
 from hardware.types import RGBDFrame
 from server.cameras import CameraCalibrations
 from server.decode import UploadedPart, is_png
+from server.plausibility import coverage_warning
 from server.schemas import GraspRequestMeta, ImagePixelOut, LevelingOut, ViewIn, ViewOut
 
 
 def frame_problems(
-    frames: Sequence[RGBDFrame],
+    leveled: LeveledFrames,
     spec: HeightmapSpec,
     keep: Sequence[NDArray[np.bool_] | None] | None = None,
 ) -> list[str]:
-    """What ``adqn check-frame`` finds wrong with each frame, one line per problem naming the view.
+    """What ``adqn check-frame`` finds wrong with each frame to fuse, one line per problem naming the view.
 
     A view with a region of interest (``keep``) is checked over the region's bounding box, so the pixels
-    it dropped do not read as missing depth.
+    it dropped do not read as missing depth. A view leveling fitted the table of already is checked on
+    that fit (:meth:`adqn.perception.leveling.LeveledFrames.fitted`): the crop draws the same points, so
+    fitting them again would find the same plane.
     """
+    frames = leveled.frames
     keeps = list(keep) if keep is not None else [None] * len(frames)
     return [
         f"view {index} ({frame.camera}): {problem}"
-        for index, (frame, region) in enumerate(zip(frames, keeps, strict=True))
-        for problem in check_frame(_cropped(frame, region), spec).problems
+        for index, (frame, region, fitted) in enumerate(zip(frames, keeps, leveled.fitted(), strict=True))
+        for problem in check_frame(_cropped(frame, region), spec, fitted=fitted).problems
     ]
+
+
+def check_warnings(
+    leveled: LeveledFrames,
+    spec: HeightmapSpec,
+    keep: Sequence[NDArray[np.bool_] | None],
+    heightmaps: Heightmaps,
+    *,
+    checks: bool,
+) -> list[str]:
+    """What the frame checks find wrong with each view (with ``checks``: :func:`frame_problems`), and
+    the views' fused coverage where it is low."""
+    low = coverage_warning(heightmaps, views=len(leveled.frames))
+    coverage = [] if low is None else [low]
+    if not checks:
+        return coverage
+    # One view's frame check already names its coverage; several views' fused coverage is new.
+    return frame_problems(leveled, spec, keep) + (coverage if len(leveled.frames) > 1 else [])
 
 
 def _cropped(frame: RGBDFrame, keep: NDArray[np.bool_] | None) -> RGBDFrame:

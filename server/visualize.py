@@ -19,7 +19,7 @@ from numpy.typing import NDArray
 
 from adqn.actions import Action, Primitive
 from adqn.inference.predictor import Prediction
-from adqn.perception.frame_check import check_frame
+from adqn.perception.frame_check import CameraTable, check_frame
 from adqn.perception.grid import HeightmapSpec
 from adqn.perception.heightmap import Heightmaps
 from adqn.viz import colorize, draw_actions, draw_overlay, heightmap_image
@@ -51,11 +51,17 @@ def render_prediction(prediction: Prediction, *, top_n: int = 5) -> NDArray[np.u
 
 
 def render_on_camera(
-    frame: RGBDFrame, spec: HeightmapSpec, actions: Sequence[Action], *, top_n: int = 5
+    frame: RGBDFrame,
+    spec: HeightmapSpec,
+    actions: Sequence[Action],
+    *,
+    top_n: int = 5,
+    fitted: CameraTable | None = None,
 ) -> NDArray[np.uint8]:
     """The view's colour image with the workspace, the top actions where they lie in it and the frame
-    check's verdict: ``adqn check-frame``'s overlay, projected as the answer's image pixels are."""
-    return draw_overlay(frame, spec, check_frame(frame, spec), actions[:top_n])
+    check's verdict: ``adqn check-frame``'s overlay, projected as the answer's image pixels are (the check
+    on ``fitted``, the view's table as leveling fitted it, where given)."""
+    return draw_overlay(frame, spec, check_frame(frame, spec, fitted=fitted), actions[:top_n])
 
 
 def render_mosaic(

@@ -22,7 +22,7 @@ from numpy.typing import NDArray
 from adqn.perception.grid import HeightmapSpec
 from adqn.perception.heightmap import OBJECT_HEIGHT, cloud_heightmaps
 from adqn.perception.pointcloud import PointCloud, frame_to_points
-from hardware.planes import fit_plane
+from hardware.planes import PlaneFit, fit_plane
 from hardware.types import RGBDFrame
 
 # The table must lie within these of the model's table: the heightmap's height resolution is a few mm and
@@ -78,46 +78,75 @@ class FrameCheck:
         return "OK: the frame fits the model's table and workspace" if self.ok else f"FIX: {self.problems[0]}"
 
 
+@dataclass(frozen=True)
+class CameraTable:
+    """The dominant plane of a frame's depth as fitted, in the camera frame: it holds for whatever pose
+    the frame is given (leveling corrects the pose, not the depth) and for the frame cut to a region of
+    interest whose outside has no depth (the crop moves the principal point with the pixels, so the same
+    points are drawn). Fitted once, it serves every check of the frame (:func:`camera_table`).
+
+    Attributes:
+        fit: the plane of the camera-frame points (normal towards the camera), None where there is none.
+    """
+
+    fit: PlaneFit | None
+
+    def in_base(self, T_base_cam: NDArray[np.float64]) -> TablePlane | None:
+        """The plane in the base frame of ``T_base_cam``, or None where no plane was found."""
+        if self.fit is None:
+            return None
+        normal, centre = self.fit.normal, self.fit.centroid
+        distance = float(centre @ normal)
+        R, t = T_base_cam[:3, :3], T_base_cam[:3, 3]
+        normal_base = R @ normal
+        centre_base = R @ centre + t
+        height = _height_below(t, centre_base, normal_base)
+        tilt = math.degrees(math.acos(min(1.0, abs(float(normal_base[2])))))
+        return TablePlane(
+            normal=normal_base,
+            height=height,
+            tilt_deg=tilt,
+            camera_distance=-distance,
+            inliers=float(self.fit.inliers.mean()),
+        )
+
+
 def fit_table(frame: RGBDFrame, *, seed: int = 0) -> TablePlane | None:
     """The dominant plane of the frame's depth (:func:`hardware.planes.fit_plane`), or None."""
-    return fit_table_points(sample_camera_points(frame, seed=seed), frame.T_base_cam, seed=seed)
+    return camera_table(frame, seed=seed).in_base(frame.T_base_cam)
 
 
-def fit_table_points(
-    points_cam: NDArray[np.float64], T_base_cam: NDArray[np.float64], *, seed: int = 0
-) -> TablePlane | None:
-    """:func:`fit_table` of camera-frame points already drawn (:func:`sample_camera_points`), for a
-    caller that looks at the same points again; the plane is given in the base frame of ``T_base_cam``."""
+def camera_table(frame: RGBDFrame, *, seed: int = 0) -> CameraTable:
+    """The dominant plane of the frame's depth, in its camera frame (:class:`CameraTable`)."""
+    return fit_camera_points(sample_camera_points(frame, seed=seed), seed=seed)
+
+
+def fit_camera_points(points_cam: NDArray[np.float64], *, seed: int = 0) -> CameraTable:
+    """:func:`camera_table` of camera-frame points already drawn (:func:`sample_camera_points`), for a
+    caller that looks at the same points again."""
     if len(points_cam) < 100:
-        return None
+        return CameraTable(None)
     # Oriented from the plane towards the camera (the origin of its frame).
     camera = np.zeros(3)
-    plane = fit_plane(points_cam, threshold=PLANE_INLIER, trials=RANSAC_TRIALS, seed=seed, towards=camera)
-    if plane is None:
-        return None
-    normal, centre = plane.normal, plane.centroid
-    distance = float(centre @ normal)
-    R, t = T_base_cam[:3, :3], T_base_cam[:3, 3]
-    normal_base = R @ normal
-    centre_base = R @ centre + t
-    height = _height_below(t, centre_base, normal_base)
-    tilt = math.degrees(math.acos(min(1.0, abs(float(normal_base[2])))))
-    return TablePlane(
-        normal=normal_base,
-        height=height,
-        tilt_deg=tilt,
-        camera_distance=-distance,
-        inliers=float(plane.inliers.mean()),
+    return CameraTable(
+        fit_plane(points_cam, threshold=PLANE_INLIER, trials=RANSAC_TRIALS, seed=seed, towards=camera)
     )
 
 
-def check_frame(frame: RGBDFrame, spec: HeightmapSpec) -> FrameCheck:
-    """Check one frame against the model's heightmap grid (table height, workspace, height range)."""
+def check_frame(frame: RGBDFrame, spec: HeightmapSpec, *, fitted: CameraTable | None = None) -> FrameCheck:
+    """Check one frame against the model's heightmap grid (table height, workspace, height range).
+
+    Args:
+        frame: the view, with its pose.
+        spec: the model's grid.
+        fitted: the frame's table as already fitted (:func:`camera_table` with seed 0, as leveling does),
+            so it is not fitted again; None: fitted here.
+    """
     depth = frame.depth
     with np.errstate(invalid="ignore"):
         valid = np.isfinite(depth) & (depth > 0)
     median = float(np.median(depth[valid])) if valid.any() else 0.0
-    table = fit_table(frame)
+    table = (fitted if fitted is not None else camera_table(frame)).in_base(frame.T_base_cam)
     cloud = PointCloud(*frame_to_points(frame))  # once, for the heightmap and the tall cells
     heightmaps = cloud_heightmaps(cloud, spec)
     object_cells = int((heightmaps.valid & (heightmaps.depth > OBJECT_HEIGHT)).sum())

@@ -3,7 +3,7 @@
 A calibration that is off by a degree tilts the table each camera sees in its own direction, and the fused
 heightmap then shows clutter where the table is bare. Every frame carries the evidence: the table is the
 dominant plane of its depth, and it is level at the heightmap's table height. Leveling fits that plane once
-per frame (:func:`adqn.perception.frame_check.fit_table_points`) and corrects the believed pose by the
+per frame (:func:`adqn.perception.frame_check.fit_camera_points`) and corrects the believed pose by the
 smallest rotation about the camera centre that turns the fitted normal onto base +z, and by the height that
 puts the plane at the table height. A plane says nothing about yaw or x / y: those stay as believed.
 
@@ -34,8 +34,9 @@ from numpy.typing import NDArray
 
 from adqn.perception.frame_check import (
     PLANE_INLIER,
+    CameraTable,
     TablePlane,
-    fit_table_points,
+    fit_camera_points,
     sample_camera_points,
 )
 from adqn.perception.grid import HeightmapSpec
@@ -95,6 +96,9 @@ class ViewLeveling:
         below: share of the view's workspace points under the leveled plane; None where not looked at.
         correction: the base-frame transform applied (the corrected T_base_cam is ``correction @
             T_base_cam``); the identity where the pose was kept.
+        fitted: the view's table as fitted (camera frame, seed of the fit), for a frame check of the same
+            view to use rather than fit it again (:func:`adqn.perception.frame_check.check_frame`); None
+            where no fit was made.
     """
 
     camera: str
@@ -105,6 +109,7 @@ class ViewLeveling:
     inliers: float | None = None
     below: float | None = None
     correction: NDArray[np.float64] = field(default_factory=lambda: np.eye(4))
+    fitted: CameraTable | None = None
 
 
 @dataclass(frozen=True)
@@ -123,6 +128,10 @@ class LeveledFrames:
     def on(self) -> bool:
         """Whether the frames were leveled (False: leveling is off, the frames are as given)."""
         return bool(self.views)
+
+    def fitted(self) -> list[CameraTable | None]:
+        """Per frame, its table as leveling fitted it, for the frame checks to use (None where off)."""
+        return [view.fitted for view in self.views] if self.on else [None] * len(self.frames)
 
     def kept(self) -> list[tuple[int, ViewLeveling]]:
         """The views left at their believed pose, each with its index among the frames."""
@@ -163,13 +172,21 @@ def level_frame(
 ) -> tuple[RGBDFrame, ViewLeveling]:
     """One view, leveled on its table if the correction can be trusted, and what was done."""
     points = sample_camera_points(frame, seed=seed)
-    plane = fit_table_points(points, frame.T_base_cam, seed=seed)
+    fitted = fit_camera_points(points, seed=seed)
+    plane = fitted.in_base(frame.T_base_cam)
     if plane is None:
-        return frame, ViewLeveling(frame.camera, False, "kept: no plane found in the view's depth")
+        reason = "kept: no plane found in the view's depth"
+        return frame, ViewLeveling(frame.camera, False, reason, fitted=fitted)
     # The correction puts the camera centre plane.camera_distance above the table height.
     height_mm = 1000.0 * (spec.table_height + plane.camera_distance - float(frame.T_base_cam[2, 3]))
     kept = ViewLeveling(
-        frame.camera, False, "kept", tilt_deg=plane.tilt_deg, height_mm=height_mm, inliers=plane.inliers
+        frame.camera,
+        False,
+        "kept",
+        tilt_deg=plane.tilt_deg,
+        height_mm=height_mm,
+        inliers=plane.inliers,
+        fitted=fitted,
     )
     refusal = _untrusted(plane, height_mm, limits)
     if refusal is not None:

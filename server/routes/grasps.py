@@ -18,8 +18,9 @@ from pydantic import Json
 from adqn import __version__
 from adqn.actions import Action, Primitive, trained_primitives
 from adqn.inference.predictor import Prediction, Predictor
+from adqn.perception.frame_check import CameraTable
 from adqn.perception.heightmap import Heightmaps, make_heightmaps
-from adqn.perception.leveling import level_frames
+from adqn.perception.leveling import LeveledFrames, level_frames
 from hardware.transforms import Matrix4
 from hardware.types import RGBDFrame
 from server.admission import DEADLINE_KEY, ApiKeyDep
@@ -39,7 +40,6 @@ from server.plausibility import (
     check_camera_sees_workspace,
     check_coverage,
     check_pixel_budget,
-    coverage_warning,
 )
 from server.roi import region_masks
 from server.scheduling import run_in_turn
@@ -56,7 +56,7 @@ from server.schemas import (
     ViewOut,
 )
 from server.settings import ServerSettings
-from server.trust import frame_problems, image_pixels, request_warnings, view_reports
+from server.trust import check_warnings, frame_problems, image_pixels, request_warnings, view_reports
 from server.visualize import encode_png, render_on_camera, render_prediction
 from server.workspace import ServedWorkspace
 
@@ -113,12 +113,15 @@ class Answer:
         frames: the decoded views, leveled if the server levels (actions' image pixels project with these).
         views: how each view was used.
         warnings: what may make the actions wrong, one line each.
+        fitted: per view, its table plane as leveling fitted it (None where the server does not level),
+            for a later frame check of the view to use.
     """
 
     prediction: Prediction
     frames: list[RGBDFrame]
     views: list[ViewOut]
     warnings: list[str]
+    fitted: list[CameraTable | None]
 
 
 @dataclass(frozen=True)
@@ -202,7 +205,7 @@ class GraspInference:
         leveled = level_frames(frames, self.predictor.spec, on=self.settings.level_table)
         frames = leveled.frames
         heightmaps = make_heightmaps(frames, self.predictor.spec)
-        self._check_coverage(heightmaps, frames, keep, checks=checks)
+        self._check_coverage(heightmaps, leveled, keep, checks=checks)
         mapped = time.perf_counter()
         primitives = served_primitives(meta, self.predictor.card.method)
         prediction = self.predictor.predict_heightmaps(
@@ -210,38 +213,26 @@ class GraspInference:
         )
         predicted = time.perf_counter()
         warnings = request_warnings(meta, parts.depths, self.cameras, leveled)
-        warnings += (
-            self._frame_warnings(frames, keep, heightmaps) if checks else _coverage(heightmaps, frames)
-        )
+        warnings += check_warnings(leveled, self.predictor.spec, keep, heightmaps, checks=checks)
         prediction.timings.update(
             decode=decoded - start, heightmap=mapped - decoded, checks=time.perf_counter() - predicted
         )
         reports = view_reports(views, parts.depths, self.cameras, leveled)
-        return Answer(prediction=prediction, frames=frames, views=reports, warnings=warnings)
+        return Answer(
+            prediction=prediction, frames=frames, views=reports, warnings=warnings, fitted=leveled.fitted()
+        )
 
     def _check_coverage(
-        self, heightmaps: Heightmaps, frames: list[RGBDFrame], keep: list[Mask | None], *, checks: bool
+        self, heightmaps: Heightmaps, leveled: LeveledFrames, keep: list[Mask | None], *, checks: bool
     ) -> None:
         """Refuse too little coverage, saying what the frame checks find wrong with the views."""
         try:
-            check_coverage(heightmaps, views=len(frames), minimum=self.settings.min_coverage)
+            check_coverage(heightmaps, views=len(leveled.frames), minimum=self.settings.min_coverage)
         except InputError as error:
-            problems = frame_problems(frames, self.predictor.spec, keep) if checks else []
+            problems = frame_problems(leveled, self.predictor.spec, keep) if checks else []
             if not problems:
                 raise
             raise InputError(shorten(f"{error}. Found: {'; '.join(problems)}")) from error
-
-    def _frame_warnings(
-        self, frames: list[RGBDFrame], keep: list[Mask | None], heightmaps: Heightmaps
-    ) -> list[str]:
-        problems = frame_problems(frames, self.predictor.spec, keep)
-        # One view's frame check already names its coverage; several views' fused coverage is new.
-        return problems + (_coverage(heightmaps, frames) if len(frames) > 1 else [])
-
-
-def _coverage(heightmaps: Heightmaps, frames: list[RGBDFrame]) -> list[str]:
-    low = coverage_warning(heightmaps, views=len(frames))
-    return [] if low is None else [low]
 
 
 @dataclass(frozen=True)
@@ -369,7 +360,8 @@ async def post_visualize(
     metrics.observe_stages(prediction.timings)
     if on == "camera":
         frame, spec = answer.frames[view], inference.workspace.spec
-        png = await inference.in_turn(lambda: encode_png(render_on_camera(frame, spec, prediction.actions)))
+        draw = partial(render_on_camera, frame, spec, prediction.actions, fitted=answer.fitted[view])
+        png = await inference.in_turn(lambda: encode_png(draw()))
     else:
         png = await inference.in_turn(lambda: encode_png(render_prediction(prediction)))
     return Response(content=png, media_type="image/png")

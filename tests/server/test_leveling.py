@@ -4,6 +4,7 @@ simulated cell with a miscalibrated camera pose, over a real uvicorn socket."""
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 from collections.abc import Iterator
 from typing import Any
@@ -14,9 +15,14 @@ import pytest
 
 from adqn.cli.serve import FLAGS, build_settings
 from adqn.client import encode_frames
+from adqn.perception import frame_check
+from adqn.perception.frame_check import check_frame
+from adqn.perception.leveling import level_frames
+from hardware.planes import fit_plane
 from hardware.types import RGBDFrame
 from server.runner import BackgroundServer
-from tests.inference import tiny_model
+from server.trust import frame_problems
+from tests.inference import TINY_SPEC, tiny_model
 from tests.perception.miscalibration import miscalibrated
 from tests.server.cell_frames import render_scenes
 from tests.server.conftest import serve
@@ -86,6 +92,60 @@ def test_a_view_past_the_limits_keeps_its_pose_and_says_why(
         body["warnings"]
     )
     assert body["views"][1]["leveling"]["applied"]
+
+
+def test_each_views_table_is_fitted_once_a_request(
+    leveling_server: BackgroundServer, frames: list[RGBDFrame], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # Leveling and the frame checks both need a view's table plane: leveling's fit serves the checks.
+    fits: list[int] = []
+
+    def counted(points: Any, **kwargs: Any) -> Any:
+        fits.append(len(points))
+        return fit_plane(points, **kwargs)
+
+    monkeypatch.setattr(frame_check, "fit_plane", counted)
+    overhead, oblique = frames
+    body = _post(leveling_server, [miscalibrated(overhead, tilt_deg=8.0, height_mm=0.0), oblique])
+    assert len(fits) == 2, fits  # one per view, though both views were leveled and checked
+    # The checks still ran, on that fit: the view left tilted is named by them as well as by leveling.
+    assert any("view 0 (view0): the table is tilted 8." in w for w in body["warnings"]), body["warnings"]
+    fits.clear()
+    files, meta = encode_frames(frames)
+    with httpx.Client(base_url=leveling_server.base_url, timeout=60.0) as http:
+        response = http.post(
+            "/v1/grasps/visualize",
+            params={"on": "camera", "view": 1},
+            files=files,
+            data={"meta": json.dumps(meta)},
+        )
+    assert response.status_code == 200, response.text
+    assert len(fits) == 2, fits  # the drawn view's verdict is checked on leveling's fit too
+
+
+def test_the_checks_on_levelings_fit_find_what_they_find_on_their_own(frames: list[RGBDFrame]) -> None:
+    overhead, oblique = frames
+    # The oblique view cut to a region of interest, its depth outside dropped as the server drops it.
+    keep = np.zeros(oblique.depth.shape, dtype=bool)
+    keep[100:400, 150:500] = True
+    cut = dataclasses.replace(oblique, depth=np.where(keep, oblique.depth, np.float32(0.0)))
+    # Kept at their believed poses (tilted, raised past the limits), so the checks have numbers to give.
+    believed = [
+        miscalibrated(overhead, tilt_deg=8.0, height_mm=0.0),
+        miscalibrated(cut, tilt_deg=0.0, height_mm=30.0),
+    ]
+    leveled = level_frames(believed, TINY_SPEC, on=True)
+    assert not any(view.applied for view in leveled.views)
+    # The same frames unleveled: no fits to use, so the checks fit each view's table themselves.
+    as_given = level_frames(leveled.frames, TINY_SPEC, on=False)
+    on_their_own = frame_problems(as_given, TINY_SPEC, [None, keep])
+    assert len(on_their_own) >= 2 and "tilted 8." in on_their_own[0] and "z = " in on_their_own[1]
+    assert frame_problems(leveled, TINY_SPEC, [None, keep]) == on_their_own
+    for frame, fitted in zip(leveled.frames, leveled.fitted(), strict=True):
+        given, own = check_frame(frame, TINY_SPEC, fitted=fitted).table, check_frame(frame, TINY_SPEC).table
+        assert given is not None and own is not None
+        assert np.array_equal(given.normal, own.normal) and given.height == own.height
+        assert (given.tilt_deg, given.inliers) == (own.tilt_deg, own.inliers)
 
 
 def test_adqn_serve_level_table_turns_it_on(monkeypatch: pytest.MonkeyPatch) -> None:
