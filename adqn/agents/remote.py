@@ -6,9 +6,11 @@ exactly what a deployed cell would see, network and server included.
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 from adqn.agents.base import Observation, RankedActions
 from adqn.client import GraspClient, ModelChangedError, ServerUnavailableError
@@ -80,7 +82,11 @@ class RemoteAgent:
                 f"the grasp server at {url} named model {client.model_sha256} in its headers but its card is "
                 f"of {card.get('onnx_sha256')}: connect again"
             )
-        spec = HeightmapSpec.model_validate(card["heightmap_spec"])
+        try:
+            spec = served_grid(card, url)
+        except ValueError:
+            client.close()
+            raise
         name = f"server:{card.get('name', 'model')}@{str(card.get('onnx_sha256', ''))[:12]}"
         return cls(client, primitives=primitives, spec=spec, name=name)
 
@@ -100,3 +106,25 @@ class RemoteAgent:
     def close(self) -> None:
         """Close the connection to the server."""
         self.client.close()
+
+
+def served_grid(card: dict[str, Any], url: str) -> HeightmapSpec:
+    """The grid the server builds its heightmaps on: ``/v1/model``'s ``workspace`` (the cell's own with
+    ``adqn serve --cell``), else the card's trained grid (a server from before the workspace was served).
+
+    Raises:
+        ValueError: if the workspace is turned about base z: a caller's own heightmaps (the pick loop's
+            clear-workspace and scene-change checks) are axis-aligned in the base frame.
+    """
+    served = card.get("workspace")
+    if served is None:
+        return HeightmapSpec.model_validate(card["heightmap_spec"])
+    yaw = float(served.get("placement", {}).get("yaw", 0.0))
+    if abs(yaw) > 1e-9:
+        raise ValueError(
+            f"the grasp server at {url} serves a workspace turned by {math.degrees(yaw):.1f} deg about "
+            f"base z (cell {served.get('cell')}); the pick loop and evaluation build their own heightmaps "
+            "on an axis-aligned grid: serve a cell with workspace.yaw: 0 for them"
+        )
+    fields = set(HeightmapSpec.model_fields)
+    return HeightmapSpec.model_validate({k: v for k, v in served.items() if k in fields})

@@ -22,6 +22,7 @@ import numpy as np
 import pytest
 import yaml
 
+from adqn.agents import RemoteAgent
 from adqn.client import GraspClient, encode_frames
 from adqn.inference.predictor import Predictor
 from adqn.viz import GRASP_COLOR, SHIFT_COLOR
@@ -49,8 +50,8 @@ def cell_motion() -> Matrix4:
     return make_transform(R, centre - R @ centre) @ make_transform(translation=[*SHIFT, 0.0])
 
 
-def write_cell(path: Path, *, x_max: float | None = None, z_min: float = 0.0) -> Path:
-    """A cell YAML with the tiny model's workspace moved by SHIFT and turned by YAW."""
+def write_cell(path: Path, *, x_max: float | None = None, z_min: float = 0.0, yaw: float = YAW) -> Path:
+    """A cell YAML with the tiny model's workspace moved by SHIFT and turned by ``yaw``."""
     workspace = {
         "x_min": TINY_SPEC.x_min + SHIFT[0],
         "x_max": (TINY_SPEC.x_max if x_max is None else x_max) + SHIFT[0],
@@ -58,7 +59,7 @@ def write_cell(path: Path, *, x_max: float | None = None, z_min: float = 0.0) ->
         "y_max": TINY_SPEC.y_max + SHIFT[1],
         "z_min": z_min,
         "z_max": 0.3,
-        "yaw": YAW,
+        "yaw": yaw,
     }
     path.write_text(yaml.safe_dump({"workspace": workspace, "table_height": 0.0}))
     return path
@@ -114,6 +115,25 @@ def test_v1_model_lists_the_cells_workspace_and_its_calibrated_camera(
     assert body["cameras"] == [{"name": "overhead", "kind": "eye-to-hand", "file": str(files["overhead"])}]
     # The card itself still says what the model was trained on.
     assert body["heightmap_spec"]["x_min"] == TINY_SPEC.x_min
+
+
+def test_a_remote_agent_builds_its_heightmaps_on_the_served_workspace(
+    cell_server: BackgroundServer, tmp_path: Path
+) -> None:
+    with pytest.raises(ValueError, match=r"turned by 30.0 deg about base z .* workspace.yaw: 0"):
+        RemoteAgent.connect(cell_server.base_url)
+    running = serve(cell=write_cell(tmp_path / "moved.yaml", yaw=0.0))
+    try:
+        agent = RemoteAgent.connect(running.base_url)
+        try:
+            spec = agent.spec
+        finally:
+            agent.close()
+    finally:
+        running.stop()
+    assert spec is not None  # the moved cell's bounds, not the card's
+    assert (spec.x_min, spec.y_max) == pytest.approx((TINY_SPEC.x_min + SHIFT[0], TINY_SPEC.y_max + SHIFT[1]))
+    assert (spec.resolution, spec.max_height) == (TINY_SPEC.resolution, TINY_SPEC.max_height)
 
 
 def test_the_moved_cell_gets_the_unmoved_cells_actions_moved_and_turned(
