@@ -7,6 +7,7 @@ it reads Q maps from the learner's online network and writes observations and tr
 from __future__ import annotations
 
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Protocol, get_args, runtime_checkable
 
@@ -28,14 +29,16 @@ from adqn.policy import (
 from adqn.rl.config import SceneKind, TrainConfig
 from adqn.rl.replay import StoredObservation
 from adqn.rl.reward import RewardModel
+from hardware.plans import Phase
 from hardware.types import RGBDFrame
 
 if TYPE_CHECKING:
     from adqn.rl.demonstrations import Demonstrator
 
 
-class StepOutcome(Protocol):
-    """What the environment reports after one primitive (read-only)."""
+class RewardedOutcome(Protocol):
+    """What a primitive's reward is computed from (read-only): a step's outcome, or an actor's report of
+    one (:class:`adqn.distributed.episode.ActedStep`)."""
 
     @property
     def success(self) -> bool: ...
@@ -43,12 +46,19 @@ class StepOutcome(Protocol):
     def scene_changed(self) -> bool: ...
     @property
     def dx(self) -> float | None: ...
+
+
+class StepOutcome(RewardedOutcome, Protocol):
+    """What the environment reports after one primitive (read-only)."""
+
     @property
     def objects_left(self) -> int: ...
     @property
     def objects_lost(self) -> int: ...
     @property
     def sim_time(self) -> float: ...
+    @property
+    def phases(self) -> Sequence[Phase]: ...  # the timed phases of its motion, for the recordings
 
 
 class TransitionSink(Protocol):
@@ -78,7 +88,7 @@ class QSource(Protocol):
     def q_maps(self, heightmaps: Heightmaps) -> QMaps: ...
 
 
-def reward_for(rewards: RewardModel, primitive: Primitive, outcome: StepOutcome) -> float:
+def reward_for(rewards: RewardModel, primitive: Primitive, outcome: RewardedOutcome) -> float:
     """The reward of a primitive's outcome (a shift's also moves the running expectation E(r))."""
     if primitive is Primitive.GRASP:
         return rewards.grasp(outcome.success)

@@ -55,7 +55,7 @@ class EpisodeRecorder:
             action,
             step.action,
             success=outcome.success,
-            phases=getattr(outcome, "phases", ()),  # the simulated cell's results carry their phases
+            phases=outcome.phases,
             duration=outcome.sim_time,
             frames=frames,
             heightmaps=seen.heightmaps,

@@ -21,6 +21,7 @@ from adqn.perception.heightmap import Heightmaps
 from adqn.rl.config import make_train_config
 from adqn.rl.replay import ReplayBuffer
 from adqn.rl.trainer import Trainer
+from hardware.plans import Phase
 from tests.rl.conftest import tiny_overrides
 
 REWARDS = [0.0, 0.0, -0.5, 0.5, 0.5, -0.5]
@@ -45,6 +46,7 @@ class _Outcome:
     objects_left: int
     objects_lost: int = 0
     sim_time: float = 0.1
+    phases: tuple[Phase, ...] = ()
 
 
 class ScriptedEnv:
