@@ -136,32 +136,40 @@ class WallClock(Clock):
             time.sleep(seconds)
 
 
-class ArmWrapper(Arm):
+class DeviceWrapper(Device):
+    """A device that forwards its lifecycle to ``inner``: the base of the role wrappers below."""
+
+    def __init__(self, inner: Device) -> None:
+        self.inner = inner
+
+    @property
+    def is_connected(self) -> bool:
+        """Whether the wrapped device is connected."""
+        return self.inner.is_connected
+
+    def connect(self) -> None:
+        """Connect the wrapped device."""
+        self.inner.connect()
+
+    def disconnect(self) -> None:
+        """Disconnect the wrapped device."""
+        self.inner.disconnect()
+
+
+class ArmWrapper(DeviceWrapper, Arm):
     """An Arm that forwards every call to ``inner``: the base of arm decorators (safety, recording).
 
     Subclasses override what they add to (usually ``execute``); everything else reaches the device as is.
     """
 
     def __init__(self, arm: Arm) -> None:
-        self.inner = arm
+        super().__init__(arm)
+        self.inner: Arm = arm
 
     @property
     def dof(self) -> int:
         """Joints of the wrapped arm."""
         return self.inner.dof
-
-    @property
-    def is_connected(self) -> bool:
-        """Whether the wrapped arm is connected."""
-        return self.inner.is_connected
-
-    def connect(self) -> None:
-        """Connect the wrapped arm."""
-        self.inner.connect()
-
-    def disconnect(self) -> None:
-        """Disconnect the wrapped arm."""
-        self.inner.disconnect()
 
     def joint_positions(self) -> NDArray[np.float64]:
         """Measured joint positions of the wrapped arm (rad)."""
@@ -180,29 +188,17 @@ class ArmWrapper(Arm):
         self.inner.stop()
 
 
-class GripperWrapper(Gripper):
+class GripperWrapper(DeviceWrapper, Gripper):
     """A Gripper that forwards every call to ``inner``: the base of gripper decorators."""
 
     def __init__(self, gripper: Gripper) -> None:
-        self.inner = gripper
+        super().__init__(gripper)
+        self.inner: Gripper = gripper
 
     @property
     def max_width(self) -> float:
         """Full opening of the wrapped gripper."""
         return self.inner.max_width
-
-    @property
-    def is_connected(self) -> bool:
-        """Whether the wrapped gripper is connected."""
-        return self.inner.is_connected
-
-    def connect(self) -> None:
-        """Connect the wrapped gripper."""
-        self.inner.connect()
-
-    def disconnect(self) -> None:
-        """Disconnect the wrapped gripper."""
-        self.inner.disconnect()
 
     def move(self, width: float, *, speed: float | None = None, force: float | None = None) -> float:
         """Move the wrapped gripper's jaws."""
@@ -219,3 +215,26 @@ class GripperWrapper(Gripper):
     def open(self, *, speed: float | None = None) -> float:
         """Open the wrapped gripper."""
         return self.inner.open(speed=speed)
+
+
+class CameraWrapper(DeviceWrapper, RGBDCamera):
+    """An RGBDCamera that forwards every call to ``inner``: the base of camera decorators (a fault
+    injected in a test, a recording tap)."""
+
+    def __init__(self, camera: RGBDCamera) -> None:
+        super().__init__(camera)
+        self.inner: RGBDCamera = camera
+
+    @property
+    def name(self) -> str:
+        """Name of the wrapped camera."""
+        return self.inner.name
+
+    @property
+    def intrinsics(self) -> CameraIntrinsics:
+        """Intrinsics of the wrapped camera."""
+        return self.inner.intrinsics
+
+    def capture(self) -> RGBDFrame:
+        """A frame of the wrapped camera."""
+        return self.inner.capture()

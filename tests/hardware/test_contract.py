@@ -24,7 +24,7 @@ from hardware.errors import (
     HardwareError,
     RobotFaultError,
 )
-from hardware.interfaces import Arm, Gripper, RGBDCamera
+from hardware.interfaces import Arm, ArmWrapper, CameraWrapper, Gripper, GripperWrapper, RGBDCamera
 from hardware.kinematics import RobotModel
 from hardware.motion import MotionPlanner
 from hardware.transforms import matrix_to_quat, pose_to_matrix, rigidity_error
@@ -34,9 +34,11 @@ from tests.doubles import FakeClock, fake_flexivrdk, fake_modbus, fake_pyrealsen
 HOME = np.array(CellConfig().home_joints)
 SERIAL = "Rizon4-TEST01"
 CAMERA_SERIAL = "012345678901"
-ARM_BACKENDS = ["flexiv", "pybullet"]
-GRIPPER_BACKENDS = ["robotiq", "flexiv", "pybullet"]
-CAMERA_BACKENDS = ["realsense", "pybullet"]
+# "wrapped": the PyBullet device behind its role's forwarding wrapper (hardware.interfaces.ArmWrapper...),
+# the base every decorator (safety, recording, a test's fault) builds on.
+ARM_BACKENDS = ["flexiv", "pybullet", "wrapped"]
+GRIPPER_BACKENDS = ["robotiq", "flexiv", "pybullet", "wrapped"]
+CAMERA_BACKENDS = ["realsense", "pybullet", "wrapped"]
 
 
 @pytest.fixture(scope="module")
@@ -93,6 +95,8 @@ def arm_rig(
     request: pytest.FixtureRequest, monkeypatch: pytest.MonkeyPatch, model: RobotModel
 ) -> Iterator[Rig]:
     rig = flexiv_arm(monkeypatch, model) if request.param == "flexiv" else sim_arm(monkeypatch)
+    if request.param == "wrapped":
+        rig.device = ArmWrapper(rig.device)
     yield rig
     rig.device.disconnect()
     for step in rig.cleanup:
@@ -122,7 +126,8 @@ def gripper_rig(
     else:
         cell, close = sim_cell_rig()
         cell.arm.connect()
-        rig = Rig(cell.gripper, lambda: 0, cell.clock, cell)
+        gripper = GripperWrapper(cell.gripper) if request.param == "wrapped" else cell.gripper
+        rig = Rig(gripper, lambda: 0, cell.clock, cell)
         cleanup.append(close)
     yield rig
     rig.device.disconnect()
@@ -148,6 +153,7 @@ def camera_rig(request: pytest.FixtureRequest, monkeypatch: pytest.MonkeyPatch) 
     else:
         cell, close = sim_cell_rig()
         camera = cell.camera("overhead")
+        camera = CameraWrapper(camera) if request.param == "wrapped" else camera
         rig = Rig(camera, lambda: 0, cell.clock, cell)
         expected_pose = CellConfig().camera("overhead").T_mount_cam
         cleanup.append(close)

@@ -16,8 +16,8 @@ from adqn.sim.scene import Scene
 from hardware.cell import Cell
 from hardware.config import CellConfig, Workspace
 from hardware.errors import RobotFaultError
-from hardware.interfaces import Arm, ArmWrapper, Gripper, GripperWrapper, RGBDCamera
-from hardware.types import CameraIntrinsics, JointTrajectory, RGBDFrame
+from hardware.interfaces import Arm, ArmWrapper, CameraWrapper, Gripper, GripperWrapper, RGBDCamera
+from hardware.types import JointTrajectory, RGBDFrame
 
 # Objects dropped here pile up around the workspace centre (the scene generator shrinks it by 0.10 m).
 CENTRE = Workspace(x_min=0.47, x_max=0.70, y_min=-0.115, y_max=0.115)
@@ -66,31 +66,13 @@ def cell_view(
     )
 
 
-class EmptyDepthCamera(RGBDCamera):
+class EmptyDepthCamera(CameraWrapper):
     """A camera whose first ``failures`` captures come back with no valid depth pixel."""
 
     def __init__(self, inner: RGBDCamera, *, failures: int) -> None:
-        self.inner = inner
+        super().__init__(inner)
         self.failures = failures
         self.captures = 0
-
-    @property
-    def name(self) -> str:
-        return self.inner.name
-
-    @property
-    def intrinsics(self) -> CameraIntrinsics:
-        return self.inner.intrinsics
-
-    @property
-    def is_connected(self) -> bool:
-        return self.inner.is_connected
-
-    def connect(self) -> None:
-        self.inner.connect()
-
-    def disconnect(self) -> None:
-        self.inner.disconnect()
 
     def capture(self) -> RGBDFrame:
         frame = self.inner.capture()
