@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import statistics
+import tempfile
 import time
 
 import numpy as np
@@ -26,7 +27,7 @@ from adqn.perception.grid import HeightmapSpec
 from adqn.perception.heightmap import Heightmaps
 from adqn.rl.config import make_train_config
 from adqn.rl.learner import QLearner, resolve_compute
-from adqn.rl.replay import Batch
+from adqn.rl.replay import Batch, ReplayBuffer, StoredObservation
 
 
 def _state(spec: HeightmapSpec, rng: np.random.Generator) -> Heightmaps:
@@ -39,23 +40,26 @@ def _state(spec: HeightmapSpec, rng: np.random.Generator) -> Heightmaps:
     return Heightmaps(color=color, valid=np.ones((h, w), bool), depth=depth, spec=spec)
 
 
-def _batch(states: list[Heightmaps], rng: np.random.Generator) -> Batch:
-    n = len(states)
-    h, w = states[0].depth.shape
-    return Batch(
-        indices=np.arange(n),
-        color=np.stack([s.color for s in states]),
-        valid=np.stack([s.valid for s in states]),
-        depth=np.stack([s.depth for s in states]),
-        primitive=rng.integers(0, 2, n).astype(np.int8),
-        rotation=rng.integers(0, 16, n).astype(np.int16),
-        row=rng.integers(0, h, n).astype(np.int16),
-        col=rng.integers(0, w, n).astype(np.int16),
-        reward=rng.uniform(0, 1, n).astype(np.float32),
-        next_max_q=rng.uniform(0, 1, n).astype(np.float32),
-        done=np.zeros(n, bool),
-        next_obs_id=np.full(n, -1, np.int64),
-    )
+def _batch(states: list[Heightmaps], rng: np.random.Generator) -> tuple[Batch, list[Heightmaps]]:
+    """A mini-batch of ``states`` with random transitions, through a replay as training samples one (its
+    depth stored in float16), and the states as the batch holds them."""
+    spec = states[0].spec
+    h, w = spec.shape
+    with tempfile.TemporaryDirectory() as root:
+        replay = ReplayBuffer(root, capacity=len(states))
+        for step, state in enumerate(states):
+            slot = replay.add(
+                obs_id=replay.add_observation(StoredObservation.of(state)),
+                primitive=int(rng.integers(0, 2)),
+                rotation=int(rng.integers(0, 16)),
+                row=int(rng.integers(0, h)),
+                col=int(rng.integers(0, w)),
+                reward=float(rng.uniform(0, 1)),
+                step=step,
+            )
+            replay.complete(slot, next_obs_id=-1, next_max_q=float(rng.uniform(0, 1)))
+        batch = replay.batch(np.arange(len(states)))
+    return batch, batch.states(spec)
 
 
 def _time(fn, repeats: int) -> float:  # type: ignore[no-untyped-def]
@@ -90,8 +94,7 @@ def measure(
         config = make_train_config(preset, "adqn", **VARIANTS[label], **extra)
         learner = QLearner(config.network, config)
         state = _state(config.heightmap, rng)
-        states = [_state(config.heightmap, rng) for _ in range(config.batch_size)]
-        batch = _batch(states, rng)
+        batch, states = _batch([_state(config.heightmap, rng) for _ in range(config.batch_size)], rng)
         out[label] = {
             "forward": _time(lambda: learner.q_maps(state), repeats),  # noqa: B023
             "update": _time(lambda: learner.update(batch, states), repeats),  # noqa: B023
