@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import io
 import json
 from collections.abc import Iterator
 from pathlib import Path
@@ -121,3 +122,41 @@ def depth_png(depth: np.ndarray, scale: float = 0.001) -> bytes:
     ok, png = cv2.imencode(".png", np.round(depth / scale).astype(np.uint16))
     assert ok
     return png.tobytes()
+
+
+def npy_bytes(array: np.ndarray) -> bytes:
+    """``array`` as a .npy file."""
+    buffer = io.BytesIO()
+    np.save(buffer, array)
+    return buffer.getvalue()
+
+
+def png_bytes(image: np.ndarray) -> bytes:
+    """``image`` as a PNG file (OpenCV's channel order: BGR)."""
+    import cv2
+
+    ok, data = cv2.imencode(".png", image)
+    assert ok
+    return data.tobytes()
+
+
+def view_parts(
+    frame: RGBDFrame,
+    *,
+    color: bytes | None = None,
+    depth: bytes | None = None,
+    color_type: str = "image/png",
+    depth_type: str = "application/x-npy",
+) -> list[Any]:
+    """The color and depth parts of one view: ``frame``'s own images (PNG, .npy) unless given."""
+    return [
+        ("color", ("c.png", color if color is not None else png_bytes(frame.color[..., ::-1]), color_type)),
+        ("depth", ("d.npy", depth if depth is not None else npy_bytes(frame.depth), depth_type)),
+    ]
+
+
+def post_grasps(http: httpx.Client, files: list[Any], meta: dict[str, Any] | str) -> httpx.Response:
+    """POST /v1/grasps with ``files`` and ``meta`` (a dict, or JSON text as sent)."""
+    return http.post(
+        "/v1/grasps", files=files, data={"meta": meta if isinstance(meta, str) else json.dumps(meta)}
+    )

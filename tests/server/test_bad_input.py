@@ -2,11 +2,9 @@
 
 from __future__ import annotations
 
-import io
 import json
 from typing import Any
 
-import cv2
 import httpx
 import numpy as np
 import pytest
@@ -14,33 +12,20 @@ import pytest
 from hardware.transforms import make_transform
 from hardware.types import RGBDFrame
 from server.runner import BackgroundServer
-from tests.server.conftest import API_KEY, MAX_REQUEST_BYTES, grasp_request, single_view_meta
+from tests.server.conftest import (
+    API_KEY,
+    MAX_REQUEST_BYTES,
+    grasp_request,
+    npy_bytes,
+    png_bytes,
+    post_grasps,
+    single_view_meta,
+    view_parts,
+)
 
 
-def _npy(array: np.ndarray) -> bytes:
-    buffer = io.BytesIO()
-    np.save(buffer, array)
-    return buffer.getvalue()
-
-
-def _png(image: np.ndarray) -> bytes:
-    ok, data = cv2.imencode(".png", image)
-    assert ok
-    return data.tobytes()
-
-
-def _post(http: httpx.Client, files: list[Any], meta: dict[str, Any] | str) -> httpx.Response:
-    data = {"meta": meta if isinstance(meta, str) else json.dumps(meta)}
-    return http.post("/v1/grasps", files=files, data=data)
-
-
-def _parts(
-    frame: RGBDFrame, *, color: bytes | None = None, depth: bytes | None = None, color_type: str = "image/png"
-):
-    return [
-        ("color", ("c.png", color if color is not None else _png(frame.color[..., ::-1]), color_type)),
-        ("depth", ("d.npy", depth if depth is not None else _npy(frame.depth), "application/octet-stream")),
-    ]
+def _parts(frame: RGBDFrame, **given: Any) -> list[Any]:
+    return view_parts(frame, depth_type="application/octet-stream", **given)
 
 
 def _assert_error(response: httpx.Response, status: int, *fragments: str) -> None:
@@ -52,7 +37,7 @@ def _assert_error(response: httpx.Response, status: int, *fragments: str) -> Non
 
 def test_oversized_request_gets_413(http: httpx.Client, scene: list[RGBDFrame]) -> None:
     noise = np.random.default_rng(0).integers(0, 256, MAX_REQUEST_BYTES + 1000, dtype=np.uint8).tobytes()
-    response = _post(http, _parts(scene[0], color=noise), single_view_meta(scene[0]))
+    response = post_grasps(http, _parts(scene[0], color=noise), single_view_meta(scene[0]))
     _assert_error(response, 413, f"larger than {MAX_REQUEST_BYTES} bytes")
 
 
@@ -62,7 +47,7 @@ def test_wrong_request_content_type_gets_415(http: httpx.Client) -> None:
 
 
 def test_wrong_part_content_type_gets_415(http: httpx.Client, scene: list[RGBDFrame]) -> None:
-    response = _post(http, _parts(scene[0], color_type="image/gif"), single_view_meta(scene[0]))
+    response = post_grasps(http, _parts(scene[0], color_type="image/gif"), single_view_meta(scene[0]))
     _assert_error(response, 415, "color part 0", "image/gif", "image/png")
 
 
@@ -78,19 +63,21 @@ def test_wrong_part_content_type_gets_415(http: httpx.Client, scene: list[RGBDFr
 def test_undecodable_colour_gets_422(
     http: httpx.Client, scene: list[RGBDFrame], color: bytes, color_type: str, fragment: str
 ) -> None:
-    response = _post(http, _parts(scene[0], color=color, color_type=color_type), single_view_meta(scene[0]))
+    response = post_grasps(
+        http, _parts(scene[0], color=color, color_type=color_type), single_view_meta(scene[0])
+    )
     _assert_error(response, 422, fragment)
 
 
 def test_truncated_png_gets_422(http: httpx.Client, scene: list[RGBDFrame]) -> None:
-    whole = _png(scene[0].color[..., ::-1])
-    response = _post(http, _parts(scene[0], color=whole[: len(whole) // 2]), single_view_meta(scene[0]))
+    whole = png_bytes(scene[0].color[..., ::-1])
+    response = post_grasps(http, _parts(scene[0], color=whole[: len(whole) // 2]), single_view_meta(scene[0]))
     _assert_error(response, 422, "color part 0", "damaged or truncated")
 
 
 def test_depth_colour_size_mismatch_gets_422(http: httpx.Client, scene: list[RGBDFrame]) -> None:
     small = np.zeros((60, 80), np.float32)
-    response = _post(http, _parts(scene[0], depth=_npy(small)), single_view_meta(scene[0]))
+    response = post_grasps(http, _parts(scene[0], depth=npy_bytes(small)), single_view_meta(scene[0]))
     _assert_error(response, 422, "depth part 0 is 80 x 60", "160 x 120", "align depth to colour")
 
 
@@ -106,59 +93,61 @@ def test_depth_colour_size_mismatch_gets_422(http: httpx.Client, scene: list[RGB
 def test_bad_depth_arrays_get_422(
     http: httpx.Client, scene: list[RGBDFrame], depth: np.ndarray, fragment: str
 ) -> None:
-    response = _post(http, _parts(scene[0], depth=_npy(depth)), single_view_meta(scene[0]))
+    response = post_grasps(http, _parts(scene[0], depth=npy_bytes(depth)), single_view_meta(scene[0]))
     _assert_error(response, 422, "depth part 0", fragment)
 
 
 def test_npy_header_claiming_a_huge_array_gets_422(http: httpx.Client, scene: list[RGBDFrame]) -> None:
-    header = _npy(np.zeros((120, 160), np.float32))[:128]  # header only, no data
-    response = _post(http, _parts(scene[0], depth=header), single_view_meta(scene[0]))
+    header = npy_bytes(np.zeros((120, 160), np.float32))[:128]  # header only, no data
+    response = post_grasps(http, _parts(scene[0], depth=header), single_view_meta(scene[0]))
     _assert_error(response, 422, "depth part 0 is truncated")
 
 
 def test_8_bit_depth_png_gets_422(http: httpx.Client, scene: list[RGBDFrame]) -> None:
     parts = _parts(scene[0])
-    parts[1] = ("depth", ("d.png", _png(np.zeros((120, 160), np.uint8)), "image/png"))
-    response = _post(http, parts, single_view_meta(scene[0]))
+    parts[1] = ("depth", ("d.png", png_bytes(np.zeros((120, 160), np.uint8)), "image/png"))
+    response = post_grasps(http, parts, single_view_meta(scene[0]))
     _assert_error(response, 422, "16-bit single-channel PNG")
 
 
 def test_intrinsics_that_do_not_match_the_image_get_422(http: httpx.Client, scene: list[RGBDFrame]) -> None:
     meta = single_view_meta(scene[0])
     meta["intrinsics"] = {**meta["intrinsics"], "width": 320, "height": 240, "cx": 160.0, "cy": 120.0}
-    response = _post(http, _parts(scene[0]), meta)
+    response = post_grasps(http, _parts(scene[0]), meta)
     _assert_error(response, 422, "color part 0 is 160 x 120 but the intrinsics say 320 x 240")
 
 
 def test_principal_point_outside_the_image_gets_422(http: httpx.Client, scene: list[RGBDFrame]) -> None:
     meta = single_view_meta(scene[0])
     meta["intrinsics"] = {**meta["intrinsics"], "cx": 900.0}
-    _assert_error(_post(http, _parts(scene[0]), meta), 422, "principal point", "outside")
+    _assert_error(post_grasps(http, _parts(scene[0]), meta), 422, "principal point", "outside")
 
 
 @pytest.mark.parametrize("bad", ["NaN", "Infinity"])
 def test_non_finite_pose_gets_422(http: httpx.Client, scene: list[RGBDFrame], bad: str) -> None:
     meta = json.dumps(single_view_meta(scene[0])).replace("0.5]", f"{bad}]", 1)
     assert bad in meta
-    _assert_error(_post(http, _parts(scene[0]), meta), 422, "T_base_cam", "NaN or infinite")
+    _assert_error(post_grasps(http, _parts(scene[0]), meta), 422, "T_base_cam", "NaN or infinite")
 
 
 def test_non_rigid_pose_gets_422(http: httpx.Client, scene: list[RGBDFrame]) -> None:
     meta = single_view_meta(scene[0], T_base_cam=(scene[0].T_base_cam @ np.diag([2.0, 1, 1, 1])).tolist())
     _assert_error(
-        _post(http, _parts(scene[0]), meta), 422, "T_base_cam", "not a rigid transform", "orthonormal"
+        post_grasps(http, _parts(scene[0]), meta), 422, "T_base_cam", "not a rigid transform", "orthonormal"
     )
 
 
 def test_pose_of_wrong_shape_gets_422(http: httpx.Client, scene: list[RGBDFrame]) -> None:
     meta = single_view_meta(scene[0], T_base_cam=[[1, 0, 0], [0, 1, 0], [0, 0, 1]])
-    _assert_error(_post(http, _parts(scene[0]), meta), 422, "T_base_cam", "4x4")
+    _assert_error(post_grasps(http, _parts(scene[0]), meta), 422, "T_base_cam", "4x4")
 
 
 def test_empty_workspace_crop_gets_422(http: httpx.Client, scene: list[RGBDFrame]) -> None:
     far_away = make_transform(scene[0].T_base_cam[:3, :3], [5.0, 5.0, 0.5])
     meta = single_view_meta(scene[0], T_base_cam=far_away.tolist())
-    _assert_error(_post(http, _parts(scene[0]), meta), 422, "sees a point inside the workspace", "T_base_cam")
+    _assert_error(
+        post_grasps(http, _parts(scene[0]), meta), 422, "sees a point inside the workspace", "T_base_cam"
+    )
 
 
 def test_flange_pose_without_calibration_gets_422(
@@ -166,7 +155,7 @@ def test_flange_pose_without_calibration_gets_422(
 ) -> None:
     meta = single_view_meta(scene[0], T_base_cam=None, T_base_flange=np.eye(4).tolist())
     with httpx.Client(base_url=keyed_server.base_url, headers={"X-API-Key": API_KEY}) as http:
-        response = _post(http, _parts(scene[0]), meta)
+        response = post_grasps(http, _parts(scene[0]), meta)
     _assert_error(response, 422, "no hand-eye calibration", "ADQN_CALIBRATION", "send T_base_cam")
 
 
@@ -182,7 +171,7 @@ def test_flange_pose_without_calibration_gets_422(
 def test_malformed_meta_gets_422(
     http: httpx.Client, scene: list[RGBDFrame], meta: Any, fragment: str
 ) -> None:
-    _assert_error(_post(http, _parts(scene[0]), meta), 422, fragment)
+    _assert_error(post_grasps(http, _parts(scene[0]), meta), 422, fragment)
 
 
 @pytest.mark.parametrize(
@@ -201,13 +190,13 @@ def test_bad_meta_fields_get_422(
     http: httpx.Client, scene: list[RGBDFrame], update: dict[str, Any], fragment: str
 ) -> None:
     meta = {**single_view_meta(scene[0]), **update}
-    _assert_error(_post(http, _parts(scene[0]), meta), 422, fragment)
+    _assert_error(post_grasps(http, _parts(scene[0]), meta), 422, fragment)
 
 
 def test_views_and_single_view_fields_together_get_422(http: httpx.Client, scene: list[RGBDFrame]) -> None:
     view = single_view_meta(scene[0])
     meta = {**view, "views": [view]}
-    _assert_error(_post(http, _parts(scene[0]), meta), 422, "either 'views' or the single-view fields")
+    _assert_error(post_grasps(http, _parts(scene[0]), meta), 422, "either 'views' or the single-view fields")
 
 
 def test_part_counts_that_disagree_get_422(http: httpx.Client, scene: list[RGBDFrame]) -> None:

@@ -3,12 +3,10 @@ heightmap coverage, and error messages that do not echo what they were sent."""
 
 from __future__ import annotations
 
-import io
 import json
 import re
 from typing import Any
 
-import cv2
 import httpx
 import numpy as np
 import pytest
@@ -17,30 +15,7 @@ from hardware.transforms import make_transform
 from hardware.types import RGBDFrame
 from server.settings import ServerSettings
 from tests.inference import tiny_model
-from tests.server.conftest import serve, single_view_meta
-
-
-def _npy(array: np.ndarray) -> bytes:
-    buffer = io.BytesIO()
-    np.save(buffer, array)
-    return buffer.getvalue()
-
-
-def _png(image: np.ndarray) -> bytes:
-    ok, data = cv2.imencode(".png", image)
-    assert ok
-    return data.tobytes()
-
-
-def _post(http: httpx.Client, files: list[Any], meta: dict[str, Any]) -> httpx.Response:
-    return http.post("/v1/grasps", files=files, data={"meta": json.dumps(meta)})
-
-
-def _parts(frame: RGBDFrame, *, color: bytes | None = None, depth: bytes | None = None) -> list[Any]:
-    return [
-        ("color", ("c.png", color if color is not None else _png(frame.color[..., ::-1]), "image/png")),
-        ("depth", ("d.npy", depth if depth is not None else _npy(frame.depth), "application/x-npy")),
-    ]
+from tests.server.conftest import npy_bytes, png_bytes, post_grasps, serve, single_view_meta, view_parts
 
 
 def _detail(response: httpx.Response, status: int) -> str:
@@ -51,8 +26,8 @@ def _detail(response: httpx.Response, status: int) -> str:
 
 def _uniform_views(count: int, width: int, height: int) -> tuple[list[Any], dict[str, Any]]:
     """``count`` views of a uniform grey PNG and a flat 16-bit depth PNG: tiny on the wire."""
-    color = _png(np.full((height, width, 3), 128, np.uint8))
-    depth = _png(np.full((height, width), 500, np.uint16))
+    color = png_bytes(np.full((height, width, 3), 128, np.uint8))
+    depth = png_bytes(np.full((height, width), 500, np.uint16))
     files: list[Any] = []
     views = []
     for i in range(count):
@@ -70,7 +45,7 @@ def test_a_request_over_the_pixel_budget_is_refused_before_decoding() -> None:
     try:
         files, meta = _uniform_views(2, 320, 240)
         with httpx.Client(base_url=server.base_url, timeout=60.0) as http:
-            detail = _detail(_post(http, files, meta), 422)
+            detail = _detail(post_grasps(http, files, meta), 422)
     finally:
         server.stop()
     assert "2 view(s) of 153,600 pixels" in detail and "budget of 100,000 pixels" in detail
@@ -83,7 +58,7 @@ def test_the_issue_request_is_refused_by_the_default_budget() -> None:
         files, meta = _uniform_views(8, 4096, 4096)
         assert sum(len(part[1][1]) for part in files) < 2_000_000  # cheap on the wire
         with httpx.Client(base_url=server.base_url, timeout=60.0) as http:
-            detail = _detail(_post(http, files, meta), 422)
+            detail = _detail(post_grasps(http, files, meta), 422)
     finally:
         server.stop()
     budget = ServerSettings(model=tiny_model()).max_request_pixels
@@ -93,11 +68,11 @@ def test_the_issue_request_is_refused_by_the_default_budget() -> None:
 def test_16_bit_colour_and_float64_depth_get_422(http: httpx.Client, scene: list[RGBDFrame]) -> None:
     # Finding: a 16-bit PNG was accepted as colour.
     frame = scene[0]
-    color16 = _png(frame.color[..., ::-1].astype(np.uint16) * 257)
-    detail = _detail(_post(http, _parts(frame, color=color16), single_view_meta(frame)), 422)
+    color16 = png_bytes(frame.color[..., ::-1].astype(np.uint16) * 257)
+    detail = _detail(post_grasps(http, view_parts(frame, color=color16), single_view_meta(frame)), 422)
     assert "color part 0" in detail and "8-bit RGB" in detail and "16-bit" in detail
-    depth64 = _npy(frame.depth.astype(np.float64))
-    detail = _detail(_post(http, _parts(frame, depth=depth64), single_view_meta(frame)), 422)
+    depth64 = npy_bytes(frame.depth.astype(np.float64))
+    detail = _detail(post_grasps(http, view_parts(frame, depth=depth64), single_view_meta(frame)), 422)
     assert "depth part 0" in detail and "float32" in detail and "float64" in detail
 
 
@@ -108,7 +83,7 @@ def test_implausible_focal_lengths_get_422(
     # Finding: fx = 1e308 was accepted (0.4 % of the heightmap covered).
     meta = single_view_meta(scene[0])
     meta["intrinsics"] |= {"fx": fx, "fy": fy}
-    detail = _detail(_post(http, _parts(scene[0]), meta), 422)
+    detail = _detail(post_grasps(http, view_parts(scene[0]), meta), 422)
     assert "field of view" in detail and "check the intrinsics" in detail
     assert len(detail) < 400
 
@@ -120,7 +95,7 @@ def test_a_camera_that_does_not_look_at_the_workspace_gets_422(
     # Same place, turned to look up at the ceiling.
     up = make_transform(np.diag([1.0, 1.0, 1.0]), frame.T_base_cam[:3, 3])
     meta = single_view_meta(frame, T_base_cam=up.tolist())
-    detail = _detail(_post(http, _parts(frame), meta), 422)
+    detail = _detail(post_grasps(http, view_parts(frame), meta), 422)
     assert (
         "view 0" in detail and "never sees a point inside the workspace" in detail and "T_base_cam" in detail
     )
@@ -132,7 +107,9 @@ def test_a_view_covering_too_little_of_the_heightmap_gets_422_with_its_coverage(
     frame = scene[0]
     depth = np.zeros_like(frame.depth)
     depth[55:65, 75:85] = frame.depth[55:65, 75:85]  # a 10 x 10 pixel patch of valid depth
-    detail = _detail(_post(http, _parts(frame, depth=_npy(depth)), single_view_meta(frame)), 422)
+    detail = _detail(
+        post_grasps(http, view_parts(frame, depth=npy_bytes(depth)), single_view_meta(frame)), 422
+    )
     found = re.search(r"cover (\d+\.\d) % of the workspace heightmap", detail)
     assert found is not None, detail
     assert 0.0 < float(found.group(1)) < 5.0
@@ -147,7 +124,7 @@ def test_error_messages_shorten_huge_numbers(http: httpx.Client, scene: list[RGB
         json.dumps(meta | {"top_k": 0}).replace('"top_k": 0', '"top_k": ' + "9" * 4000),
         json.dumps(meta).replace('"cx": 79.5', '"cx": 1' + "0" * 3000 + ".5"),
     ):
-        response = http.post("/v1/grasps", files=_parts(frame), data={"meta": body})
+        response = http.post("/v1/grasps", files=view_parts(frame), data={"meta": body})
         assert response.status_code == 422, response.text
         answer = response.text
         assert len(answer) < 1000, answer[:300]
