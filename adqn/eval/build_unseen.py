@@ -18,10 +18,10 @@ from pathlib import Path
 
 from adqn.eval.build_cases import MAX_ATTEMPTS, heuristic_picks_one
 from adqn.eval.cases import INDEX_FILE, UNSEEN_CASES_DIR, CaseEntry, CaseIndex, check_test_scene
+from adqn.eval.families import scene_families
 from adqn.perception.grid import HeightmapSpec
 from adqn.sim.arrangements import make_scene
 from adqn.sim.env import SimEnv
-from adqn.sim.families import family_of
 from adqn.sim.scene import Scene
 from hardware.config import CellConfig
 
@@ -35,19 +35,18 @@ def unseen_case_name(index: int) -> str:
     return f"unseen-{index:02d}-clutter"
 
 
-def scene_families(scene: Scene) -> list[str]:
+def unseen_families(scene: Scene) -> list[str]:
     """Each object's family in the unseen split, in scene order.
 
     Raises:
         ValueError: naming an object that is no unseen-range family object.
     """
-    names = []
-    for index, obj in enumerate(scene.objects):
-        family = family_of(obj.spec, "test")
+    names = scene_families(scene.model_copy(update={"split": "test"}))
+    for index, family in enumerate(names):
         if family is None:
-            raise ValueError(f"{scene.name}: object {index} ({obj.spec.kind}) is outside every unseen range")
-        names.append(family)
-    return names
+            kind = scene.objects[index].spec.kind
+            raise ValueError(f"{scene.name}: object {index} ({kind}) is outside every unseen range")
+    return [str(name) for name in names]
 
 
 def build_unseen_case(env: SimEnv, index: int, objects: int) -> tuple[CaseEntry, Scene]:
@@ -62,7 +61,7 @@ def build_unseen_case(env: SimEnv, index: int, objects: int) -> tuple[CaseEntry,
         scene = make_scene("clutter", objects, seed, "test", env.cell_config.workspace, library="families")
         if len(scene.objects) != objects:
             continue
-        families = ",".join(scene_families(scene))
+        families = ",".join(unseen_families(scene))
         metadata = {**scene.metadata, "case": name, "attempts": attempt + 1, "families": families}
         scene = scene.model_copy(update={"name": name, "metadata": metadata})
         check_test_scene(scene, origin=name)

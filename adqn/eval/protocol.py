@@ -23,9 +23,10 @@ from adqn.agents.base import RankedActions
 from adqn.agents.memory import FailureMemory, RememberingAgent
 from adqn.agents.oracles import PrivilegedAgent
 from adqn.eval.cases import EvalCase, check_heightmap_spec
-from adqn.eval.metrics import ActionRecord, RunRecord
+from adqn.eval.families import scene_families
+from adqn.eval.metrics import RunRecord
 from adqn.eval.pictures import step_picture
-from adqn.eval.runs import EndReason, RunOutcome, StepLog
+from adqn.eval.runs import EndReason, RunOutcome, action_record, step_log
 from adqn.perception.grid import HeightmapSpec
 from adqn.perception.heightmap import make_heightmaps
 from adqn.progress import Progress
@@ -257,15 +258,9 @@ def run_episode(
         memory: the run's failure memory (None: a fresh one that avoids); its repeats are recorded.
         recording: the Rerun log each step is written to (None: none).
     """
-    env.reset(scene=case.scene)
-    if isinstance(agent, PrivilegedAgent):  # an oracle reads the simulator's object poses
-        agent.bind(env)
+    outcome, bodies = _start_run(env, agent, case, run=run, seed=seed)
+    record = outcome.record
     remembering = RememberingAgent(agent, memory or FailureMemory())
-    # Objects that roll out of the workspace while the case settles are lost, not quietly dropped from m.
-    record = RunRecord(
-        case.name, case.objects, seed=seed, run=run, objects_lost=case.objects - env.objects_left
-    )
-    outcome = RunOutcome(agent.name, case.suite, 0, record, "action-limit")
     streak = 0
     while True:
         end = _end_before_acting(env, record, case, streak=streak, failure_streak=failure_streak)
@@ -281,7 +276,7 @@ def run_episode(
             break
         result, sim_error = _step(env, decision.actions[0], remembering)
         record.repeated_failures = remembering.memory.repeated_failures
-        _book(outcome, seen, decision, result, frames=frames)
+        _book(outcome, seen, decision, result, frames=frames, bodies=bodies)
         streak = 0 if result.success else streak + 1
         if recording is not None:
             recording.log_cycle(_cycle(len(record.actions), seen, decision, result))
@@ -291,14 +286,38 @@ def run_episode(
     return outcome
 
 
+def _start_run(
+    env: SimEnv, agent: Agent, case: EvalCase, *, run: int, seed: int
+) -> tuple[RunOutcome, tuple[int, ...]]:
+    """Load the case: the run's outcome so far, and the objects' body ids in scene order (to say which
+    object a grasp picked; empty, so unknown, if any was lost while the case settled)."""
+    env.reset(scene=case.scene)
+    if isinstance(agent, PrivilegedAgent):  # an oracle reads the simulator's object poses
+        agent.bind(env)
+    # Objects that roll out of the workspace while the case settles are lost, not quietly dropped from m.
+    record = RunRecord(
+        case.name, case.objects, seed=seed, run=run, objects_lost=case.objects - env.objects_left
+    )
+    families = scene_families(case.scene)
+    outcome = RunOutcome(agent.name, case.suite, 0, record, "action-limit", object_families=families)
+    return outcome, tuple(env.objects) if env.objects_left == len(case.scene.objects) else ()
+
+
 def _book(
-    outcome: RunOutcome, seen: Observation, decision: RankedActions, result: StepResult, *, frames: int
+    outcome: RunOutcome,
+    seen: Observation,
+    decision: RankedActions,
+    result: StepResult,
+    *,
+    frames: int,
+    bodies: tuple[int, ...],
 ) -> None:
     """Count an executed step in the run's record and log, and keep its picture while ``frames`` allow."""
     action, record = decision.actions[0], outcome.record
-    record.actions.append(_action_record(action, result, decision.inference_time))
+    record.actions.append(action_record(action, result, decision.inference_time))
     record.objects_lost += result.objects_lost
-    outcome.steps.append(_step_log(action, result, decision.inference_time))
+    picked = bodies.index(result.picked) if result.picked in bodies else None
+    outcome.steps.append(step_log(action, result, decision.inference_time, picked))
     if len(outcome.frames) < frames:
         outcome.frames.append(step_picture(seen.heightmaps, action, result, step=len(record.actions)))
 
@@ -371,29 +390,3 @@ def _step(env: SimEnv, action: Action, agent: RememberingAgent) -> tuple[StepRes
         return failed, True
     agent.record(action, result.success)
     return result, False
-
-
-def _action_record(action: Action, result: StepResult, inference_time: float) -> ActionRecord:
-    return ActionRecord(
-        action.primitive.value,
-        result.success,
-        result.sim_time,
-        inference_time,
-        scene_changed=result.scene_changed,
-    )
-
-
-def _step_log(action: Action, result: StepResult, inference_time: float) -> StepLog:
-    return StepLog(
-        primitive=action.primitive.value,
-        success=result.success,
-        pixel=(int(action.row), int(action.col)),
-        rotation=int(action.rotation),
-        score=float(action.score),
-        sim_time=float(result.sim_time),
-        inference_time=float(inference_time),
-        objects_left=result.objects_left,
-        objects_lost=result.objects_lost,
-        error=result.error,
-        scene_changed=bool(result.scene_changed),
-    )

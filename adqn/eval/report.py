@@ -1,7 +1,8 @@
 """Benchmark reports: Table 2 of the paper, VPG's metrics, per-case breakdown, JSON, CSV and pictures.
 
 Written under one folder: ``report.md`` (tables), ``results.json`` (all numbers, how they were made),
-``metrics.csv``, ``per_case.csv``, ``runs.jsonl`` (every run and action), ``methods.png``, ``strip.png``.
+``metrics.csv``, ``per_case.csv``, ``runs.jsonl`` (every run and action), ``methods.png``, ``strip.png``,
+and for cases of the procedural shape families ``families.csv`` (success per family).
 """
 
 from __future__ import annotations
@@ -18,29 +19,12 @@ import numpy as np
 
 from adqn.eval.cases import Suite
 from adqn.eval.charts import bar_chart
+from adqn.eval.families import family_markdown, family_rows
 from adqn.eval.metrics import MethodMetrics, compute_metrics, picks_per_hour_by_run, success_rate_by_run
 from adqn.eval.pictures import contact_sheets, image_strip, pictures_markdown
+from adqn.eval.published import PAPER_ADQN, PAPER_ROWS, PAPER_TABLE2, VPG_PUBLISHED
 from adqn.eval.runs import RunOutcome, read_run_records
 
-# Table 2 of the paper (V-REP, UR5), every column. Our methods map onto its columns: dqn -> DQN,
-# grasp-only -> Grasping-Only, vpg -> VPG-Target, adqn -> ADQN (Ours).
-PAPER_ROWS = ("Actions", "Objects (of 147)", "Success rate (%)", "Mean time (s)", "Efficiency (per hour)")
-PAPER_TABLE2: dict[str, tuple[str, str, str, str, str]] = {
-    "Q-Learning": ("8.37 k", "61", "41.5", "14.6", "102 ± 5"),
-    "DQN": ("7.59 k", "77", "52.3", "13.9", "135 ± 3"),
-    "Grasping-Only": ("7.41 k", "82", "55.7", "13.4", "150 ± 4"),
-    "VPG-Target": ("6.57 k", "96", "65.3", "12.8", "183 ± 5"),
-    "ADQN (Ours)": ("5.39 k", "133", "90.4", "11.5", "282 ± 3"),
-}
-PAPER_ADQN = dict(
-    zip(("actions", "objects", "success", "time", "hourly"), PAPER_TABLE2["ADQN (Ours)"], strict=True)
-)
-# VPG's published results on its 11 hard cases: completion, grasp success, action efficiency (%).
-VPG_PUBLISHED = (
-    ("grasping only (VPG paper)", 40.6, 51.7, 51.7),
-    ("push+grasp reactive (VPG paper)", 48.2, 59.0, 46.4),
-    ("VPG (VPG paper)", 82.7, 77.2, 60.1),
-)
 SUITE_TITLES = {
     "paper": "Test cases, paper protocol",
     "vpg": "VPG's hard cases",
@@ -357,6 +341,10 @@ def write_report(
         chart = out / f"methods{suffix}.png"
         written.append(bar_chart([r.metrics for r in mine], [r.hourly_std for r in mine], chart, title=title))
         sections += [f"![{title}: shares and picks per hour]({chart.name})", ""]
+    families = family_rows(outcomes)
+    if families:  # cases of the procedural shape families (the unseen-shape suite)
+        sections += ["## Success by shape family", "", family_markdown(families)]
+        written.append(_write_csv(out / "families.csv", [vars(r) for r in families]))
     sections += ["## Per case", "", per_case_markdown(cases)]
     strip = image_strip(outcomes, out / "strip.png")
     sheets = contact_sheets(outcomes, out / "sheets")

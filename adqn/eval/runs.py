@@ -5,13 +5,17 @@ from __future__ import annotations
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Literal
+from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 from numpy.typing import NDArray
 
 from adqn.eval.cases import Suite
 from adqn.eval.metrics import ActionRecord, RunRecord
+
+if TYPE_CHECKING:  # the simulator is not needed to read a log
+    from adqn.actions import Action
+    from adqn.sim.env import StepResult
 
 EndReason = Literal["cleared", "workspace-empty", "action-limit", "stalled", "no-action", "sim-error"]
 
@@ -31,6 +35,7 @@ class StepLog:
     objects_lost: int
     error: str | None
     scene_changed: bool | None = None  # an object moved beyond the simulator's threshold; None: not known
+    picked_object: int | None = None  # the picked object's place in the case's scene; None: none or unknown
 
 
 @dataclass
@@ -45,6 +50,8 @@ class RunOutcome:
     steps: list[StepLog] = field(default_factory=list)
     frames: list[NDArray[np.uint8]] = field(default_factory=list)
     error: str | None = None  # why the simulator gave up, when ``end`` is "sim-error"
+    # Each scene object's shape family (adqn.sim.families), None for one of no family; empty: not known.
+    object_families: tuple[str | None, ...] = ()
 
     def to_dict(self) -> dict[str, object]:
         """Plain-JSON form of the run (pictures left out)."""
@@ -62,6 +69,7 @@ class RunOutcome:
             "repeated_failures": r.repeated_failures,
             "end": self.end,
             "error": self.error,
+            "object_families": list(self.object_families),
             "steps": [vars(s) | {"pixel": list(s.pixel)} for s in self.steps],
         }
 
@@ -95,3 +103,32 @@ def read_run_records(path: Path) -> dict[tuple[str, str], list[RunRecord]]:
         )
         grouped.setdefault((run["suite"], run["method"]), []).append(record)
     return grouped
+
+
+def action_record(action: Action, result: StepResult, inference_time: float) -> ActionRecord:
+    """An executed action as the metrics count it."""
+    return ActionRecord(
+        action.primitive.value,
+        result.success,
+        result.sim_time,
+        inference_time,
+        scene_changed=result.scene_changed,
+    )
+
+
+def step_log(action: Action, result: StepResult, inference_time: float, picked: int | None) -> StepLog:
+    """An executed action as the run's log keeps it; ``picked``: the picked object's place in the scene."""
+    return StepLog(
+        primitive=action.primitive.value,
+        success=result.success,
+        pixel=(int(action.row), int(action.col)),
+        rotation=int(action.rotation),
+        score=float(action.score),
+        sim_time=float(result.sim_time),
+        inference_time=float(inference_time),
+        objects_left=result.objects_left,
+        objects_lost=result.objects_lost,
+        error=result.error,
+        scene_changed=bool(result.scene_changed),
+        picked_object=picked,
+    )

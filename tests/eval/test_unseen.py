@@ -4,6 +4,7 @@ as ``adqn eval --suite unseen``, and a scripted agent runs one of its cases end 
 from __future__ import annotations
 
 import argparse
+import csv
 import json
 import shutil
 from collections.abc import Iterator
@@ -13,7 +14,7 @@ import pytest
 
 from adqn.cli.eval import _load_cases
 from adqn.cli.main import main
-from adqn.eval.build_unseen import PLAN, build_unseen_case, scene_families
+from adqn.eval.build_unseen import PLAN, build_unseen_case, unseen_families
 from adqn.eval.cases import CASES_DIR, UNSEEN_CASES_DIR, load_cases, read_index
 from adqn.perception.grid import HeightmapSpec
 from adqn.sim.env import SimEnv
@@ -38,7 +39,7 @@ def test_the_committed_suite_holds_16_clutter_cases_of_every_family_in_its_unsee
     cases = load_cases(UNSEEN_CASES_DIR)  # every file valid, a test scene, fits the jaws
     seen = set()
     for case in cases:
-        families = scene_families(case.scene)  # refuses any object outside the unseen ranges
+        families = unseen_families(case.scene)  # refuses any object outside the unseen ranges
         assert case.scene.metadata["families"] == ",".join(families)
         seen |= set(families)
     assert seen == {family.name for family in FAMILIES}
@@ -74,3 +75,15 @@ def test_the_heuristic_runs_one_unseen_case_end_to_end(tmp_path: Path) -> None:
     runs = [json.loads(line) for line in (out / "runs.jsonl").read_text().splitlines()]
     assert len(runs) == 1 and runs[0]["case"] == entry.name
     assert 1 <= runs[0]["actions"] <= 2 * entry.objects
+    # Which object each grasp picked, and the objects' families: the report counts success per family.
+    families = unseen_families(load_cases(folder)[0].scene)
+    assert runs[0]["object_families"] == families
+    picked = [s["picked_object"] for s in runs[0]["steps"] if s["picked_object"] is not None]
+    assert len(picked) == len(set(picked)) == runs[0]["picks"]
+    assert all(s["picked_object"] is None for s in runs[0]["steps"] if not s["success"])
+    with (out / "families.csv").open() as handle:
+        rows = list(csv.DictReader(handle))
+    assert sum(int(r["objects"]) for r in rows) == entry.objects
+    assert sum(int(r["picked"]) for r in rows) == runs[0]["picks"]
+    assert {r["family"] for r in rows} == set(families)
+    assert "## Success by shape family" in (out / "report.md").read_text()
