@@ -7,7 +7,6 @@ above the hardware layer (primitives, the pick loop, training) works on a Cell a
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from types import TracebackType
 
 from hardware.config import CellConfig
 from hardware.interfaces import Arm, Clock, Device, Gripper, RGBDCamera
@@ -16,8 +15,8 @@ from hardware.motion import MotionPlanner
 
 
 @dataclass
-class Cell:
-    """The devices and models of one robot cell.
+class Cell(Device):
+    """The devices and models of one robot cell, connected and disconnected as one device.
 
     Attributes:
         config: the configuration the cell was built from.
@@ -73,12 +72,3 @@ class Cell:
         """Disconnect every device in reverse order (idempotent)."""
         for device in reversed(self.devices):
             device.disconnect()
-
-    def __enter__(self) -> Cell:
-        self.connect()
-        return self
-
-    def __exit__(
-        self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
-    ) -> None:
-        self.disconnect()

@@ -10,6 +10,7 @@ from __future__ import annotations
 import time
 from abc import ABC, abstractmethod
 from types import TracebackType
+from typing import Self
 
 import numpy as np
 from numpy.typing import NDArray
@@ -33,7 +34,7 @@ class Device(ABC):
     def is_connected(self) -> bool:
         """Whether the device is connected and ready."""
 
-    def __enter__(self) -> Device:
+    def __enter__(self) -> Self:
         self.connect()
         return self
 

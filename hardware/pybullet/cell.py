@@ -89,10 +89,6 @@ class SimCell(Cell):
         self.disconnect()
         self.world.close()
 
-    def __enter__(self) -> SimCell:
-        self.connect()
-        return self
-
     def __exit__(
         self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
     ) -> None:

@@ -9,7 +9,8 @@ import pybullet as p
 import pytest
 
 from hardware.config import CellConfig
-from hardware.errors import DeviceNotConnectedError, JointLimitError, SafetyViolation
+from hardware.errors import ConnectionLostError, DeviceNotConnectedError, JointLimitError, SafetyViolation
+from hardware.interfaces import CameraWrapper, Device
 from hardware.primitives import execute_grasp, move_home, place_in_bin
 from hardware.pybullet.cell import SimCell, build_sim_cell
 from hardware.pybullet.gripper import JawCommand
@@ -159,6 +160,33 @@ def test_devices_refuse_commands_when_disconnected(cell: SimCell) -> None:
         cell.gripper.open()
     with pytest.raises(DeviceNotConnectedError):
         move_home(cell)
+
+
+class UnpluggedCamera(CameraWrapper):
+    """A camera whose connection fails."""
+
+    def connect(self) -> None:
+        raise ConnectionLostError(f"camera {self.name} is unplugged")
+
+
+def test_a_cell_connects_and_disconnects_as_one_device() -> None:
+    sim = build_sim_cell(CellConfig())
+    assert isinstance(sim, Device) and not sim.is_connected
+    with sim as entered:
+        assert entered is sim and sim.is_connected
+    assert not any(device.is_connected for device in sim.devices)
+
+
+def test_a_cell_whose_camera_fails_to_connect_disconnects_the_rest() -> None:
+    sim = build_sim_cell(CellConfig())
+    try:
+        name, camera = next(iter(sim.cameras.items()))
+        sim.cameras[name] = UnpluggedCamera(camera)
+        with pytest.raises(ConnectionLostError, match="unplugged"):
+            sim.connect()
+        assert not sim.arm.is_connected and not sim.gripper.is_connected
+    finally:
+        sim.close()
 
 
 def test_clock_sleep_steps_physics_and_state_restores(cell: SimCell) -> None:
