@@ -2,28 +2,14 @@
 
 from __future__ import annotations
 
-from collections.abc import Iterator
-
-import pytest
-
 from adqn.actions import Primitive, make_action
-from adqn.perception.grid import HeightmapSpec
 from adqn.sim.env import SimEnv
 from adqn.sim.graspable import GraspFit, best_fits, graspable_objects
 from adqn.sim.objects import ObjectSpec
 from adqn.sim.scene import Scene, SceneObject
 from adqn.sim.tray import Tray
-from hardware.config import CellConfig
 
 BOX = ObjectSpec(kind="box", dimensions=(0.045, 0.045, 0.04), mass=0.08)
-
-
-@pytest.fixture(scope="module")
-def env() -> Iterator[SimEnv]:
-    config = CellConfig()
-    sim = SimEnv(config, HeightmapSpec.from_workspace(config.workspace), split="test")
-    yield sim
-    sim.close()
 
 
 def _scene(centres: list[tuple[float, float]], *, tray: Tray | None = None) -> Scene:

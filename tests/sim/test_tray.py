@@ -2,24 +2,13 @@
 
 from __future__ import annotations
 
-from collections.abc import Iterator
-
 import numpy as np
 import pytest
 
-from adqn.perception.grid import HeightmapSpec
 from adqn.sim.env import SimEnv
 from adqn.sim.scene import Scene
 from adqn.sim.tray import Tray, tray_inside, wall_boxes
-from hardware.config import CellConfig, Workspace
-
-
-@pytest.fixture(scope="module")
-def env() -> Iterator[SimEnv]:
-    config = CellConfig()
-    sim = SimEnv(config, HeightmapSpec.from_workspace(config.workspace), split="test")
-    yield sim
-    sim.close()
+from hardware.config import Workspace
 
 
 def test_tray_walls_appear_in_the_heightmap_and_go_with_the_scene(env: SimEnv) -> None:
