@@ -294,7 +294,9 @@ class PickLoop:
             # The failure memory learns how the grasp went before the next decision is made.
             self.agent.record(cycle.action, held)
             self._recorded = True
-            at = self.timeline.cursor + sum(p.duration for p in cycle.phases if p.start is None) + into_carry
+            # The carry starts where the cycle's phases so far will be placed (the jaws' pre-shaping ran
+            # beside the approach: not a sum of their durations).
+            at = self.timeline.cursor_after(cycle.phases) + into_carry
             start = time.perf_counter()
             frames = [self.station.cell.camera(name).capture() for name in self.config.cameras]
             record = capture_record(

@@ -218,6 +218,16 @@ class Timeline:
         self.cycles.append(cycle)
         self.ends.append(end)
 
+    def cursor_after(self, phases: list[PhaseRecord]) -> float:
+        """Where the loop's own sequence will have reached once ``phases`` (a cycle's so far) are placed
+        as :meth:`add` places them, s: a phase that overlaps the one before it (an approach that started
+        with the jaws' pre-shaping) advances it by less than its duration. Nothing is placed."""
+        cursor = self.cursor
+        for phase in phases:
+            if phase.start is None:
+                cursor = max(cursor, cursor - phase.overlap + phase.duration)
+        return cursor
+
     def count(self, outcome: Outcome) -> int:
         """Cycles that ended with ``outcome``."""
         return sum(cycle.outcome is outcome for cycle in self.cycles)

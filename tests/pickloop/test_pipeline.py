@@ -3,6 +3,8 @@ decision checked against a fresh frame where it acts."""
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pybullet as p
 import pytest
@@ -71,6 +73,7 @@ def test_pipelined_and_serial_loops_clear_the_same_scene_with_the_same_picks() -
         and phase.start < pipelined.timeline.ends[cycle.index - 1]
     ]
     assert overlapped
+    assert_captured_where_the_carry_left_the_view(pipelined)
     totals = pipelined.timeline.totals()
     assert totals.pipelined < totals.serial
     # In the serial loop only the jaws' opening during each carry's end overlaps.
@@ -80,6 +83,23 @@ def test_pipelined_and_serial_loops_clear_the_same_scene_with_the_same_picks() -
     # No capture saw the arm or the held object: nothing reaches the top of the height range (the arm
     # over the workspace reads as 0.30 m), the tallest test object stands well below it.
     assert max(heights.tallest) < 0.2
+
+
+def assert_captured_where_the_carry_left_the_view(result: LoopResult) -> None:
+    """Each capture taken during a carry lies on the timeline where that carry left the cameras' view
+    (it was once placed later by the time the jaws' pre-shaping had run beside the approach)."""
+    cycles = result.timeline.cycles
+    prefetched = 0
+    for before, cycle in itertools.pairwise(cycles):
+        capture, carry = cycle.phases[0], [p for p in before.phases if p.name == "carry"]
+        if capture.name != "capture" or capture.start is None or not carry:
+            continue
+        assert carry[0].start is not None and carry[0].clear_from is not None
+        assert capture.start == pytest.approx(carry[0].start + carry[0].clear_from, abs=1e-6)
+        prefetched += 1
+    assert prefetched >= 1
+    # The pre-shaping did run beside the approaches of this run.
+    assert any(p.name == "approach" and p.overlap > 0.0 for c in cycles for p in c.phases)
 
 
 def test_the_view_check_sees_the_arm_over_the_tray_and_not_at_the_bin() -> None:
