@@ -1,19 +1,24 @@
 """The fast cell's jaws and refusals: pre-shaped during the approach, let go over the bin on the move,
-stalled where their width stops, and a trajectory the arm refuses never counted as a pick."""
+stalled where their width stops, closed at the planned depth on a thin flat object, and a trajectory the
+arm refuses never counted as a pick."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
+from adqn.actions import Action, Primitive, make_action
+from adqn.agents import Observation, RankedActions
 from adqn.agents.scripted import HeuristicAgent
 from adqn.pickloop import LoopConfig, LoopResult, Outcome, PickLoop, StopReason
 from adqn.pickloop.report import build_report
 from adqn.pickloop.timeline import PhaseRecord
+from adqn.sim.objects import ObjectSpec
+from adqn.sim.scene import Scene, SceneObject
 from hardware.interfaces import ArmWrapper
 from hardware.pybullet.arm import SimArm
 from hardware.types import JointTrajectory
-from tests.pickloop import cell_view, sim_env
+from tests.pickloop import HookedGripper, cell_view, sim_env
 from tests.pickloop.test_loop_sim import SimJudge
 
 
@@ -109,3 +114,48 @@ def test_a_carry_the_arm_refuses_ends_the_run_as_a_refusal_not_a_pick() -> None:
     report = build_report(result)
     assert report["counts"]["picks"] == 0 and report["counts"]["grasps"] == 0
     assert report["stop_reason"] == "motion_refused"
+
+
+class FixedGrasp:
+    """An agent that proposes the same grasp every time."""
+
+    name = "fixed-grasp"
+    spec = None
+
+    def __init__(self, action: Action) -> None:
+        self.action = action
+
+    def act(self, observation: Observation, *, top_k: int = 10) -> RankedActions:
+        return RankedActions([self.action], 0.0, {})
+
+
+# A thin, flat box (15 mm tall) lying on the table, its long side along base x.
+FLAT = SceneObject(
+    spec=ObjectSpec(kind="box", dimensions=(0.07, 0.04, 0.015)),
+    position=(0.58, 0.0, 0.0075),
+    quat_xyzw=(0, 0, 0, 1),
+)
+
+
+@pytest.mark.parametrize("blend", [False, True])
+def test_a_thin_flat_object_is_grasped_at_its_planned_depth_with_either_motion(blend: bool) -> None:
+    # Blended, the descent enters at 0.5 m/s and decelerates into the grasp: the jaws must still close
+    # with the fingertips where the plan put them (1 cm above the table), not short of it or still moving.
+    with sim_env(scene=Scene(split="test", objects=(FLAT,))) as env:
+        row, col = env.spec.base_to_pixel(0.58, 0.0)
+        # Across the 40 mm side (yaw 90 deg); 15 mm tall, the fingertips go to the 10 mm floor.
+        grasp = make_action(
+            Primitive.GRASP, row=row, col=col, rotation=4, surface_height=0.015, spec=env.spec
+        )
+        assert grasp.position[2] == pytest.approx(0.01)
+        at_close: list[np.ndarray] = []
+        arm = env.cell.sim_arm
+        gripper = HookedGripper(env.cell.gripper, lambda: at_close.append(arm.tcp_pose()[:3, 3].copy()))
+        config = LoopConfig(blend=blend, pipeline=False, max_actions=1)
+        cell = cell_view(env.cell, gripper=gripper)
+        result = PickLoop(cell, FixedGrasp(grasp), config, judge=SimJudge(env)).run()
+    (tcp,) = at_close
+    assert np.abs(tcp - grasp.position).max() < 0.001, (tcp - grasp.position) * 1000
+    (cycle,) = [c for c in result.timeline.cycles if c.action is not None]
+    assert cycle.outcome is Outcome.PICKED, cycle.outcome
+    assert result.judge is not None and result.judge["in_bin"] == 1
