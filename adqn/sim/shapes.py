@@ -23,12 +23,14 @@ def prism_mesh(base: float, length: float, height: float) -> Mesh:
     corners = [(-base / 2, low), (base / 2, low), (0.0, apex)]
     front = [[x, -half_y, z] for x, z in corners]
     back = [[x, half_y, z] for x, z in corners]
+    # Counter-clockwise seen from outside: the renderer culls faces wound the other way, and a prism
+    # wound inward showed the cameras little more than its base.
     faces = [
-        [front[0], front[2], front[1]],
-        [back[0], back[1], back[2]],
-        [front[0], front[1], back[1], back[0]],
-        [front[1], front[2], back[2], back[1]],
-        [front[2], front[0], back[0], back[2]],
+        [front[0], front[1], front[2]],
+        [back[0], back[2], back[1]],
+        [front[0], back[0], back[1], front[1]],
+        [front[1], back[1], back[2], front[2]],
+        [front[2], back[2], back[0], front[0]],
     ]
     vertices: list[list[float]] = []
     indices: list[int] = []

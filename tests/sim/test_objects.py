@@ -8,6 +8,7 @@ import pytest
 from pydantic import ValidationError
 
 from adqn.sim.collision_meshes import mesh_volume, read_obj
+from adqn.sim.env import SimEnv
 from adqn.sim.objects import (
     TEST_IDS,
     TRAIN_IDS,
@@ -24,7 +25,8 @@ from adqn.sim.objects import (
     usable_urdf_ids,
     vpg_block,
 )
-from adqn.sim.scene import settle
+from adqn.sim.scene import Scene, SceneObject, settle
+from adqn.sim.shapes import prism_mesh
 
 
 def test_split_is_fixed_and_disjoint() -> None:
@@ -97,6 +99,34 @@ def test_urdf_object_comes_to_rest_on_the_table(client: int) -> None:
     assert contacts and min(c[8] for c in contacts) > -0.002  # touching the table, not sunk into it
     assert p.getDynamicsInfo(body, -1, physicsClientId=client)[0] == pytest.approx(spec.mass)
     assert p.getVisualShapeData(body, physicsClientId=client)[0][7] == pytest.approx(spec.rgba)
+
+
+def test_prism_faces_are_wound_outward() -> None:
+    """Each triangle is counter-clockwise seen from outside, and its normal points out of the prism."""
+    vertices, indices, normals = prism_mesh(0.05, 0.03, 0.04)
+    points, directions = np.asarray(vertices), np.asarray(normals)
+    for k in range(0, len(indices), 3):
+        a, b, c = points[indices[k : k + 3]]
+        winding = np.cross(b - a, c - a)
+        assert np.dot(winding, (a + b + c) / 3) > 0  # the centre of mass, at the origin, is behind it
+        assert np.allclose(directions[indices[k]], winding / np.linalg.norm(winding))
+
+
+def test_a_prism_is_seen_whole_by_the_cameras(env: SimEnv) -> None:
+    """The cameras see a lone prism's sloped faces, not only its base: most of its footprint stands out
+    of the heightmap, up to about its apex height."""
+    spec = ObjectSpec(kind="prism", dimensions=(0.067, 0.063, 0.035))
+    env.reset(
+        scene=Scene(
+            objects=[
+                SceneObject(spec=spec, position=(0.58, 0.0, bottom_offset(spec)), quat_xyzw=(0, 0, 0, 1))
+            ]
+        )
+    )
+    depth = env.observe().depth
+    footprint_cells = 0.067 * 0.063 / env.spec.resolution**2
+    assert np.count_nonzero(depth > 0.010) > 0.6 * footprint_cells
+    assert 0.030 < float(depth.max()) < 0.045
 
 
 @pytest.mark.parametrize("spec", [KINDS[3], KINDS[4]], ids=["procedural arch", "VPG arch"])
