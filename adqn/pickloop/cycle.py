@@ -46,6 +46,10 @@ logger = logging.getLogger(__name__)
 
 # Parking above the bin reuses the carry to the bin; its phases are named for what they are here.
 RETREAT_PHASES = {"carry": "retreat", "release": "open"}
+# After a release the jaws close this much narrower than they held: they meet an object that stayed.
+CONFIRM_CLOSE = 0.005  # m
+# Full openings over the bin for an object that stays in the jaws before the run stops.
+RELEASE_ATTEMPTS = 2
 
 
 def park(cell: Cell) -> list[Phase]:
@@ -270,11 +274,54 @@ def _verify_and_place(
     if not held:
         cycle.outcome = Outcome.MISSED
         return None
-    # The jaws were read over the bin just before they opened: still holding means it went in.
+    # The jaws were read over the bin just before they opened: still holding means it reached the bin.
     at_bin = station.gripper.before_open
     if at_bin is not None and not at_bin.object_detected:
         cycle.outcome = Outcome.DROPPED
         cycle.detail = f"the jaws closed to {at_bin.width * 1000:.1f} mm on the way to the bin"
         return None
+    # It counts once it has left the jaws: one that stays on a finger would be counted again next pick.
+    stop = confirm_release(station, cycle, held=state.width if at_bin is None else at_bin.width)
+    if stop is not None:
+        return stop
     cycle.outcome = Outcome.PICKED
     return None
+
+
+def confirm_release(station: Station, cycle: CycleRecord, *, held: float) -> Stop | None:
+    """Check that the object the jaws held has left them over the bin; open them once more if not.
+
+    The jaws close to :data:`CONFIRM_CLOSE` narrower than they held: an object that stayed (wedged on a
+    finger) stops them where it was held, while jaws that let it fall get through (the ``confirm``
+    phase). One that stays after :data:`RELEASE_ATTEMPTS` full openings stops the run: it would ride
+    to the next grasp and be counted again there.
+
+    Args:
+        station: the cell as the loop drives it, the jaws open over the bin.
+        cycle: the record to add the phases to.
+        held: how far apart the jaws held the object, m.
+
+    Returns:
+        None once the jaws are empty; the stop if the object stays.
+    """
+    clear = not station.guard.in_view(station.arm.joint_positions())
+    for attempt in range(1, RELEASE_ATTEMPTS + 1):
+        duration = station.gripper.move(max(0.0, held - CONFIRM_CLOSE))
+        # A verification like the jaws' reading after the lift: the time-optimal cycle has none.
+        cycle.phases.append(
+            PhaseRecord("confirm", PhaseKind.GRIPPER, duration, bound=0.0, clear_from=0.0 if clear else None)
+        )
+        state = station.gripper.state()
+        if not state.object_detected:
+            return None
+        logger.warning(
+            "cycle %d: an object stayed in the jaws (%.1f mm) after opening %d time(s) over the bin",
+            cycle.index,
+            state.width * 1000,
+            attempt,
+        )
+        station.timed([Phase("release", station.gripper.open())], cycle, clear=clear)
+    return Stop(
+        StopReason.STUCK_IN_JAWS,
+        f"an object stayed in the jaws after {RELEASE_ATTEMPTS} openings over the bin",
+    )

@@ -24,6 +24,7 @@ class StopReason(str, Enum):
     MOTION_REFUSED = "motion_refused"
     NO_OBSERVATION = "no_observation"
     NO_VALID_ACTION = "no_valid_action"
+    STUCK_IN_JAWS = "stuck_in_jaws"
 
 
 # Stops that are faults: the cycle that returned one ends as a fault. A run also ends, with its last
@@ -37,6 +38,7 @@ FAULTS = frozenset(
         StopReason.HARDWARE_FAULT,
         StopReason.MOTION_REFUSED,
         StopReason.INTERRUPTED,
+        StopReason.STUCK_IN_JAWS,
     }
 )
 

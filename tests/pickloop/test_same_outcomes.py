@@ -36,7 +36,9 @@ class Cycle(NamedTuple):
 
 # `adqn pick-loop --agent heuristic --objects 4 --seed 0` (both fixed cameras, behind the safety layer).
 # Cycles 2 and 3's closes were re-recorded (20-30 ms shorter) when the simulated jaws came to stall as
-# their width stops changing, where an object sliding between them had kept both moving.
+# their width stops changing, where an object sliding between them had kept both moving. Both runs were
+# re-recorded when a pick came to count only once the jaws, closing past where they had held it over the
+# bin, found it gone (the confirm phase): each next grasp opens the jaws from there.
 HEURISTIC_4 = [
     Cycle(
         "picked",
@@ -51,6 +53,7 @@ HEURISTIC_4 = [
             ("lift", 0.75),
             ("carry", 0.8518704),
             ("release", 0.5708333),
+            ("confirm", 0.4833333),
         ),
     ),
     Cycle(
@@ -59,13 +62,14 @@ HEURISTIC_4 = [
         0,
         (),
         (
-            ("open", 0.0041667),
+            ("open", 0.4833333),
             ("approach", 1.1244601),
             ("descend", 0.6567695),
-            ("close", 0.6166667),
+            ("close", 0.6291667),
             ("lift", 0.75),
             ("carry", 1.0753727),
             ("release", 0.4666667),
+            ("confirm", 0.4791667),
         ),
     ),
     Cycle(
@@ -74,13 +78,14 @@ HEURISTIC_4 = [
         0,
         (),
         (
-            ("open", 0.0041667),
-            ("approach", 0.934005),
+            ("open", 0.4791667),
+            ("approach", 0.9340049),
             ("descend", 0.6567813),
-            ("close", 0.6208333),
+            ("close", 0.6166667),
             ("lift", 0.75),
-            ("carry", 0.945734),
+            ("carry", 0.9457339),
             ("release", 0.5708333),
+            ("confirm", 0.4),
         ),
     ),
     Cycle(
@@ -89,13 +94,14 @@ HEURISTIC_4 = [
         0,
         (),
         (
-            ("open", 0.0041667),
+            ("open", 0.3958333),
             ("approach", 0.8294421),
             ("descend", 0.6567782),
-            ("close", 0.4208333),
+            ("close", 0.4583333),
             ("lift", 0.75),
             ("carry", 0.7807708),
             ("release", 0.5125),
+            ("confirm", 0.2916667),
         ),
     ),
     Cycle("clear", None, None, (), ()),
@@ -121,6 +127,7 @@ MIXED_4 = [
             ("lift", 0.75),
             ("carry", 0.928123),
             ("release", 0.5708333),
+            ("confirm", 0.4875),
         ),
     ),
     Cycle(
@@ -134,13 +141,14 @@ MIXED_4 = [
             "target [1.25, 0.0, 0.03] m lie",
         ),
         (
-            ("open", 0.0041667),
+            ("open", 0.4875),
             ("approach", 0.8753856),
             ("descend", 0.6567753),
             ("close", 0.3458333),
             ("lift", 0.75),
             ("carry", 0.8394047),
-            ("release", 0.3291667),
+            ("release", 0.3375),
+            ("confirm", 0.2458333),
         ),
     ),
     Cycle(
@@ -154,7 +162,7 @@ MIXED_4 = [
             "target [1.25, 0.0, 0.03] m lie",
         ),
         (
-            ("close", 0.5708333),
+            ("close", 0.3333333),
             ("approach", 0.9744804),
             ("descend", 0.6567787),
             ("push", 0.5582576),
@@ -163,7 +171,7 @@ MIXED_4 = [
     ),
     Cycle(
         "missed",
-        ("grasp", (147, 143), 2),
+        ("grasp", (135, 132), 6),
         5,
         (
             "target [0.2, 0.0, 0.03] m lies",
@@ -176,10 +184,10 @@ MIXED_4 = [
             ("retreat", 1.0367016),
             ("open", 0.5708333),
             ("open", 0.0041667),
-            ("approach", 0.9540657),
-            ("descend", 0.6567765),
-            ("close", 0.6666667),
-            ("lift", 0.7577259),
+            ("approach", 0.914252),
+            ("descend", 0.656787),
+            ("close", 0.3833333),
+            ("lift", 0.75),
             ("release", 0.5708333),
         ),
     ),

@@ -1,0 +1,85 @@
+"""A pick counts once the object has left the jaws over the bin: one that stays on a finger would ride to
+the next grasp and be counted again there."""
+
+from __future__ import annotations
+
+import pybullet as p
+
+from adqn.agents import HeuristicAgent
+from adqn.pickloop import LoopConfig, Outcome, PickLoop, StopReason
+from adqn.pickloop.cycle import RELEASE_ATTEMPTS
+from adqn.pickloop.record import SimJudge
+from adqn.sim.env import SimEnv
+from hardware.interfaces import GripperWrapper
+from hardware.pybullet.gripper import SimGripper
+from tests.pickloop import cell_view, sim_env
+
+OVERHEAD = ("overhead",)
+
+
+class StickyGripper(GripperWrapper):
+    """The simulated gripper with a finger that the first object it closes on sticks to (wedged in its
+    linkage, as a blended run left one): a fixed constraint from the right finger to that object."""
+
+    def __init__(self, env: SimEnv, inner: SimGripper) -> None:
+        super().__init__(inner)
+        self.env, self.pybullet = env, inner
+        self.glued: int | None = None
+
+    def grasp(self, *, speed: float | None = None, force: float | None = None) -> float:
+        duration = self.inner.grasp(speed=speed, force=force)
+        if self.glued is None:
+            touched = [body for body in self.env.objects if all(self.pybullet.touching(body))]
+            if touched:
+                self.glued = touched[0]
+                self._glue(touched[0])
+        return duration
+
+    def _glue(self, body: int) -> None:
+        cid, arm, finger = self.env.client, self.pybullet.arm.body, self.pybullet.finger_links[1]
+        link = p.getLinkState(arm, finger, physicsClientId=cid)
+        position, orientation = p.getBasePositionAndOrientation(body, physicsClientId=cid)
+        inverse = p.invertTransform(link[0], link[1])  # constraint frames are about the centre of mass
+        in_link = p.multiplyTransforms(inverse[0], inverse[1], position, orientation)
+        p.createConstraint(
+            arm,
+            finger,
+            body,
+            -1,
+            p.JOINT_FIXED,
+            [0.0, 0.0, 0.0],
+            parentFramePosition=in_link[0],
+            childFramePosition=[0.0, 0.0, 0.0],
+            parentFrameOrientation=in_link[1],
+            physicsClientId=cid,
+        )
+
+
+def test_an_object_that_stays_on_a_finger_is_not_counted_and_stops_the_run() -> None:
+    with sim_env(objects=1, seed=2) as env:
+        assert isinstance(env.cell.gripper, SimGripper)
+        gripper = StickyGripper(env, env.cell.gripper)
+        loop = PickLoop(cell_view(env.cell, gripper=gripper), HeuristicAgent(), LoopConfig(cameras=OVERHEAD))
+        result = loop.run()
+        assert gripper.glued is not None
+        assert gripper.pybullet.touching(gripper.glued)[1]  # still on the finger after the last opening
+    assert result.stop_reason is StopReason.STUCK_IN_JAWS
+    assert result.timeline.count(Outcome.PICKED) == 0
+    (cycle,) = result.timeline.cycles
+    assert cycle.outcome is Outcome.FAULT
+    names = [phase.name for phase in cycle.phases]
+    # Each check closes the jaws on it and is followed by a full opening.
+    assert names.count("confirm") == RELEASE_ATTEMPTS
+    assert names[names.index("confirm") :] == ["confirm", "release"] * RELEASE_ATTEMPTS
+
+
+def test_an_object_that_falls_into_the_bin_is_confirmed_and_counted() -> None:
+    with sim_env(objects=1, seed=2) as env:
+        result = PickLoop(env.cell, HeuristicAgent(), LoopConfig(cameras=OVERHEAD), judge=SimJudge(env)).run()
+    assert result.stop_reason is StopReason.CLEAR
+    assert result.timeline.count(Outcome.PICKED) == 1
+    assert result.judge is not None and result.judge["in_bin"] == 1
+    (picked,) = [cycle for cycle in result.timeline.cycles if cycle.outcome is Outcome.PICKED]
+    confirms = [phase for phase in picked.phases if phase.name == "confirm"]
+    assert len(confirms) == 1 and confirms[0].duration > 0.0
+    assert confirms[0].bound == 0.0  # a verification: not part of the time-optimal cycle
