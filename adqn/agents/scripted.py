@@ -17,6 +17,15 @@ from adqn.agents.base import Observation, RankedActions
 from adqn.perception.grid import HeightmapSpec
 from adqn.perception.heightmap import OBJECT_HEIGHT
 
+# The jaws open this wide for a grasp (make_action's grasp_width): a wider object cannot be held there.
+MAX_JAW_WIDTH = 0.085  # m (a 2F-85)
+# The band inside an object's edge where the jaws' pads meet it.
+FACE_BAND = 0.006  # m
+# Faces lower than this fraction of the grasp point's height in that band slope away from the jaws.
+SLOPED_FACE = 0.6
+# Faces at least this fraction of it stand: the jaws close on them instead.
+STANDING_FACE = 0.8
+
 
 class RandomAgent:
     """Grasps (and optionally shifts) at random object pixels and yaws: the floor any method must beat."""
@@ -53,12 +62,14 @@ class RandomAgent:
 
 
 class HeuristicAgent:
-    """Grasp the highest object across its local principal axis.
+    """Grasp the highest object across its local principal axis, on faces that hold.
 
     Objects are the connected regions of the depth heightmap above the table; each region's top surface
     (pixels within ``top_band`` of its highest point) gives the grasp point (its centroid) and, by PCA,
-    its long axis. The jaws close across that axis, at the nearest of the network's rotations. Regions
-    are ranked highest first: the top of a pile is the least obstructed.
+    its long axis. The jaws close across that axis, at the nearest of the network's rotations, unless
+    the faces they would meet there slope away (a prism's roof, from which it slides out of the jaws)
+    and those at right angles, within the jaws' reach, stand (its end faces). Regions are ranked
+    highest first: the top of a pile is the least obstructed.
     """
 
     name = "heuristic"
@@ -87,7 +98,9 @@ class HeuristicAgent:
             if not top[row, col]:  # a concave top: use its highest pixel instead of the centroid
                 i = int(np.argmax(depth[rows, cols]))
                 row, col = int(rows[i]), int(cols[i])
-            rotation = _closing_rotation(rows, cols)
+            rotation = _held_rotation(
+                depth, region, row, col, _closing_rotation(rows, cols), spec=heightmaps.spec
+            )
             action = make_action(
                 Primitive.GRASP,
                 row=row,
@@ -113,6 +126,45 @@ def _closing_rotation(rows: np.ndarray, cols: np.ndarray) -> int:
     yaw = math.atan2(minor[1], minor[0])
     step = 2 * math.pi / NUM_ROTATIONS
     return round(yaw / step) % (NUM_ROTATIONS // 2)
+
+
+def _held_rotation(
+    depth: np.ndarray, region: np.ndarray, row: int, col: int, rotation: int, *, spec: HeightmapSpec
+) -> int:
+    """``rotation``, or the one at right angles where the jaws would meet faces that slope away at
+    ``rotation`` and faces that stand about as high as the grasp point there (see :func:`_face_height`);
+    where either side lies beyond the jaws' reach (a wide object, or touching ones), ``rotation``."""
+    across = (rotation + NUM_ROTATIONS // 4) % (NUM_ROTATIONS // 2)
+    here = _face_height(depth, region, row, col, rotation, spec=spec)
+    there = _face_height(depth, region, row, col, across, spec=spec)
+    if here is None or there is None:
+        return rotation
+    peak = float(depth[row, col])
+    return across if here < SLOPED_FACE * peak and there >= STANDING_FACE * peak else rotation
+
+
+def _face_height(
+    depth: np.ndarray, region: np.ndarray, row: int, col: int, rotation: int, *, spec: HeightmapSpec
+) -> float | None:
+    """How high the faces stand where jaws closing at ``rotation`` through (row, col) meet the region:
+    the lower side's highest heightmap value within :data:`FACE_BAND` inside its edge (m), or None if
+    an edge lies beyond the open jaws' reach."""
+    yaw = rotation * 2 * math.pi / NUM_ROTATIONS
+    step_col, step_row = math.cos(yaw), math.sin(yaw)  # columns are base x, rows base y
+    reach = int(MAX_JAW_WIDTH / 2 / spec.resolution)
+    band = max(1, round(FACE_BAND / spec.resolution))
+    heights = []
+    for sign in (1, -1):
+        line = []
+        for k in range(reach + 1):
+            r, c = round(row + sign * k * step_row), round(col + sign * k * step_col)
+            if not (0 <= r < region.shape[0] and 0 <= c < region.shape[1]) or not region[r, c]:
+                break
+            line.append(float(depth[r, c]))
+        else:
+            return None
+        heights.append(max(line[-band:]))
+    return min(heights)
 
 
 def _ranked(actions: list[Action], elapsed: float) -> RankedActions:

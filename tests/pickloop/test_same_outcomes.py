@@ -108,10 +108,12 @@ HEURISTIC_4 = [
     Cycle("clear", None, None, (), ()),
 ]
 # The heuristic's actions behind four that must be refused and, every third cycle, a shift (see Mixed).
+# Its first grasp was re-recorded at rotation 2 (was 6, across sloped faces) when the heuristic came to
+# close on standing faces instead; the cycles after it with it.
 MIXED_4 = [
     Cycle(
         "picked",
-        ("grasp", (162, 137), 6),
+        ("grasp", (162, 137), 2),
         4,
         (
             "target [0.2, 0.0, 0.03] m lies",
@@ -121,13 +123,13 @@ MIXED_4 = [
         ),
         (
             ("open", 0.0041667),
-            ("approach", 0.8969313),
-            ("descend", 0.65683),
+            ("approach", 0.9259593),
+            ("descend", 0.6567805),
             ("close", 1.0708333),
             ("lift", 0.75),
-            ("carry", 0.928123),
-            ("release", 0.5708333),
-            ("confirm", 0.4875),
+            ("carry", 0.9005827),
+            ("release", 0.5541667),
+            ("confirm", 0.4916667),
         ),
     ),
     Cycle(
@@ -141,14 +143,14 @@ MIXED_4 = [
             "target [1.25, 0.0, 0.03] m lie",
         ),
         (
-            ("open", 0.4875),
-            ("approach", 0.8753856),
-            ("descend", 0.6567753),
+            ("open", 0.4916667),
+            ("approach", 0.8244213),
+            ("descend", 0.6567874),
             ("close", 0.3458333),
             ("lift", 0.75),
-            ("carry", 0.8394047),
-            ("release", 0.3375),
-            ("confirm", 0.2458333),
+            ("carry", 0.83877),
+            ("release", 0.3125),
+            ("confirm", 0.2375),
         ),
     ),
     Cycle(
@@ -162,9 +164,9 @@ MIXED_4 = [
             "target [1.25, 0.0, 0.03] m lie",
         ),
         (
-            ("close", 0.3333333),
-            ("approach", 0.9744804),
-            ("descend", 0.6567787),
+            ("close", 0.3416667),
+            ("approach", 0.9739242),
+            ("descend", 0.6567786),
             ("push", 0.5582576),
             ("retract", 0.6567764),
         ),
@@ -181,11 +183,11 @@ MIXED_4 = [
             "not executable: straight line ",
         ),
         (
-            ("retreat", 1.0367016),
+            ("retreat", 1.035689),
             ("open", 0.5708333),
             ("open", 0.0041667),
-            ("approach", 0.914252),
-            ("descend", 0.656787),
+            ("approach", 0.913235),
+            ("descend", 0.6567872),
             ("close", 0.3833333),
             ("lift", 0.75),
             ("release", 0.5708333),
@@ -223,8 +225,8 @@ def _assert_same(got: list[Cycle], pinned: list[Cycle]) -> None:
         for reason, prefix in zip(cycle.rejections, pin.rejections, strict=True):
             assert reason.startswith(prefix), where
         assert [name for name, _ in cycle.phases] == [name for name, _ in pin.phases], where
-        for (name, duration), (_, pinned) in zip(cycle.phases, pin.phases, strict=True):
-            assert duration == pytest.approx(pinned, abs=1e-6), f"{where}: {name}"
+        for (name, duration), (_, expected) in zip(cycle.phases, pin.phases, strict=True):
+            assert duration == pytest.approx(expected, abs=1e-6), f"{where}: {name}"
 
 
 def test_the_heuristic_run_of_four_objects_is_unchanged(tmp_path: Path) -> None:
