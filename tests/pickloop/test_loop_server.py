@@ -64,7 +64,9 @@ def test_the_loop_runs_through_the_server_from_the_command_line(
     assert report["stop_reason"] == "max_actions"
     assert report["counts"]["actions"] == 2
     assert report["decider"].startswith("server:")
-    acted = [cycle for cycle in report["cycles"] if cycle["outcome"] in ("picked", "missed", "shifted")]
+    acted = [
+        cycle for cycle in report["cycles"] if cycle["outcome"] in ("picked", "dropped", "missed", "shifted")
+    ]
     assert len(acted) == 2
     for cycle in acted:
         assert cycle["action"]["primitive"] == "grasp"
