@@ -21,15 +21,19 @@ from adqn.pickloop.config import LoopConfig
 from adqn.pickloop.outcome import Stop, StopReason
 from adqn.pickloop.overlap import (
     OnClear,
+    Preshaped,
     carry_and_release,
     carry_plan,
     execute_preshaped,
+    preshape_steps,
     preshaped_phases,
 )
 from adqn.pickloop.pipeline import DECIDER_ERRORS, decision_stop, perceive
+from adqn.pickloop.release import confirm_release, settle_pending, take_back
 from adqn.pickloop.station import Station
 from adqn.pickloop.timeline import CycleRecord, Outcome, PhaseKind, PhaseRecord, Rejection
 from adqn.pickloop.timing import capture_record
+from hardware.blending import from_measured
 from hardware.cell import Cell
 from hardware.errors import NOT_EXECUTABLE
 from hardware.primitives import (
@@ -46,10 +50,6 @@ logger = logging.getLogger(__name__)
 
 # Parking above the bin reuses the carry to the bin; its phases are named for what they are here.
 RETREAT_PHASES = {"carry": "retreat", "release": "open"}
-# After a release the jaws close this much narrower than they held: they meet an object that stayed.
-CONFIRM_CLOSE = 0.005  # m
-# Full openings over the bin for an object that stays in the jaws before the run stops.
-RELEASE_ATTEMPTS = 2
 
 
 def park(cell: Cell) -> list[Phase]:
@@ -86,6 +86,9 @@ def prepare_view(station: Station, cycle: CycleRecord) -> Stop | None:
             if float(np.abs(q - target).max()) > 1e-3:
                 station.timed(list(move_to_observation(station.cell).phases), cycle, clear=False)
         elif station.guard.in_view(q):
+            stop = settle_pending(station, cycle)  # nothing leaves the bin still in the jaws
+            if stop is not None:
+                return stop
             station.timed(park(station.cell), cycle, clear=False)
     except NOT_EXECUTABLE as err:
         return Stop(StopReason.MOTION_REFUSED, f"cannot move to the viewing posture: {err}")
@@ -228,10 +231,16 @@ def _execute(
         # A blended pick: the jaws are read as the lift hands over to the carry, which runs on from there.
         carry = steps[-1]
         plan = replace(plan, motion=replace(plan.motion, steps=steps[:-1]))
+    if preshape_steps(station, plan) is None:  # no approach to hide the last release's check behind
+        stop = settle_pending(station, cycle)
+        if stop is not None:
+            return stop
     run, preshaped = execute_preshaped(station, plan)
     if run.refusal is not None:
         return run.refusal
     records, clear = station.timer.records(list(run.phases), station.arm.drain(), clear=clear)
+    if preshaped is not None and preshaped.stuck:
+        return _back_to_bin(station, cycle, plan, preshaped, records)
     cycle.phases += records if preshaped is None else preshaped_phases(records, preshaped)
     if not grasp:
         cycle.outcome = Outcome.SHIFTED
@@ -281,47 +290,49 @@ def _verify_and_place(
         cycle.detail = f"the jaws closed to {at_bin.width * 1000:.1f} mm on the way to the bin"
         return None
     # It counts once it has left the jaws: one that stays on a finger would be counted again next pick.
-    stop = confirm_release(station, cycle, held=state.width if at_bin is None else at_bin.width)
-    if stop is not None:
-        return stop
+    held_width = state.width if at_bin is None else at_bin.width
+    if station.confirms_on_approach:  # checked as the next approach starts (adqn.pickloop.release)
+        station.releases.defer(held_width, cycle)
+    else:
+        stop = confirm_release(station, cycle, held=held_width)
+        if stop is not None:
+            return stop
     cycle.outcome = Outcome.PICKED
     return None
 
 
-def confirm_release(station: Station, cycle: CycleRecord, *, held: float) -> Stop | None:
-    """Check that the object the jaws held has left them over the bin; open them once more if not.
+def _back_to_bin(
+    station: Station, cycle: CycleRecord, plan: ActionPlan, jaws: Preshaped, records: list[PhaseRecord]
+) -> Stop | None:
+    """The release check at the start of an approach met the last pick's object: turn the arm back to
+    the bin from where it was, still moving, and release the object there again at rest.
 
-    The jaws close to :data:`CONFIRM_CLOSE` narrower than they held: an object that stayed (wedged on a
-    finger) stops them where it was held, while jaws that let it fall get through (the ``confirm``
-    phase). One that stays after :data:`RELEASE_ATTEMPTS` full openings stops the run: it would ride
-    to the next grasp and be counted again there.
-
-    Args:
-        station: the cell as the loop drives it, the jaws open over the bin.
-        cycle: the record to add the phases to.
-        held: how far apart the jaws held the object, m.
-
-    Returns:
-        None once the jaws are empty; the stop if the object stays.
+    The action is not attempted: the cycle ends without one (the next looks again), or with the stop
+    if the object stays in the jaws.
     """
-    clear = not station.guard.in_view(station.arm.joint_positions())
-    for attempt in range(1, RELEASE_ATTEMPTS + 1):
-        duration = station.gripper.move(max(0.0, held - CONFIRM_CLOSE))
-        # A verification like the jaws' reading after the lift: the time-optimal cycle has none.
-        cycle.phases.append(
-            PhaseRecord("confirm", PhaseKind.GRIPPER, duration, bound=0.0, clear_from=0.0 if clear else None)
+    assert jaws.cut is not None
+    cut, approach = jaws.cut, plan.motion.steps[1]
+    assert isinstance(approach, ArmStep)
+    check = PhaseRecord("confirm", PhaseKind.GRIPPER, jaws.confirm, bound=0.0)
+    # The piece of the approach ran beside the check, which started with it.
+    moved = [replace(r, name="aborted_motion", overlap=min(jaws.confirm, r.duration)) for r in records]
+    cycle.phases += [check, *moved]
+    cycle.action = cycle.rank = None
+    cycle.detail = "the last pick's object stayed in the jaws: taken back to the bin"
+    logger.warning("cycle %d: %s", cycle.index, cycle.detail)
+    try:
+        back = station.cell.planner.move_joints(
+            cut.positions[0],
+            approach.trajectory.start,
+            start_velocity=cut.velocities[0],
+            start_acceleration=cut.accelerations[0] if cut.accelerations.size else None,
         )
-        state = station.gripper.state()
-        if not state.object_detected:
-            return None
-        logger.warning(
-            "cycle %d: an object stayed in the jaws (%.1f mm) after opening %d time(s) over the bin",
-            cycle.index,
-            state.width * 1000,
-            attempt,
-        )
-        station.timed([Phase("release", station.gripper.open())], cycle, clear=clear)
-    return Stop(
-        StopReason.STUCK_IN_JAWS,
-        f"an object stayed in the jaws after {RELEASE_ATTEMPTS} openings over the bin",
-    )
+        back = from_measured(back, station.arm.joint_positions())  # from where the servo's lag left it
+        station.arm.execute(back)
+    except NOT_EXECUTABLE as err:
+        pending = station.releases.take()
+        if pending is not None:
+            take_back(pending, found_in=cycle)
+        return Stop(StopReason.MOTION_REFUSED, f"cannot return to the bin with an object in the jaws: {err}")
+    station.timed([Phase("retreat", back.duration)], cycle, clear=False)
+    return settle_pending(station, cycle)

@@ -17,8 +17,9 @@ import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import replace
+from functools import partial
 from types import FrameType
-from typing import Protocol
+from typing import Protocol, TypeVar
 
 import numpy as np
 from numpy.typing import NDArray
@@ -42,6 +43,7 @@ from adqn.pickloop.cycle import (
 from adqn.pickloop.outcome import LoopResult, Stop, StopReason, limit_reached
 from adqn.pickloop.overlap import OnClear
 from adqn.pickloop.pipeline import DecisionWorker, Prefetch, decision_stop, scene_changed
+from adqn.pickloop.release import settle_pending
 from adqn.pickloop.station import Station
 from adqn.pickloop.timeline import CycleRecord, Outcome, PhaseKind, PhaseRecord, Timeline
 from adqn.pickloop.timing import capture_record
@@ -61,6 +63,8 @@ __all__ = [
 ]
 
 logger = logging.getLogger(__name__)
+
+T = TypeVar("T")
 
 # What a cycle acts on: the ranked actions and, from the worker, the best one already planned.
 Decided = tuple[RankedActions, tuple[int, ActionPlan] | None]
@@ -181,9 +185,16 @@ class PickLoop:
         while True:
             stop = limit_reached(self.config, self.timeline, self.stop_requested)
             if stop is not None:
-                return stop
+                # The last pick's release, left to a next approach there will not be, is checked now.
+                check = CycleRecord(index=len(self.timeline.cycles))
+                stuck = self._guarded(partial(settle_pending, self.station, check))
+                if check.phases:
+                    self.timeline.add_to_last(check.phases)
+                return stop if stuck is None else stuck
             cycle = CycleRecord(index=len(self.timeline.cycles))
             proposal, stop = self._guarded_cycle(cycle)
+            if stop is not None and not stop.is_fault:
+                stop = self._guarded(partial(settle_pending, self.station, cycle)) or stop
             if stop is not None:
                 if stop.is_fault:
                     cycle.outcome = Outcome.FAULT
@@ -194,8 +205,14 @@ class PickLoop:
 
     def _guarded_cycle(self, cycle: CycleRecord) -> tuple[RankedActions | None, Stop | None]:
         """One cycle; a device fault or a second Ctrl-C stops the arm at once and ends the run."""
+        done = self._guarded(lambda: self._cycle(cycle))
+        return done if isinstance(done, tuple) else (None, done)
+
+    def _guarded(self, step: Callable[[], T]) -> T | Stop:
+        """What ``step`` returns; on a device fault or a second Ctrl-C the arm is stopped at once and the
+        stop that ends the run is returned instead."""
         try:
-            return self._cycle(cycle)
+            return step()
         except HardwareError as err:
             detail = f"{type(err).__name__}: {err}"
             reason = StopReason.HARDWARE_FAULT
@@ -205,7 +222,7 @@ class PickLoop:
         # An arm that is already faulted or gone is held by its controller.
         with contextlib.suppress(HardwareError):
             self.station.arm.stop()
-        return None, Stop(reason, detail)
+        return Stop(reason, detail)
 
     def _cycle(self, cycle: CycleRecord) -> tuple[RankedActions | None, Stop | None]:
         """View, look, screen, decide, act: the proposal (if any) and the stop (if the run must end)."""

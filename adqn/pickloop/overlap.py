@@ -4,24 +4,28 @@ taken during the carry.
 With jaws that can move during an arm motion (the gripper's ``start_move``) and the fast cell's motion
 (``--blend``), a pick's jaws open to the grasp width during the approach (pre-shaped, not at rest
 before it), and over the bin they start opening during the end of the carry: the arm waits only until
-they have let the object fall (:data:`RELEASE_GAP` wider than they held); they open on during the
-next approach. The carry pauses for no time where the arm has
+they have let the object fall (:data:`RELEASE_GAP` wider than they held); during the next approach
+they close on the held width once to confirm the object left them (:mod:`adqn.pickloop.release`), then
+open to the next grasp's width. The carry pauses for no time where the arm has
 left the fixed cameras' view, so the next observation is captured there while the arm moves on.
 """
 
 from __future__ import annotations
 
+import bisect
 from collections.abc import Callable
-from dataclasses import replace
+from dataclasses import dataclass, replace
 
 import numpy as np
 from numpy.typing import NDArray
 
-from adqn.execution import ActionPlan, Execution, execute_plan
+from adqn.execution import ActionPlan, Execution, Refusal, Stage, execute_plan
 from adqn.pickloop.pipeline import split_at
+from adqn.pickloop.release import CONFIRM_POLL, CONFIRM_SETTLE, confirm_width
 from adqn.pickloop.station import Station
 from adqn.pickloop.timeline import CycleRecord, PhaseKind, PhaseRecord
 from hardware.blending import from_measured
+from hardware.errors import NOT_EXECUTABLE
 from hardware.primitives import ArmStep, GripperCommand, GripperStep, Phase, PrimitivePlan
 from hardware.types import JointTrajectory
 
@@ -42,13 +46,28 @@ def carry_plan(carry: ArmStep) -> PrimitivePlan:
     return PrimitivePlan(steps=(carry, GripperStep("release", GripperCommand.OPEN)), yaw=0.0)
 
 
-def execute_preshaped(station: Station, plan: ActionPlan) -> tuple[Execution, float | None]:
-    """Run ``plan``; where the jaws move with the arm, a grasp's opening runs during its approach.
+@dataclass(frozen=True)
+class Preshaped:
+    """How the jaws moved during a pre-shaped grasp's approach.
 
-    Returns:
-        What ran, and the seconds the pre-shaping jaws took during the approach (None: the plan ran
-        as planned, its opening at rest before the approach).
+    Attributes:
+        opening: seconds they took to open to the grasp width, from the approach's start (or from the
+            release check's reading).
+        confirm: seconds of the last pick's release check before that (closing, settling, the reading);
+            0 when there was none.
+        stuck: the check met the last pick's object: the approach was cut where the jaws were read
+            (``cut``, the rest of it not run) and the grasp not attempted.
     """
+
+    opening: float
+    confirm: float = 0.0
+    stuck: bool = False
+    cut: JointTrajectory | None = None
+
+
+def preshape_steps(station: Station, plan: ActionPlan) -> tuple[GripperStep, ArmStep] | None:
+    """A grasp's opening and the approach it can run beside, where the jaws move with the arm; None
+    where the plan is not such a grasp or the jaws would not be open before the descent."""
     steps = plan.motion.steps
     opening, approach = (steps[0], steps[1]) if len(steps) > 1 else (None, None)
     if not (
@@ -58,22 +77,86 @@ def execute_preshaped(station: Station, plan: ActionPlan) -> tuple[Execution, fl
         and isinstance(approach, ArmStep)
         and approach.name == "approach"
     ):
-        return execute_plan(station.cell, plan), None
-    needed = abs(opening.width - station.gripper.state().width) / station.cell.config.gripper.speed
-    if needed > approach.trajectory.duration:  # the jaws would not be open before the descent
-        return execute_plan(station.cell, plan), None
-    moving = station.gripper.start_move(opening.width)
-    assert moving is not None  # jaws_move_with_arm: the gripper can
-    rest = replace(plan, motion=replace(plan.motion, steps=steps[1:]))
-    return execute_plan(station.cell, rest), moving
+        return None
+    speed = station.cell.config.gripper.speed
+    pending = station.releases.pending
+    if pending is None:
+        needed = abs(opening.width - station.gripper.state().width) / speed
+    else:  # close to confirm, settle and read, then open to the grasp width
+        check = abs(station.gripper.state().width - confirm_width(pending.held)) / speed + CONFIRM_SETTLE
+        needed = check + abs(opening.width - confirm_width(pending.held)) / speed
+    return (opening, approach) if needed <= approach.trajectory.duration else None
 
 
-def preshaped_phases(records: list[PhaseRecord], opening: float) -> list[PhaseRecord]:
-    """``records`` of a pre-shaped grasp (its approach first) with the jaws' ``opening`` (s) before the
-    approach, which starts with it: the approach's first ``opening`` seconds ran beside it."""
+def execute_preshaped(station: Station, plan: ActionPlan) -> tuple[Execution, Preshaped | None]:
+    """Run ``plan``; where the jaws move with the arm, a grasp's opening runs during its approach, and
+    with it the check that the last pick's object left the jaws (:mod:`adqn.pickloop.release`).
+
+    The caller settles a pending release at rest first where :func:`preshape_steps` finds no room.
+
+    Returns:
+        What ran, and how the jaws moved during the approach (None: the plan ran as planned, its
+        opening at rest before the approach).
+    """
+    found = preshape_steps(station, plan)
+    if found is None:
+        return execute_plan(station.cell, plan), None
+    opening, approach = found
+    rest = replace(plan, motion=replace(plan.motion, steps=plan.motion.steps[2:]))
+    pending = station.releases.take()
+    if pending is None:
+        moving = station.gripper.start_move(opening.width)
+        assert moving is not None  # jaws_move_with_arm: the gripper can
+        run = replace(plan, motion=replace(plan.motion, steps=plan.motion.steps[1:]))
+        return execute_plan(station.cell, run), Preshaped(moving)
+    closing = station.gripper.start_move(confirm_width(pending.held))
+    assert closing is not None
+    speed = station.cell.config.gripper.speed
+    # The jaws are read from the end of their stroke until they stop, at the latest when only the time to
+    # open to the grasp width before the descent is left; jaws still short of their target then are held.
+    last = approach.trajectory.duration - abs(opening.width - confirm_width(pending.held)) / speed
+    read_at = [min(closing + CONFIRM_SETTLE, last)]
+    opened: list[float] = []  # the opening's duration, once the jaws were found empty
+
+    def read() -> Again | bool | None:
+        """Read the jaws: open them to the grasp width if empty; read again while they still move."""
+        state = station.gripper.state()
+        if not state.object_detected:
+            moving = station.gripper.start_move(opening.width)
+            assert moving is not None
+            opened.append(moving)
+            return None
+        if state.is_moving and read_at[0] + CONFIRM_POLL <= last:
+            read_at[0] += CONFIRM_POLL
+            return Again(CONFIRM_POLL)
+        return False
+
+    trajectory = approach.trajectory
+    try:
+        pieces, cut = _run_with_events(station, trajectory, [(read_at[0], read)])
+    except NOT_EXECUTABLE as err:  # the arm refused a piece: the release is settled at rest by the caller
+        station.releases.pending = pending
+        return Execution((), Refusal.from_error(err, Stage.EXECUTE)), None
+    if cut is not None:  # the jaws met the object: the approach stopped where they were read
+        station.releases.pending = pending
+        ran = trajectory.duration - cut.duration
+        return Execution((Phase("approach", ran),)), Preshaped(0.0, confirm=read_at[0], stuck=True, cut=cut)
+    station.arm.merge(pieces, trajectory)  # one planned motion, however the check cut it
+    execution = execute_plan(station.cell, rest)
+    phases = (Phase("approach", trajectory.duration), *execution.phases)
+    return Execution(phases, execution.refusal), Preshaped(opened[0], confirm=read_at[0])
+
+
+def preshaped_phases(records: list[PhaseRecord], jaws: Preshaped) -> list[PhaseRecord]:
+    """``records`` of a pre-shaped grasp (its approach first) with the jaws' phases before the
+    approach, which starts with them: the release check (``confirm``, a verification with no bound)
+    and the opening to the grasp width ran during the approach's first seconds."""
     approach = records[0]
-    jaws = PhaseRecord("open", PhaseKind.GRIPPER, opening, bound=opening)
-    return [jaws, replace(approach, overlap=min(opening, approach.duration)), *records[1:]]
+    beside = [PhaseRecord("open", PhaseKind.GRIPPER, jaws.opening, bound=jaws.opening)]
+    if jaws.confirm > 0.0:
+        beside.insert(0, PhaseRecord("confirm", PhaseKind.GRIPPER, jaws.confirm, bound=0.0))
+    overlap = min(jaws.confirm + jaws.opening, approach.duration)
+    return [*beside, replace(approach, overlap=overlap), *records[1:]]
 
 
 def carry_and_release(
@@ -102,7 +185,7 @@ def carry_and_release(
     opening = _opening_start(station, trajectory, width)
     if opening is not None:
         events.append((opening, lambda: station.gripper.start_open()))
-    _run_with_events(station, trajectory, sorted(events, key=lambda event: event[0]))
+    _run_with_events(station, trajectory, events)
     station.arm.drain()
     # All of the opening at rest, or of one under way as much as lets the object fall.
     rest = station.gripper.open() if opening is None else _until_open(station, width)
@@ -124,12 +207,27 @@ def _until_open(station: Station, width: float) -> float:
     return clock.now() - start
 
 
+@dataclass(frozen=True)
+class Again:
+    """What an event's callback returns to be called again ``after`` seconds further into the motion."""
+
+    after: float
+
+
 def _run_with_events(
     station: Station, trajectory: JointTrajectory, events: list[tuple[float, Callable[[], object]]]
-) -> None:
-    """Execute ``trajectory``, calling each event's callback when the arm is that far into it (s)."""
-    done, rest = 0.0, trajectory
-    for at, callback in events:
+) -> tuple[int, JointTrajectory | None]:
+    """Execute ``trajectory``, calling each event's callback when the arm is that far into it (s); a
+    callback that returns False stops the arm's motion there, one that returns :class:`Again` is
+    called again that much later.
+
+    Returns:
+        How many pieces the arm executed, and the part of ``trajectory`` left unrun (None: all of it ran).
+    """
+    done, rest, pieces = 0.0, trajectory, 0
+    queue = sorted(events, key=lambda event: event[0])
+    while queue:
+        at, callback = queue.pop(0)
         if at - done > 0.0 and at < trajectory.duration:
             try:
                 before, rest = split_at(rest, at - done)
@@ -137,10 +235,16 @@ def _run_with_events(
                 before = None
             if before is not None:
                 station.arm.execute(_resumed(station, before, done))
-                done += before.duration
-        callback()
+                done, pieces = done + before.duration, pieces + 1
+        result = callback()
+        if result is False:
+            return pieces, rest
+        if isinstance(result, Again):
+            bisect.insort(queue, (at + result.after, callback), key=lambda event: event[0])
     if rest.duration > 0.0 or done == 0.0:
         station.arm.execute(_resumed(station, rest, done))
+        pieces += 1
+    return pieces, None
 
 
 def _resumed(station: Station, piece: JointTrajectory, into: float) -> JointTrajectory:

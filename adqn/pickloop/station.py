@@ -2,8 +2,9 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
+from adqn.pickloop.release import Releases
 from adqn.pickloop.timeline import CycleRecord
 from adqn.pickloop.timing import MotionTimer, RecordingArm, ViewGuard, WatchedGripper
 from hardware.cell import Cell
@@ -12,7 +13,8 @@ from hardware.primitives import Phase
 
 @dataclass(frozen=True)
 class Station:
-    """The cell as the loop drives it: the same devices behind recorders, the view test, the timer."""
+    """The cell as the loop drives it: the same devices behind recorders, the view test, the timer, and the
+    pick whose release is still to be confirmed."""
 
     cell: Cell
     arm: RecordingArm
@@ -20,6 +22,7 @@ class Station:
     guard: ViewGuard
     timer: MotionTimer
     blend: bool = False
+    releases: Releases = field(default_factory=Releases)
 
     @classmethod
     def wrap(cls, cell: Cell, cameras: tuple[str, ...], *, blend: bool = False) -> Station:
@@ -43,6 +46,12 @@ class Station:
         """Whether the jaws are moved during arm motions: a fast cell's motion on jaws that can
         (the gripper's ``start_move``)."""
         return self.blend and getattr(self.gripper.inner, "start_move", None) is not None
+
+    @property
+    def confirms_on_approach(self) -> bool:
+        """Whether a pick's release is confirmed during the next approach: jaws that move with the arm,
+        and fixed cameras (a camera on the arm sends it to the observation posture first)."""
+        return self.jaws_move_with_arm and not self.guard.on_arm
 
     def timed(self, phases: list[Phase], cycle: CycleRecord, *, clear: bool) -> bool:
         """Record ``phases`` (with what the arm executed meanwhile); whether the arm ends out of view."""

@@ -205,18 +205,31 @@ class Timeline:
 
     def add(self, cycle: CycleRecord) -> None:
         """Append a finished cycle, placing each phase without a start where the one before it ended."""
+        cycle.phases, end = self._place(cycle.phases)
+        self.cycles.append(cycle)
+        self.ends.append(end)
+
+    def add_to_last(self, phases: list[PhaseRecord]) -> None:
+        """Place ``phases``, which ran after the last cycle had ended (the last pick's release check at
+        the end of a run), and append them to it."""
+        if not self.cycles:
+            raise ValueError("no cycle to add phases to")
+        placed, end = self._place(phases)
+        self.cycles[-1].phases += placed
+        self.ends[-1] = max(self.ends[-1], end)
+
+    def _place(self, phases: list[PhaseRecord]) -> tuple[list[PhaseRecord], float]:
+        """``phases`` placed, each without a start where the one before it ended, and where they end."""
         placed = []
         end = self.cursor
-        for phase in cycle.phases:
+        for phase in phases:
             if phase.start is None:
                 start = self.cursor - phase.overlap
                 phase = replace(phase, start=start)
                 self.cursor = max(self.cursor, start + phase.duration)
             end = max(end, float(phase.start or 0.0) + phase.duration)
             placed.append(phase)
-        cycle.phases = placed
-        self.cycles.append(cycle)
-        self.ends.append(end)
+        return placed, end
 
     def cursor_after(self, phases: list[PhaseRecord]) -> float:
         """Where the loop's own sequence will have reached once ``phases`` (a cycle's so far) are placed

@@ -48,6 +48,13 @@ class RecordingArm(ArmWrapper):
         self.inner.execute(trajectory)
         self.executed.append(trajectory)
 
+    def merge(self, pieces: int, whole: JointTrajectory) -> None:
+        """Keep the last ``pieces`` executed trajectories as the one planned motion they were cut from
+        (``whole``), so that its motion is analysed as planned."""
+        if pieces > 0:
+            del self.executed[-pieces:]
+        self.executed.append(whole)
+
     def drain(self) -> list[JointTrajectory]:
         """The trajectories executed since the last drain."""
         executed, self.executed = self.executed, []

@@ -51,15 +51,22 @@ def test_blended_jaws_open_during_the_approach_and_let_go_over_the_bin_on_the_mo
     assert len(picked) == 3 and result.judge is not None and result.judge["in_bin"] == 3
     assert result.judge["lost"] == 0
     speed = 0.15  # m/s, the 2F-85's stroke
-    for cycle in picked:
+    for k, cycle in enumerate(picked):
         names = [p.name for p in cycle.phases if p.kind.value in ("motion", "gripper")]
-        # The opening runs beside the approach, which starts with it, not after it.
-        assert names[:3] == ["open", "approach", "descend"], names
+        # The opening runs beside the approach, which starts with it, not after it; after a pick the
+        # check that its object left the jaws runs there first.
+        jaws = ["open"] if k == 0 else ["confirm", "open"]
+        assert names[: len(jaws) + 2] == [*jaws, "approach", "descend"], names
         (approach,) = _phases(cycle.phases, "approach")
-        (opening,) = _phases(cycle.phases, "open")
-        assert opening.start == pytest.approx(approach.start) and approach.overlap == opening.duration
-        assert opening.duration <= approach.duration
+        beside = [p for name in jaws for p in _phases(cycle.phases, name)]
+        assert beside[0].start == pytest.approx(approach.start)
+        assert approach.overlap == pytest.approx(sum(p.duration for p in beside))
+        assert approach.overlap <= approach.duration
         assert _phases(cycle.phases, "release")[0].overlap > 0.0  # started during the carry
+        assert all(p.bound == 0.0 for p in _phases(cycle.phases, "confirm"))  # a verification
+    # The last pick's check, with no approach after it, ran at rest at the end of the run.
+    last = result.timeline.cycles[-1]
+    assert last.outcome is Outcome.CLEAR and [p.name for p in last.phases][-1] == "confirm"
     # Over the bin the arm waits only until the jaws are RELEASE_GAP past what they held: at rest that
     # takes well under what opening them fully from the held width would (opening fully, with the
     # servo's settling, took more than that).

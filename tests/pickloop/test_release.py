@@ -1,14 +1,15 @@
 """A pick counts once the object has left the jaws over the bin: one that stays on a finger would ride to
-the next grasp and be counted again there."""
+the next grasp and be counted again there. A fast cell checks during the next approach."""
 
 from __future__ import annotations
 
 import pybullet as p
+import pytest
 
 from adqn.agents import HeuristicAgent
 from adqn.pickloop import LoopConfig, Outcome, PickLoop, StopReason
-from adqn.pickloop.cycle import RELEASE_ATTEMPTS
 from adqn.pickloop.record import SimJudge
+from adqn.pickloop.release import RELEASE_ATTEMPTS
 from adqn.sim.env import SimEnv
 from hardware.interfaces import GripperWrapper
 from hardware.pybullet.gripper import SimGripper
@@ -83,3 +84,40 @@ def test_an_object_that_falls_into_the_bin_is_confirmed_and_counted() -> None:
     confirms = [phase for phase in picked.phases if phase.name == "confirm"]
     assert len(confirms) == 1 and confirms[0].duration > 0.0
     assert confirms[0].bound == 0.0  # a verification: not part of the time-optimal cycle
+
+
+class StickyFastGripper(StickyGripper):
+    """The sticky gripper with the simulated jaws' moves during arm motions (a fast cell's)."""
+
+    def start_move(self, width: float, *, speed: float | None = None) -> float:
+        return self.pybullet.start_move(width, speed=speed)
+
+
+def test_in_a_fast_cell_the_next_approach_meets_an_object_that_stayed_and_takes_it_back() -> None:
+    with sim_env(objects=2, seed=2) as env:
+        assert isinstance(env.cell.gripper, SimGripper)
+        gripper = StickyFastGripper(env, env.cell.gripper)
+        config = LoopConfig(cameras=OVERHEAD, blend=True)
+        loop = PickLoop(cell_view(env.cell, gripper=gripper), HeuristicAgent(), config, judge=SimJudge(env))
+        result = loop.run()
+        assert gripper.glued is not None and gripper.pybullet.touching(gripper.glued)[1]
+    assert result.stop_reason is StopReason.STUCK_IN_JAWS
+    assert result.timeline.count(Outcome.PICKED) == 0  # the first pick was taken back
+    picked, met = result.timeline.cycles
+    assert picked.outcome is Outcome.FAULT and "stayed in the jaws" in (picked.detail or "")
+    assert "confirm" not in [phase.name for phase in picked.phases]  # left to the next approach
+    # The next approach closed the jaws on it, went back to the bin and tried the openings there; the
+    # object waiting in the tray was not grasped.
+    assert met.action is None and result.judge is not None and result.judge["in_workspace"] == 1
+    names = [phase.name for phase in met.phases if phase.kind.value in ("motion", "gripper")]
+    assert names == ["confirm", "aborted_motion", "retreat", *["confirm", "release"] * RELEASE_ATTEMPTS]
+
+
+def test_in_a_fast_cell_a_limit_that_ends_the_run_checks_the_last_release_first() -> None:
+    with sim_env(objects=3, seed=1) as env:
+        config = LoopConfig(cameras=OVERHEAD, blend=True, max_actions=1)
+        result = PickLoop(env.cell, HeuristicAgent(), config, judge=SimJudge(env)).run()
+    assert result.stop_reason is StopReason.MAX_ACTIONS
+    (cycle,) = result.timeline.cycles
+    assert cycle.outcome is Outcome.PICKED and cycle.phases[-1].name == "confirm"
+    assert result.timeline.executed_time == pytest.approx(cycle.phases[-1].start + cycle.phases[-1].duration)

@@ -87,6 +87,17 @@ def test_a_decision_late_for_the_release_ends_after_it() -> None:
     assert timeline.cursor == pytest.approx(end)
 
 
+def test_a_check_after_the_last_cycle_is_placed_after_it_and_counted_in_it() -> None:
+    timeline = timeline_of(observe() + pick(0.4))
+    end = timeline.cursor
+    timeline.add_to_last([PhaseRecord("confirm", G, 0.3)])
+    (cycle,) = timeline.cycles
+    assert cycle.phases[-1].name == "confirm" and cycle.phases[-1].start == pytest.approx(end)
+    assert timeline.executed_time == pytest.approx(end + 0.3) == timeline.serial_time
+    with pytest.raises(ValueError, match="no cycle"):
+        Timeline().add_to_last([PhaseRecord("confirm", G, 0.3)])
+
+
 def test_phase_totals_add_up_to_the_serial_time() -> None:
     timeline = timeline_of(observe() + pick(0.4), observe() + pick(None))
     totals = timeline.phase_totals()
