@@ -35,7 +35,8 @@ class LoopConfig:
         blend: move like a fast cell: grasps pass the pre-grasp pose descending and lift straight into
             the carry (:mod:`hardware.blending`), and jaws that can move while the arm does open to the
             grasp width during the approach and, above the bin, during the end of the carry, the arm
-            leaving once they have let go (:mod:`adqn.pickloop.overlap`); False (default): every segment
+            leaving once they have let go (:mod:`adqn.pickloop.overlap`) and the release confirmed during
+            the next approach (:mod:`adqn.pickloop.release`); False (default): every segment
             from rest to rest, then the jaws - blended grasps lost the learned policy grasp success
             (BENCHMARKS.md, pick loop).
         level_table: level each camera's view on the table before fusion, correcting a believed tilt
