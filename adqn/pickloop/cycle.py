@@ -318,7 +318,9 @@ def _back_to_bin(
     moved = [replace(r, name="aborted_motion", overlap=min(jaws.confirm, r.duration)) for r in records]
     cycle.phases += [check, *moved]
     cycle.action = cycle.rank = None
-    cycle.detail = "the last pick's object stayed in the jaws: taken back to the bin"
+    read = jaws.read
+    stopped = "" if read is None else f" (closing on it, the jaws stopped at {read.width * 1000:.1f} mm)"
+    cycle.detail = f"the last pick's object stayed in the jaws{stopped}: taken back to the bin"
     logger.warning("cycle %d: %s", cycle.index, cycle.detail)
     try:
         back = station.cell.planner.move_joints(

@@ -27,7 +27,7 @@ from adqn.pickloop.timeline import CycleRecord, PhaseKind, PhaseRecord
 from hardware.blending import from_measured
 from hardware.errors import NOT_EXECUTABLE
 from hardware.primitives import ArmStep, GripperCommand, GripperStep, Phase, PrimitivePlan
-from hardware.types import JointTrajectory
+from hardware.types import GripperState, JointTrajectory
 
 # The TCP is this far inside the bin's rim before the jaws may open over it.
 BIN_MARGIN = 0.04  # m
@@ -56,13 +56,14 @@ class Preshaped:
         confirm: seconds of the last pick's release check before that (closing, settling, the reading);
             0 when there was none.
         stuck: the check met the last pick's object: the approach was cut where the jaws were read
-            (``cut``, the rest of it not run) and the grasp not attempted.
+            (``cut``, the rest of it not run; ``read``, what they reported) and the grasp not attempted.
     """
 
     opening: float
     confirm: float = 0.0
     stuck: bool = False
     cut: JointTrajectory | None = None
+    read: GripperState | None = None
 
 
 def preshape_steps(station: Station, plan: ActionPlan) -> tuple[GripperStep, ArmStep] | None:
@@ -78,14 +79,23 @@ def preshape_steps(station: Station, plan: ActionPlan) -> tuple[GripperStep, Arm
         and approach.name == "approach"
     ):
         return None
-    speed = station.cell.config.gripper.speed
     pending = station.releases.pending
     if pending is None:
-        needed = abs(opening.width - station.gripper.state().width) / speed
+        needed = jaws_time(station, opening.width)
     else:  # close to confirm, settle and read, then open to the grasp width
-        check = abs(station.gripper.state().width - confirm_width(pending.held)) / speed + CONFIRM_SETTLE
-        needed = check + abs(opening.width - confirm_width(pending.held)) / speed
+        confirm = confirm_width(pending.held)
+        reopen = abs(opening.width - confirm) / station.cell.config.gripper.speed
+        needed = jaws_time(station, confirm) + CONFIRM_SETTLE + reopen
     return (opening, approach) if needed <= approach.trajectory.duration else None
+
+
+def jaws_time(station: Station, width: float) -> float:
+    """Seconds the jaws take from where they are to ``width``: each jaw's travel where the gripper can
+    tell (its ``move_time``), else the change of width at the gripper's speed."""
+    move_time = getattr(station.gripper.inner, "move_time", None)
+    if move_time is not None:
+        return float(move_time(width))
+    return abs(width - station.gripper.state().width) / station.cell.config.gripper.speed
 
 
 def execute_preshaped(station: Station, plan: ActionPlan) -> tuple[Execution, Preshaped | None]:
@@ -117,10 +127,12 @@ def execute_preshaped(station: Station, plan: ActionPlan) -> tuple[Execution, Pr
     last = approach.trajectory.duration - abs(opening.width - confirm_width(pending.held)) / speed
     read_at = [min(closing + CONFIRM_SETTLE, last)]
     opened: list[float] = []  # the opening's duration, once the jaws were found empty
+    last_read: list[GripperState] = []
 
     def read() -> Again | bool | None:
         """Read the jaws: open them to the grasp width if empty; read again while they still move."""
         state = station.gripper.state()
+        last_read[:] = [state]
         if not state.object_detected:
             moving = station.gripper.start_move(opening.width)
             assert moving is not None
@@ -140,7 +152,9 @@ def execute_preshaped(station: Station, plan: ActionPlan) -> tuple[Execution, Pr
     if cut is not None:  # the jaws met the object: the approach stopped where they were read
         station.releases.pending = pending
         ran = trajectory.duration - cut.duration
-        return Execution((Phase("approach", ran),)), Preshaped(0.0, confirm=read_at[0], stuck=True, cut=cut)
+        return Execution((Phase("approach", ran),)), Preshaped(
+            0.0, confirm=read_at[0], stuck=True, cut=cut, read=last_read[-1]
+        )
     station.arm.merge(pieces, trajectory)  # one planned motion, however the check cut it
     execution = execute_plan(station.cell, rest)
     phases = (Phase("approach", trajectory.duration), *execution.phases)

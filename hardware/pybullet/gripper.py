@@ -188,8 +188,8 @@ class SimGripper(Gripper):
         speed = self.config.speed if speed is None else speed
         if not 0.0 < speed <= self.config.speed:
             raise ValueError(f"gripper speed must be in (0, {self.config.speed}] m/s, got {speed}")
+        duration = self.move_time(width, speed=speed)
         self._target_width = width
-        distance = max(abs(width / 2 - q) for q in self._jaw_positions())
         for joint in self.finger_joints:
             # The servo's velocity cap holds each jaw to half the width's rate, as move() ramps it.
             p.setJointMotorControl2(
@@ -204,7 +204,13 @@ class SimGripper(Gripper):
                 physicsClientId=self.world.client,
             )
         self._capped = True
-        return 2 * distance / speed
+        return duration
+
+    def move_time(self, width: float, *, speed: float | None = None) -> float:
+        """The time a move to ``width`` takes from where the jaws are, s: what :meth:`start_move` would
+        return. Jaws left apart by an off-centre object travel unequally, and the farther one sets it."""
+        speed = self.config.speed if speed is None else speed
+        return 2 * max(abs(width / 2 - q) for q in self._jaw_positions()) / speed
 
     def _uncap(self) -> None:
         """Lift the servo's velocity cap a started move left (PyBullet keeps it across commands): a

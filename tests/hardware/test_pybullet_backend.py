@@ -153,6 +153,19 @@ def test_opening_from_uneven_jaws_moves_neither_inward(
     np.testing.assert_allclose(track[-1], gripper.max_width / 2, atol=1e-3)
 
 
+def test_a_move_from_uneven_jaws_takes_the_farther_jaws_time(cell: SimCell) -> None:
+    # Left apart by an off-centre object, the jaws are 44 mm apart but one is 20 mm farther out than the
+    # other: to close to 20 mm it travels 22 mm where the width alone says 12 mm each.
+    gripper = cell.sim_gripper
+    for joint, position in zip(gripper.finger_joints, (0.032, 0.012), strict=True):
+        p.resetJointState(cell.arm_body, joint, position, 0.0, physicsClientId=cell.world.client)
+    speed = cell.config.gripper.speed
+    expected = 2 * (0.032 - 0.010) / speed
+    assert gripper.move_time(0.02) == pytest.approx(expected)
+    assert gripper.start_move(0.02) == pytest.approx(expected)
+    assert gripper.move_time(0.02, speed=speed / 2) == pytest.approx(2 * expected)
+
+
 def test_devices_refuse_commands_when_disconnected(cell: SimCell) -> None:
     cell.disconnect()
     assert not cell.is_connected
