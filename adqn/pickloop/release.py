@@ -12,15 +12,11 @@ object during an approach turn the arm back to the bin, where it is released aga
 from __future__ import annotations
 
 import logging
-from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
 from adqn.pickloop.outcome import Stop, StopReason
+from adqn.pickloop.station import PendingRelease, Station
 from adqn.pickloop.timeline import CycleRecord, Outcome, PhaseKind, PhaseRecord
 from hardware.primitives import Phase
-
-if TYPE_CHECKING:  # the station keeps a Releases: a run-time import would be circular
-    from adqn.pickloop.station import Station
 
 logger = logging.getLogger(__name__)
 
@@ -33,30 +29,6 @@ RELEASE_ATTEMPTS = 2
 CONFIRM_SETTLE = 0.03  # s (a simulated 2F-85 is within 0.3 mm of its target by the end of the stroke)
 # Jaws still moving when first read are read again this often until they stop.
 CONFIRM_POLL = 0.02  # s
-
-
-@dataclass(frozen=True)
-class PendingRelease:
-    """A pick whose release is still to be confirmed: how wide the jaws held its object and its cycle."""
-
-    held: float  # m
-    cycle: CycleRecord
-
-
-class Releases:
-    """The one pick (at most) whose release has not been confirmed yet, kept on the station."""
-
-    def __init__(self) -> None:
-        self.pending: PendingRelease | None = None
-
-    def defer(self, held: float, cycle: CycleRecord) -> None:
-        """Leave the confirmation of ``cycle``'s release to the next approach."""
-        self.pending = PendingRelease(held, cycle)
-
-    def take(self) -> PendingRelease | None:
-        """The pending release, no longer pending."""
-        pending, self.pending = self.pending, None
-        return pending
 
 
 def confirm_width(held: float) -> float:

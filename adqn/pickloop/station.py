@@ -4,11 +4,34 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from adqn.pickloop.release import Releases
 from adqn.pickloop.timeline import CycleRecord
 from adqn.pickloop.timing import MotionTimer, RecordingArm, ViewGuard, WatchedGripper
 from hardware.cell import Cell
 from hardware.primitives import Phase
+
+
+@dataclass(frozen=True)
+class PendingRelease:
+    """A pick whose release is still to be confirmed: how wide the jaws held its object and its cycle."""
+
+    held: float  # m
+    cycle: CycleRecord
+
+
+class Releases:
+    """The one pick (at most) whose release has not been confirmed yet, kept on the station."""
+
+    def __init__(self) -> None:
+        self.pending: PendingRelease | None = None
+
+    def defer(self, held: float, cycle: CycleRecord) -> None:
+        """Leave the confirmation of ``cycle``'s release to the next approach."""
+        self.pending = PendingRelease(held, cycle)
+
+    def take(self) -> PendingRelease | None:
+        """The pending release, no longer pending."""
+        pending, self.pending = self.pending, None
+        return pending
 
 
 @dataclass(frozen=True)
