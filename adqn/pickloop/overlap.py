@@ -22,7 +22,7 @@ from numpy.typing import NDArray
 from adqn.execution import ActionPlan, Execution, Refusal, Stage, execute_plan
 from adqn.pickloop.pipeline import split_at
 from adqn.pickloop.release import CONFIRM_POLL, CONFIRM_SETTLE, confirm_width
-from adqn.pickloop.station import Station
+from adqn.pickloop.station import PendingRelease, Station
 from adqn.pickloop.timeline import CycleRecord, PhaseKind, PhaseRecord
 from hardware.blending import from_measured
 from hardware.errors import NOT_EXECUTABLE
@@ -111,54 +111,68 @@ def execute_preshaped(station: Station, plan: ActionPlan) -> tuple[Execution, Pr
     found = preshape_steps(station, plan)
     if found is None:
         return execute_plan(station.cell, plan), None
-    opening, approach = found
-    rest = replace(plan, motion=replace(plan.motion, steps=plan.motion.steps[2:]))
+    opening, _ = found
     pending = station.releases.take()
     if pending is None:
         moving = station.gripper.start_move(opening.width)
         assert moving is not None  # jaws_move_with_arm: the gripper can
         run = replace(plan, motion=replace(plan.motion, steps=plan.motion.steps[1:]))
         return execute_plan(station.cell, run), Preshaped(moving)
-    closing = station.gripper.start_move(confirm_width(pending.held))
-    assert closing is not None
-    speed = station.cell.config.gripper.speed
-    # The jaws are read from the end of their stroke until they stop, at the latest when only the time to
-    # open to the grasp width before the descent is left; jaws still short of their target then are held.
-    last = approach.trajectory.duration - abs(opening.width - confirm_width(pending.held)) / speed
-    read_at = [min(closing + CONFIRM_SETTLE, last)]
-    opened: list[float] = []  # the opening's duration, once the jaws were found empty
-    last_read: list[GripperState] = []
+    return _checked_approach(station, plan, pending)
 
-    def read() -> Again | bool | None:
-        """Read the jaws: open them to the grasp width if empty; read again while they still move."""
-        state = station.gripper.state()
-        last_read[:] = [state]
+
+class _JawCheck:
+    """The release check's readings during an approach: from the end of the jaws' closing stroke until
+    they stop, at the latest when only the time to open to the grasp width before the descent is left
+    (``last``, s into the approach); jaws still short of their target then count as holding."""
+
+    def __init__(self, station: Station, grasp_width: float, first: float, last: float) -> None:
+        self.station, self.grasp_width, self.last = station, grasp_width, last
+        self.at = min(first, last)  # s into the approach of the latest reading
+        self.opening: float | None = None  # the opening's duration, once the jaws were found empty
+        self.state: GripperState | None = None
+
+    def read(self) -> Again | bool | None:
+        """Read the jaws: open them to the grasp width if empty (None); read again while they still
+        move (:class:`Again`); False once they stopped on an object."""
+        self.state = state = self.station.gripper.state()
         if not state.object_detected:
-            moving = station.gripper.start_move(opening.width)
-            assert moving is not None
-            opened.append(moving)
+            self.opening = self.station.gripper.start_move(self.grasp_width)
             return None
-        if state.is_moving and read_at[0] + CONFIRM_POLL <= last:
-            read_at[0] += CONFIRM_POLL
+        if state.is_moving and self.at + CONFIRM_POLL <= self.last:
+            self.at += CONFIRM_POLL
             return Again(CONFIRM_POLL)
         return False
 
+
+def _checked_approach(
+    station: Station, plan: ActionPlan, pending: PendingRelease
+) -> tuple[Execution, Preshaped | None]:
+    """A pre-shaped grasp whose approach starts with the check of the last pick's release; the pending
+    release stays pending if the check met the object or the arm refused the approach."""
+    opening, approach = plan.motion.steps[0], plan.motion.steps[1]
+    assert isinstance(opening, GripperStep) and isinstance(approach, ArmStep)  # preshape_steps found them
+    confirm = confirm_width(pending.held)
+    closing = station.gripper.start_move(confirm)
+    assert closing is not None  # jaws_move_with_arm: the gripper can
     trajectory = approach.trajectory
+    reopen = abs(opening.width - confirm) / station.cell.config.gripper.speed
+    check = _JawCheck(station, opening.width, closing + CONFIRM_SETTLE, trajectory.duration - reopen)
     try:
-        pieces, cut = _run_with_events(station, trajectory, [(read_at[0], read)])
+        pieces, cut = _run_with_events(station, trajectory, [(check.at, check.read)])
     except NOT_EXECUTABLE as err:  # the arm refused a piece: the release is settled at rest by the caller
         station.releases.pending = pending
         return Execution((), Refusal.from_error(err, Stage.EXECUTE)), None
     if cut is not None:  # the jaws met the object: the approach stopped where they were read
         station.releases.pending = pending
-        ran = trajectory.duration - cut.duration
-        return Execution((Phase("approach", ran),)), Preshaped(
-            0.0, confirm=read_at[0], stuck=True, cut=cut, read=last_read[-1]
-        )
+        jaws = Preshaped(0.0, confirm=check.at, stuck=True, cut=cut, read=check.state)
+        return Execution((Phase("approach", trajectory.duration - cut.duration),)), jaws
+    assert check.opening is not None  # not cut: a reading found the jaws empty and opened them
     station.arm.merge(pieces, trajectory)  # one planned motion, however the check cut it
+    rest = replace(plan, motion=replace(plan.motion, steps=plan.motion.steps[2:]))
     execution = execute_plan(station.cell, rest)
     phases = (Phase("approach", trajectory.duration), *execution.phases)
-    return Execution(phases, execution.refusal), Preshaped(opened[0], confirm=read_at[0])
+    return Execution(phases, execution.refusal), Preshaped(check.opening, confirm=check.at)
 
 
 def preshaped_phases(records: list[PhaseRecord], jaws: Preshaped) -> list[PhaseRecord]:
