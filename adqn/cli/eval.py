@@ -162,7 +162,7 @@ def method_info(method: Any) -> dict[str, str]:
 
 def run(args: argparse.Namespace) -> int:
     """Check the inputs, run the protocol, write the report."""
-    from adqn.eval.protocol import ProtocolConfig, evaluate
+    from adqn.eval.protocol import ProtocolConfig
     from adqn.eval.report import write_report
     from adqn.sim.perturb import PerturbationError, parse_perturbations
     from hardware.config import CellConfig
@@ -172,6 +172,8 @@ def run(args: argparse.Namespace) -> int:
             "--runs and --workers must be at least 1, --strip-cases and --timing-repeats at least 0"
         )
     _check_ray(args.ray_address)
+    if args.from_runs and (args.record is not None or args.ray_address is not None):
+        raise UserError("--from-runs reads runs already made: leave out --record and --ray-address")
     if args.record is not None:
         require_rerun("--record")
     args.vpg_cases = vpg_case_folder(args.vpg_cases)
@@ -198,16 +200,7 @@ def run(args: argparse.Namespace) -> int:
     )
     inference, how = _time_inference(args, methods, cases, config, cell)
     start = time.perf_counter()
-    with _runner(args.ray_address) as runner:
-        outcomes = evaluate(
-            methods,
-            cases,
-            config,
-            cell=cell,
-            workers=args.workers,
-            progress=not args.no_progress,
-            runner=runner,
-        )
+    outcomes = _outcomes(args, methods, cases, config, cell)
     wall = time.perf_counter() - start
     info = {**_run_info(args, config, methods, cases, wall), "inference_timing": how}
     figures = {name: t.seconds for name, t in inference.items()}
@@ -217,6 +210,30 @@ def run(args: argparse.Namespace) -> int:
     _print_tables(outcomes, figures)
     print(f"{len(outcomes)} runs in {wall:.0f} s; wrote {len(files)} files to {args.out}")
     return 0
+
+
+def _outcomes(
+    args: argparse.Namespace, methods: list[Any], cases: list[Any], config: Any, cell: Any
+) -> list[Any]:
+    """The benchmark's runs: made now, or gathered from ``--from-runs`` folders."""
+    from adqn.eval.protocol import evaluate
+    from adqn.eval.recorded import RecordedRunsError, recorded_outcomes
+
+    if args.from_runs:
+        try:
+            return recorded_outcomes(args.from_runs, methods, cases, config, cell=cell)
+        except RecordedRunsError as err:
+            raise UserError(f"--from-runs: {err}") from err
+    with _runner(args.ray_address) as runner:
+        return evaluate(
+            methods,
+            cases,
+            config,
+            cell=cell,
+            workers=args.workers,
+            progress=not args.no_progress,
+            runner=runner,
+        )
 
 
 def _check_ray(address: str | None) -> None:

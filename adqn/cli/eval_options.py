@@ -6,14 +6,14 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from adqn.cli.args import LEVEL_TABLE_HELP, perturb_arg
+from adqn.cli.args import LEVEL_TABLE_HELP, existing_dir, perturb_arg
 
 SUITES = ("paper", "vpg", "packed", "unseen")
 SUITE_CHOICES = (*SUITES, "all")
 
 
 def add_parallel_arguments(parser: argparse.ArgumentParser) -> None:
-    """``--workers`` and ``--ray-address``."""
+    """``--workers`` and ``--ray-address`` (where the runs execute), ``--from-runs`` (runs made before)."""
     parser.add_argument(
         "--workers",
         type=int,
@@ -26,6 +26,16 @@ def add_parallel_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="ADDR",
         help="run the runs as Ray tasks on the cluster at ADDR (auto, HEAD:6379, or local for a Ray started "
         "here; needs the distributed extra)",
+    )
+    parser.add_argument(
+        "--from-runs",
+        action="append",
+        type=existing_dir,
+        default=[],
+        metavar="DIR",
+        help="gather the runs from earlier evaluations' --out folders instead of running them (repeatable): "
+        "every run the other options ask for must be in one of them, with the same seeds, model files and "
+        "cell; --timing-repeats then times each method's decisions here, apart from those runs",
     )
 
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Literal
+from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 from numpy.typing import NDArray
@@ -77,32 +77,64 @@ class RunOutcome:
 def read_run_records(path: Path) -> dict[tuple[str, str], list[RunRecord]]:
     """The runs of a runs.jsonl (as :meth:`RunOutcome.to_dict` wrote them) by (suite, method)."""
     grouped: dict[tuple[str, str], list[RunRecord]] = {}
-    for line in path.read_text().splitlines():
-        if not line.strip():
-            continue
-        run = json.loads(line)
-        actions = [
-            ActionRecord(
-                primitive=s["primitive"],
-                success=bool(s["success"]),
-                motion_time=float(s["sim_time"]),
-                inference_time=float(s["inference_time"]),
-                # Logs written before it was recorded: a shift's success is the scene having changed.
-                scene_changed=None if s.get("scene_changed") is None else bool(s["scene_changed"]),
-            )
-            for s in run["steps"]
-        ]
-        record = RunRecord(
-            case=run["case"],
-            objects=int(run["objects"]),
-            actions=actions,
-            objects_lost=int(run["objects_lost"]),
-            seed=int(run["seed"]),
-            run=int(run["run"]),
-            repeated_failures=int(run.get("repeated_failures", 0)),  # absent from older logs
-        )
-        grouped.setdefault((run["suite"], run["method"]), []).append(record)
+    for outcome in read_run_outcomes(path):
+        grouped.setdefault((outcome.suite, outcome.method), []).append(outcome.record)
     return grouped
+
+
+def read_run_outcomes(path: Path) -> list[RunOutcome]:
+    """Every run of a runs.jsonl, in file order, without pictures; a run's case index is not in the log and
+    reads as -1 (:func:`adqn.eval.recorded.recorded_outcomes` sets it from the cases)."""
+    return [run_outcome(json.loads(line)) for line in path.read_text().splitlines() if line.strip()]
+
+
+def run_outcome(run: dict[str, Any]) -> RunOutcome:
+    """A run from its :meth:`RunOutcome.to_dict` form (case index -1, no pictures)."""
+    steps = [step_from_dict(s) for s in run["steps"]]
+    record = RunRecord(
+        case=run["case"],
+        objects=int(run["objects"]),
+        actions=[
+            ActionRecord(s.primitive, s.success, s.sim_time, s.inference_time, scene_changed=s.scene_changed)
+            for s in steps
+        ],
+        objects_lost=int(run["objects_lost"]),
+        seed=int(run["seed"]),
+        run=int(run["run"]),
+        repeated_failures=int(run.get("repeated_failures", 0)),  # absent from older logs
+    )
+    families = tuple(run.get("object_families") or ())
+    return RunOutcome(
+        run["method"],
+        run["suite"],
+        -1,
+        record,
+        run["end"],
+        steps,
+        error=run.get("error"),
+        object_families=families,
+    )
+
+
+def step_from_dict(step: dict[str, Any]) -> StepLog:
+    """A step from its runs.jsonl form; logs written before ``scene_changed`` was recorded read None, and a
+    shift's success then says whether the scene changed."""
+    changed = step.get("scene_changed")
+    picked = step.get("picked_object")
+    return StepLog(
+        primitive=step["primitive"],
+        success=bool(step["success"]),
+        pixel=(int(step["pixel"][0]), int(step["pixel"][1])),
+        rotation=int(step["rotation"]),
+        score=float(step["score"]),
+        sim_time=float(step["sim_time"]),
+        inference_time=float(step["inference_time"]),
+        objects_left=int(step["objects_left"]),
+        objects_lost=int(step["objects_lost"]),
+        error=step.get("error"),
+        scene_changed=None if changed is None else bool(changed),
+        picked_object=None if picked is None else int(picked),
+    )
 
 
 def action_record(action: Action, result: StepResult, inference_time: float) -> ActionRecord:

@@ -60,7 +60,18 @@ def test_no_runs_is_an_error() -> None:
 
 def test_shifts_per_action_and_the_share_that_changed_the_scene_from_a_runs_log(tmp_path: Path) -> None:
     def step(primitive: str, success: bool, **extra: object) -> dict[str, object]:
-        return {"primitive": primitive, "success": success, "sim_time": 10.0, "inference_time": 0.5, **extra}
+        return {
+            "primitive": primitive,
+            "success": success,
+            "pixel": [0, 0],
+            "rotation": 0,
+            "score": 1.0,
+            "sim_time": 10.0,
+            "inference_time": 0.5,
+            "objects_left": 1,
+            "objects_lost": 0,
+            **extra,
+        }
 
     runs = [
         # Recorded: a shift that moved nothing, one that did, and a failed grasp that still moved things.
@@ -83,6 +94,7 @@ def test_shifts_per_action_and_the_share_that_changed_the_scene_from_a_runs_log(
                 "seed": 0,
                 "objects": 2,
                 "objects_lost": 0,
+                "end": "action-limit",
                 "steps": steps,
             }
         )
