@@ -55,15 +55,20 @@ class Preshaped:
             release check's reading).
         confirm: seconds of the last pick's release check before that (closing, settling, the reading);
             0 when there was none.
-        stuck: the check met the last pick's object: the approach was cut where the jaws were read
-            (``cut``, the rest of it not run; ``read``, what they reported) and the grasp not attempted.
+        cut: where the check met the last pick's object, the approach was cut at the reading (the rest
+            of it not run, the grasp not attempted); None where the check found the jaws empty.
+        read: what the jaws reported at that reading.
     """
 
     opening: float
     confirm: float = 0.0
-    stuck: bool = False
     cut: JointTrajectory | None = None
     read: GripperState | None = None
+
+    @property
+    def stuck(self) -> bool:
+        """The check met the last pick's object (see ``cut``)."""
+        return self.cut is not None
 
 
 def preshape_steps(station: Station, plan: ActionPlan) -> tuple[GripperStep, ArmStep] | None:
@@ -84,8 +89,7 @@ def preshape_steps(station: Station, plan: ActionPlan) -> tuple[GripperStep, Arm
         needed = jaws_time(station, opening.width)
     else:  # close to confirm, settle and read, then open to the grasp width
         confirm = confirm_width(pending.held)
-        reopen = abs(opening.width - confirm) / station.cell.config.gripper.speed
-        needed = jaws_time(station, confirm) + CONFIRM_SETTLE + reopen
+        needed = jaws_time(station, confirm) + CONFIRM_SETTLE + _reopen_time(station, confirm, opening.width)
     return (opening, approach) if needed <= approach.trajectory.duration else None
 
 
@@ -96,6 +100,12 @@ def jaws_time(station: Station, width: float) -> float:
     if move_time is not None:
         return float(move_time(width))
     return abs(width - station.gripper.state().width) / station.cell.config.gripper.speed
+
+
+def _reopen_time(station: Station, confirm: float, grasp: float) -> float:
+    """Seconds from the release check's width to the grasp width at the gripper's speed: not yet known
+    from each jaw's travel while the check is still to close them."""
+    return abs(grasp - confirm) / station.cell.config.gripper.speed
 
 
 def execute_preshaped(station: Station, plan: ActionPlan) -> tuple[Execution, Preshaped | None]:
@@ -156,8 +166,8 @@ def _checked_approach(
     closing = station.gripper.start_move(confirm)
     assert closing is not None  # jaws_move_with_arm: the gripper can
     trajectory = approach.trajectory
-    reopen = abs(opening.width - confirm) / station.cell.config.gripper.speed
-    check = _JawCheck(station, opening.width, closing + CONFIRM_SETTLE, trajectory.duration - reopen)
+    last = trajectory.duration - _reopen_time(station, confirm, opening.width)
+    check = _JawCheck(station, opening.width, closing + CONFIRM_SETTLE, last)
     try:
         pieces, cut = _run_with_events(station, trajectory, [(check.at, check.read)])
     except NOT_EXECUTABLE as err:  # the arm refused a piece: the release is settled at rest by the caller
@@ -165,7 +175,7 @@ def _checked_approach(
         return Execution((), Refusal.from_error(err, Stage.EXECUTE)), None
     if cut is not None:  # the jaws met the object: the approach stopped where they were read
         station.releases.pending = pending
-        jaws = Preshaped(0.0, confirm=check.at, stuck=True, cut=cut, read=check.state)
+        jaws = Preshaped(0.0, confirm=check.at, cut=cut, read=check.state)
         return Execution((Phase("approach", trajectory.duration - cut.duration),)), jaws
     assert check.opening is not None  # not cut: a reading found the jaws empty and opened them
     station.arm.merge(pieces, trajectory)  # one planned motion, however the check cut it
