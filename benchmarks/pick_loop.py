@@ -1,9 +1,10 @@
 """Picks per hour of the pick loop over several 10-object test scenes: serial and pipelined, executed.
 
-Runs `adqn pick-loop` three times per seed for each decider (the scripted heuristic, an ONNX model, ...):
-as before (`--serial`), with the fast cell's motion (`--serial --blend`) and pipelined (`--blend`, the
-default), one right after the other so all see the same machine load, and prints one table per decider
-and mode plus the phase breakdown per action. Motion is simulated at the cell's
+Runs `adqn pick-loop` four times per seed for each decider (the scripted heuristic, an ONNX model, ...):
+as before (`--serial`), with the fast cell's motion (`--serial --blend`), pipelined (`--blend`) and
+pipelined with the jaws opened to the object (`--blend --jaw-clearance 10`), one right after the other
+so all see the same machine load, and prints one table per decider and mode plus the phase breakdown
+per action. Motion is simulated at the cell's
 configured limits; compute is measured here, so run the deciders in the same invocation to compare them.
 With --reports it only summarises reports an earlier run wrote.
 
@@ -29,8 +30,14 @@ COLUMNS = (
 
 
 # before: the loop as it was (one step after another, every via point at rest); serial: the fast cell's
-# motion without pipelining; pipelined: both (the default).
-MODES = {"before": ["--serial"], "serial": ["--serial", "--blend"], "pipelined": ["--blend"]}
+# motion without pipelining; pipelined: both; fitted: pipelined, each grasp opened only as wide as the
+# heightmap shows the object between the fingers, 10 mm beside each pad.
+MODES = {
+    "before": ["--serial"],
+    "serial": ["--serial", "--blend"],
+    "pipelined": ["--blend"],
+    "fitted": ["--blend", "--jaw-clearance", "10"],
+}
 
 
 def run_decider(decider: str, seeds: list[int], objects: int, out: Path) -> dict[str, list[Path]]:

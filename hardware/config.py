@@ -173,6 +173,8 @@ class GripperConfig(StrictModel):
     speed: float = Field(0.15, gt=0.0, le=0.15, description="closing/opening speed, m/s")
     force: float = Field(60.0, ge=20.0, le=235.0, description="grip force, N")
     min_held_width: float = Field(0.004, description="below this the jaws closed on nothing")
+    finger_thickness: float = Field(0.010, gt=0.0, description="a finger pad along the closing axis, m")
+    finger_width: float = Field(0.022, gt=0.0, description="a finger pad across the closing axis, m")
 
 
 class CellConfig(StrictModel):

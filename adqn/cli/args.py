@@ -25,6 +25,17 @@ def existing_file(value: str) -> Path:
     return path
 
 
+def millimetres(value: str) -> float:
+    """A length in mm, at least 0, returned in metres."""
+    try:
+        mm = float(value)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{value!r} is not a number of millimetres") from None
+    if not mm >= 0 or mm == float("inf"):
+        raise argparse.ArgumentTypeError(f"{value} mm: give a finite length of at least 0 mm")
+    return mm / 1000.0
+
+
 def existing_dir(value: str) -> Path:
     """A path that must name an existing folder."""
     path = Path(value)

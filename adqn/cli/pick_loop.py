@@ -18,8 +18,13 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from adqn import SHIPPED_MODEL
-from adqn.cli.args import LEVEL_TABLE_HELP, existing_file
 from adqn.cli.main import UserError
+from adqn.cli.pick_loop_options import (
+    add_agent_arguments,
+    add_cell_arguments,
+    add_output_arguments,
+    add_stop_arguments,
+)
 
 if TYPE_CHECKING:
     from adqn.agents import Agent
@@ -45,110 +50,16 @@ def register(subparsers: Any) -> None:
         "is reached. Reports picks per hour from a timeline of every phase: serial, pipelined (capture and "
         "inference hidden behind motion) and the arm's physical bound.",
     )
-    _cell_arguments(parser)
-    _agent_arguments(parser)
-    _stop_arguments(parser)
-    _output_arguments(parser)
+    add_cell_arguments(parser)
+    add_agent_arguments(parser)
+    add_stop_arguments(parser)
+    add_output_arguments(parser)
     parser.set_defaults(func=run)
-
-
-def _cell_arguments(parser: argparse.ArgumentParser) -> None:
-    cell = parser.add_argument_group("cell")
-    cell.add_argument("--backend", choices=["sim", "real"], default="sim", help="simulated or physical cell")
-    cell.add_argument("--level-table", action="store_true", help=LEVEL_TABLE_HELP)
-    cell.add_argument(
-        "--cell", type=existing_file, default=None, help="cell YAML (required for --backend real)"
-    )
-    cell.add_argument(
-        "--cameras", default=None, help="comma-separated camera names (default: the fixed ones)"
-    )
-    scene = parser.add_argument_group("scene (simulation)")
-    scene.add_argument(
-        "--scene",
-        type=existing_file,
-        default=None,
-        help="scene JSON (default: a random clutter), e.g. DIR/case-00-clutter.json of a case folder built "
-        "by `adqn sim cases` (DIR/index.json, one scene per case, DIR/objects/ with the object files the "
-        "scenes name relative to themselves, pinned by sha256)",
-    )
-    scene.add_argument("--objects", type=int, default=10, help="objects of the random clutter (test split)")
-    scene.add_argument("--kind", choices=["clutter", "adhesive", "stack"], default="clutter")
-    scene.add_argument("--seed", type=int, default=0, help="scene and camera-noise seed")
-
-
-def _agent_arguments(parser: argparse.ArgumentParser) -> None:
-    decide = parser.add_argument_group("agent (one of)")
-    who = decide.add_mutually_exclusive_group()
-    who.add_argument(
-        "--agent", choices=["heuristic", "random"], default=None, help="a scripted agent instead of a model"
-    )
-    who.add_argument(
-        "--model",
-        type=existing_file,
-        default=None,
-        help="ONNX model run in process, its card beside it (default: the shipped models/adqn.onnx; "
-        "without it or its card, the scripted heuristic agent, with a warning)",
-    )
-    who.add_argument("--server", default=None, metavar="URL", help="grasp server, e.g. http://127.0.0.1:8000")
-    decide.add_argument("--api-key", default=None, help="X-API-Key for --server")
-    decide.add_argument("--timeout", type=float, default=10.0, help="seconds per server request")
-    decide.add_argument("--retries", type=int, default=3, help="retries of a failed server request")
-    decide.add_argument("--backoff", type=float, default=0.5, help="first retry delay, doubling, s")
-    decide.add_argument("--primitives", default="shift,grasp", help="primitives a model may choose")
-    decide.add_argument("--top-k", type=int, default=10, help="ranked actions asked for")
-    decide.add_argument("--threads", type=int, default=None, help="onnxruntime threads for --model")
-
-
-def _stop_arguments(parser: argparse.ArgumentParser) -> None:
-    stop = parser.add_argument_group("stopping")
-    stop.add_argument("--picks", type=int, default=None, help="stop after this many picks")
-    stop.add_argument("--duration", type=float, default=None, help="stop after this many s of cell time")
-    stop.add_argument("--max-actions", type=int, default=30, help="stop after this many actions")
-    stop.add_argument(
-        "--serial",
-        action="store_true",
-        help="observe and decide only once the release has ended (default: pipelined, the next frame "
-        "captured during the carry once the arm has left the fixed cameras' view and decided on in a worker "
-        "thread while the arm moves on; the same checks, faster)",
-    )
-    stop.add_argument(
-        "--blend",
-        action="store_true",
-        help="move like a fast cell: a grasp passes the pre-grasp pose descending and lifts straight into "
-        "the carry to the bin (default: the arm stops at every via point; blended grasps lost the learned "
-        "policy grasp success in BENCHMARKS.md's pick loop, so they are not the default yet)",
-    )
-
-
-def _output_arguments(parser: argparse.ArgumentParser) -> None:
-    timing = parser.add_argument_group("timing and output")
-    timing.add_argument(
-        "--capture-time",
-        type=float,
-        default=None,
-        help="seconds counted per captured frame (default: 1/30, a real D435, in simulation; measured on "
-        "a real cell); 0 ignores capture",
-    )
-    timing.add_argument(
-        "--min-coverage", type=float, default=0.5, help="fraction of the workspace an observation must see"
-    )
-    timing.add_argument(
-        "--report",
-        type=Path,
-        default=None,
-        help="JSON report to write; the markdown summary and two PNGs (REPORT-timeline.png: each cycle's "
-        "phases; REPORT-rate.png: picks per hour over cell time) go beside it",
-    )
-    timing.add_argument(
-        "--summary", type=Path, default=None, help="markdown summary path (default: REPORT.md)"
-    )
-    timing.add_argument("--record", type=Path, default=None, help="folder to save every cycle's data in")
-    timing.add_argument("--quiet", action="store_true", help="no live progress line")
 
 
 def run(args: argparse.Namespace) -> int:
     """Build the cell and agent, run the loop, print and write the report."""
-    from adqn.pickloop import LoopConfig, PickLoop
+    from adqn.pickloop import PickLoop
     from adqn.pickloop.figures import write_figures
     from adqn.pickloop.loop import D435_FRAME_TIME
     from adqn.pickloop.record import SimJudge
@@ -169,18 +80,7 @@ def run(args: argparse.Namespace) -> int:
             cell, judge, default_capture = _real_cell(args), None, None
             cell.connect()
         cameras = _cameras(args, cell.config)
-        config = LoopConfig(
-            cameras=cameras,
-            top_k=args.top_k,
-            max_picks=args.picks,
-            max_duration=args.duration,
-            max_actions=args.max_actions,
-            capture_time_per_frame=default_capture if args.capture_time is None else args.capture_time,
-            min_coverage=args.min_coverage,
-            pipeline=not args.serial,
-            blend=args.blend,
-            level_table=args.level_table,
-        )
+        config = _loop_config(args, cameras, default_capture)
         show = _progress(progress_line, quiet=args.quiet)
         if args.record is not None:  # the cycle folders, and run.rrd where rerun-sdk is installed
             recorder, cell = open_recording(args.record, cell, name=f"pick-loop {agent.name}")
@@ -206,6 +106,25 @@ def run(args: argparse.Namespace) -> int:
     if result.stop_reason.value == "interrupted":
         return 130
     return 1 if result.stop_reason.value in FAULTS else 0
+
+
+def _loop_config(args: argparse.Namespace, cameras: tuple[str, ...], default_capture: float | None) -> Any:
+    """The loop's settings from the command line (capture time: the camera's own where not given)."""
+    from adqn.pickloop import LoopConfig
+
+    return LoopConfig(
+        cameras=cameras,
+        top_k=args.top_k,
+        max_picks=args.picks,
+        max_duration=args.duration,
+        max_actions=args.max_actions,
+        capture_time_per_frame=default_capture if args.capture_time is None else args.capture_time,
+        min_coverage=args.min_coverage,
+        pipeline=not args.serial,
+        blend=args.blend,
+        level_table=args.level_table,
+        jaw_clearance=args.jaw_clearance,
+    )
 
 
 def _validate(args: argparse.Namespace) -> None:

@@ -86,9 +86,15 @@ class HeightmapSpec(BaseModel):
 
     def base_to_pixel(self, x: float, y: float) -> tuple[int, int]:
         """(row, col) of the pixel containing base-frame point (x, y); may lie outside the grid."""
-        col = math.floor((x - self.x_min) / self.resolution)
-        row = math.floor((y - self.y_min) / self.resolution)
-        return row, col
+        rows, cols = self.base_to_pixels(np.array([x, y]))
+        return int(rows), int(cols)
+
+    def base_to_pixels(self, points: NDArray[np.float64]) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
+        """Rows and columns of the pixels containing base-frame points (x, y on the last axis); may lie
+        outside the grid."""
+        cols = np.floor((points[..., 0] - self.x_min) / self.resolution).astype(np.intp)
+        rows = np.floor((points[..., 1] - self.y_min) / self.resolution).astype(np.intp)
+        return rows, cols
 
     def contains_pixel(self, row: int, col: int) -> bool:
         """Whether (row, col) is on the grid."""

@@ -42,6 +42,9 @@ class LoopConfig:
         level_table: level each camera's view on the table before fusion, correcting a believed tilt
             and height a calibration left wrong (:mod:`adqn.perception.leveling`); False (default): fuse
             with the poses as given.
+        jaw_clearance: open each grasp only as wide as the heightmap shows the object between the
+            fingers, plus this much beside each pad, m (:mod:`adqn.pickloop.jaws`); None (default): open
+            the whole stroke.
     """
 
     cameras: tuple[str, ...] = ("overhead", "oblique")
@@ -59,6 +62,7 @@ class LoopConfig:
     pipeline: bool = True
     blend: bool = False
     level_table: bool = False
+    jaw_clearance: float | None = None
 
     def __post_init__(self) -> None:
         if not self.cameras:
@@ -74,6 +78,10 @@ class LoopConfig:
         per_frame = self.capture_time_per_frame
         if per_frame is not None and not (math.isfinite(per_frame) and per_frame >= 0):
             raise ValueError(f"capture_time_per_frame must be >= 0 s (or None: measured), got {per_frame}")
+        if self.jaw_clearance is not None and not (
+            math.isfinite(self.jaw_clearance) and self.jaw_clearance >= 0
+        ):
+            raise ValueError(f"jaw_clearance must be >= 0 m (or None: open fully), got {self.jaw_clearance}")
         if not 0.0 <= self.min_coverage <= 1.0:
             raise ValueError(f"min_coverage is a fraction in [0, 1], got {self.min_coverage}")
         if self.clear_observations < 1 or self.max_bad_observations < 0 or self.max_idle_observations < 1:

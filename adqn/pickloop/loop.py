@@ -25,7 +25,6 @@ import numpy as np
 from numpy.typing import NDArray
 
 from adqn.agents import Agent, Observation, RankedActions
-from adqn.agents.memory import RememberingAgent
 from adqn.execution import ActionPlan
 from adqn.perception.grid import HeightmapSpec
 from adqn.pickloop.bound import PickBound
@@ -40,6 +39,7 @@ from adqn.pickloop.cycle import (
     prepare_view,
     screen,
 )
+from adqn.pickloop.jaws import remembering
 from adqn.pickloop.outcome import LoopResult, Stop, StopReason, limit_reached
 from adqn.pickloop.overlap import OnClear
 from adqn.pickloop.pipeline import DecisionWorker, Prefetch, decision_stop, scene_changed
@@ -124,7 +124,7 @@ class PickLoop:
         if missing:
             raise ValueError(f"the cell has no camera {missing}; it has {sorted(cell.cameras)}")
         self.station = Station.wrap(cell, config.cameras, blend=config.blend)
-        self.agent = agent if isinstance(agent, RememberingAgent) else RememberingAgent(agent)
+        self.agent = remembering(agent, cell.config.gripper, config.jaw_clearance)
         self.config = config
         self.judge = judge
         self.recorder = recorder

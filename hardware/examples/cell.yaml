@@ -57,6 +57,8 @@ gripper:                          # the jaws' parameters the primitives use
   speed: 0.10                     # jaw speed, m/s (the 2F-85 does 0.02 - 0.15)
   force: 60.0                     # grip force, N (20 - 235)
   min_held_width: 0.004           # jaws closed below this: nothing was grasped
+  finger_thickness: 0.010         # a finger pad along the closing axis, m (--jaw-clearance reads both)
+  finger_width: 0.022             # a finger pad across the closing axis, m
 
 # --- The physical devices -----------------------------------------------------------------------------
 real:                             # this section makes the file a real cell's (RealCellConfig)
