@@ -32,13 +32,19 @@ from adqn.perception.heightmap import Heightmaps
 from adqn.recording.cycle_data import CycleData, JointSamples, RotationQ
 from adqn.recording.sdk import APPLICATION_ID, import_rerun
 from adqn.viz import GRASP_COLOR, SHIFT_COLOR, colorize, draw_actions, heightmap_image
+from hardware.config import GripperConfig
 from hardware.types import RGBDFrame
 
 DEPTH_UNITS_PER_M = 10_000  # camera depth stored as uint16 of 0.1 mm, as the record folders store it
 HEIGHT_RANGE = (0.0, 0.15)  # m: the colour scale of the height heightmap, as in the pictures
 POINT_STRIDE = 2  # every second heightmap pixel in each direction as a 3-D point
-FINGER_HALF = (0.005, 0.011, 0.02)  # m: half sizes of a 2F-85 fingertip pad (closing axis, across, height)
-GRIPPER_WIDTH = 0.085  # m: the jaws' full opening, drawn when an action gives no width
+_JAWS = GripperConfig()  # the 2F-85 as the cell's configuration describes it
+FINGER_HALF = (
+    _JAWS.finger_thickness / 2,
+    _JAWS.finger_width / 2,
+    0.02,
+)  # m: a fingertip pad's half sizes (drawn)
+GRIPPER_WIDTH = _JAWS.max_width  # m: the jaws' full opening, drawn when an action gives no width
 ACTION_ENTITIES = ("base/action", "base/action/gripper", "base/push")
 
 

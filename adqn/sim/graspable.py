@@ -22,10 +22,16 @@ import pybullet as p
 from numpy.typing import NDArray
 
 from adqn.actions import NUM_ROTATIONS, rotation_yaw
+from hardware.config import GripperConfig
 from hardware.pybullet.quiet import quiet_native_output
 
-OPENING = 0.085  # m between the open jaws' pads
-FINGER_HALF = (0.005, 0.011, 0.03)  # along the closing axis, across it, up
+_JAWS = GripperConfig()  # the 2F-85 as the cell's configuration describes it
+OPENING = _JAWS.max_width  # m between the open jaws' pads
+FINGER_HALF = (
+    _JAWS.finger_thickness / 2,
+    _JAWS.finger_width / 2,
+    0.03,
+)  # along the closing axis, across it, up
 JAWS_HALF = (OPENING / 2 + 2 * FINGER_HALF[0], FINGER_HALF[1], FINGER_HALF[2])  # pads and the gap
 BODY_HALF = (0.04, 0.065, 0.07)
 BODY_BOTTOM = 0.06  # m above the fingertips
