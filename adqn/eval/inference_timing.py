@@ -24,7 +24,7 @@ from hardware.config import CellConfig
 
 HOW = (
     "median of {repeats} timed decisions (after {warmup} untimed) on one fixed observation (case {case}, "
-    "seed {seed}), every method back to back in the benchmark's process before the runs started, "
+    "seed {seed}), every method back to back in the benchmark's own process, apart from the runs, "
     "{threads} inference thread(s)"
 )
 
