@@ -337,4 +337,11 @@ def _back_to_bin(
             take_back(pending, found_in=cycle)
         return Stop(StopReason.MOTION_REFUSED, f"cannot return to the bin with an object in the jaws: {err}")
     station.timed([Phase("retreat", back.duration)], cycle, clear=False)
+    if not station.gripper.state().object_detected:
+        # It slipped off on the way back, perhaps onto the workspace, where it would be picked and counted
+        # again: its pick is taken back.
+        pending = station.releases.take()
+        if pending is not None:
+            take_back(pending, found_in=cycle, why="its object fell from the jaws on the way back to the bin")
+        return None
     return settle_pending(station, cycle)

@@ -85,8 +85,10 @@ def settle_pending(station: Station, cycle: CycleRecord) -> Stop | None:
     return stop
 
 
-def take_back(pending: PendingRelease, *, found_in: CycleRecord) -> None:
-    """The pick of ``pending`` did not end in the bin: its object stayed in the jaws."""
+def take_back(
+    pending: PendingRelease, *, found_in: CycleRecord, why: str = "its object stayed in the jaws over the bin"
+) -> None:
+    """The pick of ``pending`` is not known to have ended in the bin (``why``, found in ``found_in``)."""
     pending.cycle.outcome = Outcome.FAULT
-    pending.cycle.detail = f"its object stayed in the jaws over the bin (found in cycle {found_in.index})"
+    pending.cycle.detail = f"{why} (found in cycle {found_in.index})"
     logger.warning("cycle %d: the pick is not counted: %s", pending.cycle.index, pending.cycle.detail)

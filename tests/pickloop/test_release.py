@@ -3,6 +3,8 @@ the next grasp and be counted again there. A fast cell checks during the next ap
 
 from __future__ import annotations
 
+from typing import Any
+
 import pybullet as p
 import pytest
 
@@ -13,6 +15,7 @@ from adqn.pickloop.release import RELEASE_ATTEMPTS
 from adqn.sim.env import SimEnv
 from hardware.interfaces import GripperWrapper
 from hardware.pybullet.gripper import SimGripper
+from hardware.types import GripperState
 from tests.pickloop import cell_view, sim_env
 
 OVERHEAD = ("overhead",)
@@ -37,12 +40,15 @@ class StickyGripper(GripperWrapper):
         return duration
 
     def _glue(self, body: int) -> None:
+        self.constraint = self._fix(body)
+
+    def _fix(self, body: int) -> int:
         cid, arm, finger = self.env.client, self.pybullet.arm.body, self.pybullet.finger_links[1]
         link = p.getLinkState(arm, finger, physicsClientId=cid)
         position, orientation = p.getBasePositionAndOrientation(body, physicsClientId=cid)
         inverse = p.invertTransform(link[0], link[1])  # constraint frames are about the centre of mass
         in_link = p.multiplyTransforms(inverse[0], inverse[1], position, orientation)
-        p.createConstraint(
+        return p.createConstraint(
             arm,
             finger,
             body,
@@ -111,6 +117,59 @@ def test_in_a_fast_cell_the_next_approach_meets_an_object_that_stayed_and_takes_
     assert met.action is None and result.judge is not None and result.judge["in_workspace"] == 1
     names = [phase.name for phase in met.phases if phase.kind.value in ("motion", "gripper")]
     assert names == ["confirm", "aborted_motion", "retreat", *["confirm", "release"] * RELEASE_ATTEMPTS]
+
+
+class SlippingFastGripper(StickyFastGripper):
+    """The sticky fast gripper whose stuck object slips off when the next approach's check closes the jaws on
+    it, and lands back in the tray (where it came from): it fell on the way back to the bin."""
+
+    def __init__(self, env: SimEnv, inner: SimGripper) -> None:
+        super().__init__(env, inner)
+        self.released = self.slipped = False
+        self.start: dict[int, tuple[Any, Any]] = {}
+
+    def grasp(self, *, speed: float | None = None, force: float | None = None) -> float:
+        if self.glued is None:  # where the first object lay, to put it back there when it slips
+            cid = self.env.client
+            self.start = {
+                b: p.getBasePositionAndOrientation(b, physicsClientId=cid) for b in self.env.objects
+            }
+        return super().grasp(speed=speed, force=force)
+
+    def open(self, *, speed: float | None = None) -> float:
+        self.released = self.glued is not None
+        return super().open(speed=speed)
+
+    def start_move(self, width: float, *, speed: float | None = None) -> float:
+        self.released = self.released or (self.glued is not None and width > self.pybullet.state().width)
+        return super().start_move(width, speed=speed)
+
+    def state(self) -> GripperState:
+        state = self.inner.state()
+        if self.released and state.object_detected and not self.slipped and self.glued is not None:
+            self.slipped = True
+            p.removeConstraint(self.constraint, physicsClientId=self.env.client)
+            position, orientation = self.start[self.glued]
+            p.resetBasePositionAndOrientation(
+                self.glued, position, orientation, physicsClientId=self.env.client
+            )
+        return state
+
+
+def test_an_object_that_slips_off_on_the_way_back_to_the_bin_is_not_counted_twice() -> None:
+    with sim_env(objects=2, seed=2) as env:
+        assert isinstance(env.cell.gripper, SimGripper)
+        gripper = SlippingFastGripper(env, env.cell.gripper)
+        config = LoopConfig(cameras=OVERHEAD, blend=True, max_actions=8)
+        loop = PickLoop(cell_view(env.cell, gripper=gripper), HeuristicAgent(), config, judge=SimJudge(env))
+        result = loop.run()
+    assert gripper.slipped
+    first, met = result.timeline.cycles[:2]
+    assert first.outcome is Outcome.FAULT and "fell from the jaws on the way back" in (first.detail or "")
+    assert met.action is None and "retreat" in [phase.name for phase in met.phases]
+    # Back in the tray, the object is picked again, and each object is counted once.
+    assert result.judge is not None and result.judge["in_bin"] == 2
+    assert result.timeline.count(Outcome.PICKED) == 2
 
 
 def test_in_a_fast_cell_a_limit_that_ends_the_run_checks_the_last_release_first() -> None:
